@@ -1,0 +1,15 @@
+"""mcquad: continuous-time Monte-Carlo policy evaluation under an observation budget.
+
+Returns are estimated from a subset of each trajectory's reward observations
+(uniform or adaptive quadrature) with the total number of observations
+B = sum_m N_m fixed, so that fewer points per trajectory buy more trajectories.
+Importing mcquad registers its Gymnasium environments under ``mcquad/``.
+"""
+
+__version__ = "0.1.0"
+
+from . import envs as _envs  # noqa: F401  (registers the mcquad/ Gymnasium ids)
+from .errors import DataError, InvalidArgument, McquadError, OutputExists
+from .trajectories import TrajectorySet
+
+__all__ = ["TrajectorySet", "McquadError", "InvalidArgument", "DataError", "OutputExists", "__version__"]

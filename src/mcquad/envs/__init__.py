@@ -1,0 +1,55 @@
+"""Fine-time-step environments, registered with Gymnasium under ``mcquad/``.
+
+Every environment class is a real ``gymnasium.Env`` and also offers a batched
+simulator for fast collection, the classmethod::
+
+    rollout_batch(seeds, policy, *, horizon=None, **env_kwargs) -> list[np.ndarray]
+
+which returns, for each reset seed, the 1-D array of per-fine-step rewards of
+the episode (until termination or the horizon), equal to what stepping the
+``Env`` itself would give.
+"""
+
+from __future__ import annotations
+
+import gymnasium
+
+_ENVS = {
+    # id: (entry point, default max_episode_steps or None when the env sets its own horizon)
+    "mcquad/CartPole-v0": "mcquad.envs.classic:CartPoleEnv",
+    "mcquad/MountainCar-v0": "mcquad.envs.classic:MountainCarEnv",
+    "mcquad/InvertedDoublePendulum-v0": "mcquad.envs.mujoco:InvertedDoublePendulumEnv",
+    "mcquad/Swimmer-v0": "mcquad.envs.mujoco:SwimmerEnv",
+    "mcquad/Hopper-v0": "mcquad.envs.mujoco:HopperEnv",
+    "mcquad/HalfCheetah-v0": "mcquad.envs.mujoco:HalfCheetahEnv",
+    "mcquad/Ant-v0": "mcquad.envs.mujoco:AntEnv",
+    "mcquad/LinearQuadratic-v0": "mcquad.envs.linear:LinearQuadraticEnv",
+}
+
+
+def _register() -> None:
+    for env_id, entry_point in _ENVS.items():
+        if env_id not in gymnasium.registry:
+            # The horizon is enforced inside each env (it depends on kwargs such
+            # as refine), so no TimeLimit wrapper is added here.
+            gymnasium.register(id=env_id, entry_point=entry_point, disable_env_checker=True)
+
+
+def env_ids() -> list[str]:
+    """The ids of all mcquad environments."""
+    return list(_ENVS)
+
+
+def env_class(env_id: str):
+    """The Env class registered under ``env_id`` (raises InvalidArgument for an unknown id)."""
+    from importlib import import_module
+
+    from ..errors import InvalidArgument
+
+    if env_id not in _ENVS:
+        raise InvalidArgument(f"unknown env {env_id!r}; known: {', '.join(_ENVS)}")
+    module, name = _ENVS[env_id].split(":")
+    return getattr(import_module(module), name)
+
+
+_register()

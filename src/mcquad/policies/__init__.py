@@ -1,0 +1,52 @@
+"""Policies: NumPy callables ``policy(obs, t=None) -> actions``.
+
+``obs`` is ``(batch, obs_dim)``; ``t`` is ``(batch,)`` simulated time in seconds
+of each row (time-invariant policies ignore it; a policy that needs it raises
+:class:`~mcquad.errors.InvalidArgument` without it).  Actions are
+``(batch,)`` ints for discrete envs or ``(batch, act_dim)`` floats.
+
+Shipped policies are loaded by name with :func:`load`.  Trained DAU weights
+ship as small ``.npz`` files in ``mcquad/policies/weights`` and load without
+torch.
+"""
+
+from __future__ import annotations
+
+from importlib import import_module
+from pathlib import Path
+
+from ..errors import InvalidArgument
+
+WEIGHTS_DIR = Path(__file__).parent / "weights"
+
+# name -> "module:factory"; the factory takes no arguments and returns the policy.
+_BUILTIN = {
+    "cartpole/drop": "mcquad.policies.classic:cartpole_drop",
+    "cartpole/balance": "mcquad.policies.classic:cartpole_balance",
+    "mountaincar/energy": "mcquad.policies.classic:mountaincar_energy",
+}
+
+
+def available() -> list[str]:
+    """Names accepted by :func:`load`."""
+    dau = sorted(f"dau/{p.stem}" for p in WEIGHTS_DIR.glob("*.npz"))
+    return sorted(_BUILTIN) + dau
+
+
+def load(name: str):
+    """The shipped policy called ``name`` (e.g. ``"cartpole/drop"``, ``"dau/Hopper"``)."""
+    if not isinstance(name, str):
+        raise InvalidArgument(f"policy name must be a string, got {type(name).__name__}")
+    if name in _BUILTIN:
+        module, factory = _BUILTIN[name].split(":")
+        return getattr(import_module(module), factory)()
+    if name.startswith("dau/") and (WEIGHTS_DIR / f"{name[4:]}.npz").is_file():
+        from .mlp import load_npz
+
+        return load_npz(WEIGHTS_DIR / f"{name[4:]}.npz", name=name)
+    raise InvalidArgument(f"unknown policy {name!r}; available: {', '.join(available())}")
+
+
+def resolve(policy):
+    """A policy callable from a name or a callable."""
+    return load(policy) if isinstance(policy, str) else policy

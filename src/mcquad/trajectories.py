@@ -1,0 +1,249 @@
+"""TrajectorySet: ragged reward trajectories plus metadata, saved atomically.
+
+On disk a set is a directory::
+
+    rewards.npy   (sum L_s,) float64 or float32, all trajectories concatenated
+    offsets.npy   (S + 1,) int64, trajectory s is rewards[offsets[s]:offsets[s+1]]
+    seeds.npy     (S,) int64, the reset seed of each start state
+    meta.json     format version, dt, env id/kwargs, policy, versions, created-at,
+                  and the sha256 of each array file
+
+The directory is written under a temporary name and renamed into place, so a
+crash never leaves a half-written set that looks whole.  Arrays are memory
+mapped on load and their checksums verified.  Nothing is unpickled.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import os
+import shutil
+import uuid
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import DataError, InvalidArgument, OutputExists
+
+FORMAT = "mcquad.TrajectorySet"
+FORMAT_VERSION = 1
+_ARRAYS = ("rewards", "offsets", "seeds")
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 22), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of the packages that shape the numbers a run produces."""
+    from importlib import metadata
+
+    out = {}
+    for name in ("mcquad", "numpy", "scipy", "numba", "gymnasium", "mujoco"):
+        try:
+            out[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def atomic_replace_dir(tmp: Path, final: Path) -> None:
+    """Move the finished directory ``tmp`` to ``final``, replacing any old one.
+
+    The old directory is first renamed aside, so ``final`` is always either the
+    old complete set or the new complete set, never a mixture.
+    """
+    if final.exists():
+        trash = final.with_name(f".{final.name}.old-{uuid.uuid4().hex[:8]}")
+        os.replace(final, trash)
+        os.replace(tmp, final)
+        shutil.rmtree(trash, ignore_errors=True)
+    else:
+        os.replace(tmp, final)
+
+
+class TrajectorySet:
+    """An immutable collection of S reward trajectories of possibly different lengths.
+
+    Parameters
+    ----------
+    rewards : (sum L_s,) array, concatenated reward rates, trajectory ``s`` at
+        times ``t_i = i * dt`` for ``i < L_s``.
+    offsets : (S + 1,) int64 array, starts of each trajectory in ``rewards``.
+    seeds : (S,) int64 array, reset seed of each start state.
+    dt : float, time between samples (1.0 = time measured in fine steps).
+    meta : dict, JSON-serialisable description (env id, kwargs, policy, ...).
+    """
+
+    def __init__(self, rewards, offsets, seeds, dt: float = 1.0, meta: dict | None = None):
+        rewards = np.asarray(rewards)
+        offsets = np.asarray(offsets, dtype=np.int64)
+        seeds = np.asarray(seeds, dtype=np.int64)
+        if rewards.ndim != 1 or rewards.dtype.kind != "f":
+            raise InvalidArgument("rewards must be a 1-D float array")
+        if offsets.ndim != 1 or len(offsets) < 1 or offsets[0] != 0 or offsets[-1] != len(rewards):
+            raise InvalidArgument("offsets must start at 0 and end at len(rewards)")
+        if np.any(np.diff(offsets) < 1):
+            raise InvalidArgument("offsets: every trajectory needs at least one reward")
+        if seeds.shape != (len(offsets) - 1,):
+            raise InvalidArgument(f"seeds must have shape ({len(offsets) - 1},), got {seeds.shape}")
+        if not (np.isfinite(dt) and dt > 0):
+            raise InvalidArgument(f"dt must be a positive finite number, got {dt!r}")
+        self.rewards = rewards
+        self.offsets = offsets
+        self.seeds = seeds
+        self.dt = float(dt)
+        self.meta = dict(meta or {})
+
+    # -- construction -------------------------------------------------------------
+    @classmethod
+    def from_list(cls, trajectories: Sequence[np.ndarray], seeds=None, dt: float = 1.0,
+                  meta: dict | None = None, dtype=np.float64) -> "TrajectorySet":
+        """Build a set from a list of 1-D reward arrays."""
+        trajectories = [np.asarray(r, dtype=dtype).reshape(-1) for r in trajectories]
+        lengths = np.array([len(r) for r in trajectories], dtype=np.int64)
+        offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
+        rewards = np.concatenate(trajectories) if trajectories else np.zeros(0, dtype)
+        if seeds is None:
+            seeds = np.arange(len(trajectories), dtype=np.int64)
+        return cls(rewards, offsets, seeds, dt=dt, meta=meta)
+
+    # -- access ---------------------------------------------------------------------
+    def __len__(self) -> int:
+        return len(self.offsets) - 1
+
+    def __getitem__(self, i: int) -> np.ndarray:
+        """The 1-D rewards of start ``i`` (a view, read-only when memory mapped)."""
+        n = len(self)
+        if not -n <= i < n:
+            raise IndexError(f"trajectory index {i} out of range for {n} trajectories")
+        i %= n
+        return self.rewards[self.offsets[i]:self.offsets[i + 1]]
+
+    def __iter__(self):
+        for i in range(len(self)):
+            yield self[i]
+
+    @property
+    def lengths(self) -> np.ndarray:
+        """(S,) int64 number of samples L_s of each trajectory."""
+        return np.diff(self.offsets)
+
+    def __repr__(self) -> str:
+        env = self.meta.get("env_id", "?")
+        return f"TrajectorySet(env={env!r}, n={len(self)}, dt={self.dt}, max_len={self.lengths.max(initial=0)})"
+
+    # -- files ------------------------------------------------------------------------
+    def save(self, path, *, overwrite: bool = False) -> Path:
+        """Write the set to directory ``path`` atomically (temporary name, then rename).
+
+        Raises :class:`OutputExists` if ``path`` exists and ``overwrite`` is false.
+        """
+        final = Path(path)
+        if final.exists() and not overwrite:
+            raise OutputExists(f"output {str(final)!r} already exists (use overwrite/--force to replace it)")
+        final.parent.mkdir(parents=True, exist_ok=True)
+        tmp = final.with_name(f".{final.name}.tmp-{uuid.uuid4().hex[:8]}")
+        tmp.mkdir()
+        try:
+            meta = dict(self.meta)
+            meta.update(format=FORMAT, format_version=FORMAT_VERSION, dt=self.dt,
+                        n_trajectories=len(self), dtype=str(self.rewards.dtype))
+            meta.setdefault("created_at", _dt.datetime.now(_dt.timezone.utc).isoformat())
+            meta.setdefault("versions", package_versions())
+            sha = {}
+            for name in _ARRAYS:
+                f = tmp / f"{name}.npy"
+                np.save(f, np.ascontiguousarray(getattr(self, name)), allow_pickle=False)
+                sha[name] = _sha256(f)
+            meta["sha256"] = sha
+            with open(tmp / "meta.json", "w") as f:
+                json.dump(meta, f, indent=2, sort_keys=True, default=_json_default)
+                f.flush()
+                os.fsync(f.fileno())
+            atomic_replace_dir(tmp, final)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        self.meta = meta
+        return final
+
+    @classmethod
+    def load(cls, path, *, verify: bool = True, mmap: bool = True) -> "TrajectorySet":
+        """Load a set saved by :meth:`save`; checksums are verified unless ``verify=False``.
+
+        Raises :class:`DataError` naming the problem when the directory is
+        missing, of another format version, truncated or corrupt.
+        """
+        root = Path(path)
+        if not root.is_dir():
+            raise DataError(f"no trajectory set at {str(root)!r}")
+        try:
+            with open(root / "meta.json") as f:
+                meta = json.load(f)
+        except FileNotFoundError:
+            raise DataError(f"{str(root)!r} is not a trajectory set (no meta.json)") from None
+        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+            raise DataError(f"{str(root / 'meta.json')!r} is corrupt: {e}") from None
+        if not isinstance(meta, dict) or meta.get("format") != FORMAT:
+            raise DataError(f"{str(root)!r} is not a trajectory set (format {meta.get('format') if isinstance(meta, dict) else None!r})")
+        if meta.get("format_version") != FORMAT_VERSION:
+            raise DataError(f"{str(root)!r} has format version {meta.get('format_version')!r}; "
+                            f"this mcquad reads version {FORMAT_VERSION}")
+        arrays = {}
+        for name in _ARRAYS:
+            f = root / f"{name}.npy"
+            if not f.is_file():
+                raise DataError(f"{str(root)!r} is missing {name}.npy")
+            if verify and _sha256(f) != meta.get("sha256", {}).get(name):
+                raise DataError(f"checksum mismatch for {str(f)!r}: the file is corrupt or was modified")
+            try:
+                arrays[name] = np.load(f, mmap_mode="r" if mmap else None, allow_pickle=False)
+            except (ValueError, OSError, EOFError) as e:
+                raise DataError(f"cannot read {str(f)!r}: {e}") from None
+        try:
+            ts = cls(arrays["rewards"], np.asarray(arrays["offsets"]), np.asarray(arrays["seeds"]),
+                     dt=meta.get("dt", 1.0), meta=meta)
+        except InvalidArgument as e:
+            raise DataError(f"{str(root)!r} is inconsistent: {e}") from None
+        return ts
+
+    def subset(self, index) -> "TrajectorySet":
+        """A new in-memory set holding the trajectories ``index`` (array of ints)."""
+        index = np.asarray(index, dtype=np.int64)
+        return TrajectorySet.from_list([self[int(i)] for i in index], seeds=self.seeds[index],
+                                       dt=self.dt, meta=self.meta, dtype=self.rewards.dtype)
+
+    def map_rewards(self, fn, meta_update: dict | None = None) -> "TrajectorySet":
+        """A new set whose concatenated rewards are ``fn(rewards, offsets)`` (same shape)."""
+        new = np.asarray(fn(np.asarray(self.rewards), self.offsets))
+        meta = {k: v for k, v in self.meta.items() if k not in ("sha256", "created_at")}
+        meta.update(meta_update or {})
+        return TrajectorySet(new, self.offsets, self.seeds, dt=self.dt, meta=meta)
+
+
+def _json_default(o: Any):
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def as_trajectory_list(trajectories) -> list[np.ndarray]:
+    """A TrajectorySet or a sequence of 1-D arrays, as a list of 1-D arrays."""
+    if isinstance(trajectories, TrajectorySet):
+        return list(trajectories)
+    return [np.asarray(r) for r in trajectories]
