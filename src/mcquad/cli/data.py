@@ -1,0 +1,82 @@
+"""``mcquad collect`` and ``mcquad estimate``."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from .common import add_engine_args, add_output_args, parse_kwargs
+
+
+def register(sub) -> None:
+    p = sub.add_parser("collect", help="collect reward trajectories into a TrajectorySet",
+                       description="Collect S reward trajectories of a policy, start s = reset(seed=seed0+s).")
+    p.add_argument("env", help="environment id, e.g. mcquad/CartPole-v0")
+    p.add_argument("--policy", required=True, help="policy name, e.g. cartpole/drop or dau/Hopper")
+    p.add_argument("--n-starts", type=int, required=True, help="number of start states S")
+    p.add_argument("--refine", type=int, default=None, help="fine steps per base step (classic control)")
+    p.add_argument("--horizon", type=int, default=None, help="fine steps per trajectory (default: the env's)")
+    p.add_argument("--seed0", type=int, default=0, help="reset seed of the first start state")
+    p.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="extra env keyword argument")
+    add_engine_args(p)
+    add_output_args(p)
+    p.set_defaults(func=_collect, engine=None)
+
+    p = sub.add_parser("estimate", help="budgeted Monte-Carlo value estimate from a TrajectorySet")
+    p.add_argument("data", help="TrajectorySet directory")
+    p.add_argument("--method", default="adaptive", help="uniform, adaptive, ... (default adaptive)")
+    p.add_argument("--param", type=float, required=True, help="h for uniform, tol for adaptive, ...")
+    p.add_argument("--budget", type=int, required=True, help="total observations B per trial")
+    p.add_argument("--trials", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--gamma", type=float, default=1.0)
+    p.add_argument("--rule", default=None, help="quadrature rule (default trapezoid)")
+    p.add_argument("--accept", default=None, help="adaptive acceptance: fine (default) or coarse")
+    p.set_defaults(func=_estimate)
+
+
+def _collect(args) -> int:
+    from ..collect import collect
+
+    kwargs = parse_kwargs(args.env_kwarg)
+    if args.refine is not None:
+        kwargs["refine"] = args.refine
+    t0 = time.perf_counter()
+    ts = collect(args.env, args.policy, args.n_starts, seed0=args.seed0, horizon=args.horizon,
+                 env_kwargs=kwargs, out=args.out, force=args.force, engine=args.engine, n_jobs=args.jobs,
+                 address=args.address, progress=not args.quiet)
+    dt = time.perf_counter() - t0
+    steps = int(ts.lengths.sum())
+    print(f"{len(ts)} trajectories, {steps:,} fine steps ({ts.lengths.min():,}..{ts.lengths.max():,} per start) "
+          f"in {dt:.1f} s ({steps / max(dt, 1e-9):,.0f} steps/s) -> {args.out}")
+    return 0
+
+
+def _estimate(args) -> int:
+    from .. import quadrature as quad
+    from ..estimator import budgeted_trials, trial_generators
+    from ..experiments.methods import get_method
+    from ..trajectories import TrajectorySet
+
+    ts = TrajectorySet.load(args.data)
+    method = get_method(args.method)
+    options = {k: v for k, v in (("rule", args.rule), ("accept", args.accept)) if v is not None}
+    if method.per_start is None:
+        from ..errors import InvalidArgument
+
+        raise InvalidArgument(f"method {args.method!r} runs only inside a sweep (it needs the budget)")
+    values, costs = method.per_start(ts, args.param, dt=ts.dt, gamma=args.gamma, **options)
+    truth = float(np.mean(quad.full_many(ts, dt=ts.dt, gamma=args.gamma)))
+    tr = budgeted_trials(values, costs, args.budget,
+                         trial_generators(args.trials, args.seed, str(args.data), args.method, args.param, args.budget))
+    ok = tr.feasible
+    err = np.abs(tr.estimate[ok] - truth)
+    print(f"true value (fine grid)  {truth:.6g}")
+    print(f"points per trajectory   {costs.mean():.4g} (h_hat {quad.h_hat(ts.lengths, costs):.4g})")
+    if ok.any():
+        print(f"mean estimate           {tr.estimate[ok].mean():.6g}")
+        print(f"mean |error|            {err.mean():.4g}")
+        print(f"trajectories per trial  {tr.n_trajectories[ok].mean():.4g}")
+    print(f"infeasible trials       {int((~ok).sum())} of {args.trials}")
+    return 0

@@ -1,0 +1,93 @@
+"""Turn a finished sweep directory into figures and ``report.md``."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+
+from .. import plotting
+from ..errors import DataError
+from . import report
+
+# The paper's printed ĥ(ε) (REFERENCE.md), fine steps, at ε = 0.125 / 1 / 16 / 256 / 4096.
+PAPER_H_HAT = {
+    "Hopper": (40, 110, 435, 2084, 7774),
+    "Swimmer": (52, 148, 606, 2331, 19923),
+    "Ant": (25, 72, 285, 1196, 5157),
+    "HalfCheetah": (15, 42, 169, 678, 2725),
+    "InvertedDoublePendulum": (241, 948, 7042, 24833, 25000),
+}
+PAPER_TOLS = (0.125, 1.0, 16.0, 256.0, 4096.0)
+PAPER_TRUE_VALUE = {"Swimmer": 14139, "Hopper": 59060, "Ant": 124009, "HalfCheetah": 269098}
+
+
+def load_run(out) -> tuple[pd.DataFrame, dict]:
+    """The results table and manifest of a finished sweep directory."""
+    out = Path(out)
+    if not (out / "results.parquet").is_file() or not (out / "manifest.json").is_file():
+        raise DataError(f"{str(out)!r} holds no finished sweep (results.parquet and manifest.json)")
+    try:
+        return pd.read_parquet(out / "results.parquet"), json.loads((out / "manifest.json").read_text())
+    except (OSError, ValueError) as e:
+        raise DataError(f"cannot read the sweep in {str(out)!r}: {e}") from None
+
+
+def _env_section(manifest: dict) -> str:
+    lines = ["| env | starts | true value v | return range | return std | length range | truth |",
+             "|---|---|---|---|---|---|---|"]
+    for env, s in manifest["envs"].items():
+        lines.append(f"| {env} | {s['n_starts']} | {report.fmt(s['true_value'])} | "
+                     f"{report.fmt(s['return_min'])} … {report.fmt(s['return_max'])} | {report.fmt(s['return_std'])} | "
+                     f"{s['length_min']:,} … {s['length_max']:,} | {s['truth']} |")
+    return "\n".join(lines)
+
+
+def h_hat_table(summary: pd.DataFrame, env: str) -> str:
+    """Our ĥ(ε) next to the paper's, at the paper's printed tolerances."""
+    s = summary[(summary["env"] == env) & summary["method"].str.startswith("adaptive")]
+    ours = s.groupby("param")["h_hat"].first()
+    paper = PAPER_H_HAT.get(env.split("-")[0])
+    lines = ["| ε | ĥ(ε) ours | ĥ(ε) paper |", "|---|---|---|"]
+    for k, tol in enumerate(PAPER_TOLS):
+        o = ours.get(tol)
+        lines.append(f"| {tol:g} | {report.fmt(o) if o is not None else '–'} | {paper[k] if paper else '–'} |")
+    return "\n".join(lines)
+
+
+def render(out, *, n_boot: int = 2000) -> dict:
+    """Write the figure (PNG + PDF) and ``report.md`` for the sweep in ``out``; returns the paths."""
+    out = Path(out)
+    df, manifest = load_run(out)
+    summary = report.summarise(df, n_boot=n_boot)
+    summary.to_csv(out / "summary.csv", index=False)
+    envs = list(manifest["envs"])
+    name = manifest["name"]
+    stem = "figure2" if name.startswith("figure2") else "figure1" if name.startswith("figure1") else name
+    fig = plotting.figure2(summary, envs) if stem == "figure2" else plotting.figure1(summary, envs)
+    paths = plotting.save(fig, out, stem)
+    n_inf = int((~df["feasible"]).sum())
+    md = [f"# {manifest.get('title') or name}", "",
+          f"Sweep `{name}`{' (quick)' if manifest.get('quick') else ''}: {len(df):,} trials, "
+          f"{n_inf:,} infeasible (no trajectory affordable within the budget; counted, not averaged). "
+          f"mcquad {manifest['versions'].get('mcquad')}, git {manifest.get('git_revision') or 'n/a'}, "
+          f"data {manifest['seconds']['data']:.1f} s, sweep {manifest['seconds']['sweep']:.1f} s.", "",
+          f"![{stem}]({stem}.png)", "", "## Environments", "",
+          "Returns are in fine steps (dt = 1 per fine step) unless the env says otherwise.", "",
+          _env_section(manifest), ""]
+    for env in envs:
+        md += [f"## {env}", "", "### Best parameter of each method, per budget", "",
+               report.winners_table(summary, env), ""]
+        if stem == "figure1":
+            ok, text = report.paper_claim_figure1(summary, env)
+            md += [f"Paper's Figure-1 claim at the smallest budget: {text}.", ""]
+        if stem == "figure2":
+            md += ["### ĥ(ε), ours and the paper's", "", h_hat_table(summary, env), ""]
+            pv = PAPER_TRUE_VALUE.get(env.split("-")[0])
+            if pv:
+                md += [f"True value: ours {report.fmt(manifest['envs'][env]['true_value'])}, paper's policy {pv:,}.", ""]
+        md += ["### Mean absolute error [95% bootstrap interval] over trials", "",
+               report.cell_table(summary, env), ""]
+    (out / "report.md").write_text("\n".join(md))
+    return {"figure": [str(p) for p in paths], "report": str(out / "report.md"), "summary": str(out / "summary.csv")}

@@ -1,0 +1,136 @@
+"""Results tables: per-cell summaries with bootstrap intervals, and the Markdown report.
+
+A *cell* is one (env, method, param, budget); its trials give the errors.
+Infeasible trials (no trajectory affordable) are counted, not averaged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from ..estimator import cell_seed
+
+CELL = ["env", "method", "param_name", "param", "budget_multiplier", "budget"]
+# log10 of an error of exactly 0 is -inf; errors are floored at this fraction of |v| (or 1e-12).
+LOG_FLOOR = 1e-12
+
+
+def _bootstrap_ci(x: np.ndarray, rng: np.random.Generator, n_boot: int, level: float = 0.95):
+    if len(x) == 0:
+        return np.nan, np.nan
+    if len(x) == 1 or np.all(x == x[0]):
+        return float(x[0]), float(x[0])
+    means = x[rng.integers(0, len(x), size=(n_boot, len(x)))].mean(axis=1)
+    a = (1 - level) / 2
+    lo, hi = np.quantile(means, [a, 1 - a])
+    return float(lo), float(hi)
+
+
+def summarise(df: pd.DataFrame, *, n_boot: int = 2000, seed: int = 0) -> pd.DataFrame:
+    """One row per cell: mean absolute error and mean log10 error with 95% percentile-bootstrap intervals.
+
+    Columns: the cell keys, ``n_trials``, ``n_infeasible``, ``mean_abs_error``, ``ci_low``,
+    ``ci_high``, ``mean_log10_error``, ``log10_ci_low``, ``log10_ci_high``, ``h_hat``,
+    ``mean_points``, ``mean_trajectories``, ``true_value``.
+    """
+    rows = []
+    for keys, g in df.groupby(CELL, sort=True):
+        ok = g[g["feasible"]]
+        err = ok["abs_error"].to_numpy(float)
+        floor = LOG_FLOOR * max(1.0, abs(float(g["true_value"].iloc[0])))
+        lerr = np.log10(np.maximum(err, floor))
+        rng = np.random.default_rng(cell_seed("bootstrap", seed, *keys))
+        lo, hi = _bootstrap_ci(err, rng, n_boot)
+        llo, lhi = _bootstrap_ci(lerr, rng, n_boot)
+        rows.append((*keys, len(g), int((~g["feasible"]).sum()),
+                     float(err.mean()) if len(err) else np.nan, lo, hi,
+                     float(lerr.mean()) if len(err) else np.nan, llo, lhi,
+                     float(g["h_hat"].iloc[0]), float(g["mean_points"].iloc[0]),
+                     float(ok["n_trajectories"].mean()) if len(ok) else 0.0, float(g["true_value"].iloc[0])))
+    return pd.DataFrame(rows, columns=CELL + ["n_trials", "n_infeasible", "mean_abs_error", "ci_low", "ci_high",
+                                              "mean_log10_error", "log10_ci_low", "log10_ci_high", "h_hat",
+                                              "mean_points", "mean_trajectories", "true_value"])
+
+
+def fmt(x: float) -> str:
+    """A compact number for tables."""
+    if x is None or not np.isfinite(x):
+        return "–"
+    if x == 0:
+        return "0"
+    a = abs(x)
+    return f"{x:.3g}" if 1e-3 <= a < 1e5 else f"{x:.2e}"
+
+
+def _param(p: float) -> str:
+    return str(int(p)) if float(p).is_integer() else f"{p:g}"
+
+
+def cell_table(summary: pd.DataFrame, env: str) -> str:
+    """Markdown table for one env: rows (method, param), columns budgets, 'mean [lo, hi]'."""
+    s = summary[summary["env"] == env]
+    budgets = sorted(s["budget"].unique())
+    head = "| method | param | points/traj | " + " | ".join(f"B = {b:,}" for b in budgets) + " |"
+    lines = [head, "|" + "---|" * (3 + len(budgets))]
+    for (method, pname, p), g in s.groupby(["method", "param_name", "param"], sort=False):
+        cells = []
+        by_b = g.set_index("budget")
+        for b in budgets:
+            if b not in by_b.index:
+                cells.append("")
+                continue
+            r = by_b.loc[b]
+            if r["n_infeasible"] == r["n_trials"]:
+                cells.append("infeasible")
+                continue
+            c = f"{fmt(r['mean_abs_error'])} [{fmt(r['ci_low'])}, {fmt(r['ci_high'])}]"
+            if r["n_infeasible"]:
+                c += f" ({int(r['n_infeasible'])} infeasible)"
+            cells.append(c)
+        lines.append(f"| {method} | {pname}={_param(p)} | {fmt(g['mean_points'].iloc[0])} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def winners(summary: pd.DataFrame) -> pd.DataFrame:
+    """For each (env, budget): the best parameter of each method and the overall winner.
+
+    Only cells where every trial was feasible compete.
+    """
+    ok = summary[summary["n_infeasible"] == 0]
+    rows = []
+    for (env, b), g in ok.groupby(["env", "budget"], sort=True):
+        best = g.loc[g.groupby("method")["mean_abs_error"].idxmin()]
+        w = best.loc[best["mean_abs_error"].idxmin()]
+        for _, r in best.iterrows():
+            rows.append((env, b, r["method"], r["param_name"], r["param"], r["mean_abs_error"],
+                         r["ci_low"], r["ci_high"], r["method"] == w["method"]))
+    return pd.DataFrame(rows, columns=["env", "budget", "method", "param_name", "param", "mean_abs_error",
+                                       "ci_low", "ci_high", "winner"])
+
+
+def winners_table(summary: pd.DataFrame, env: str) -> str:
+    w = winners(summary)
+    w = w[w["env"] == env]
+    methods = list(dict.fromkeys(w["method"]))
+    lines = ["| budget | " + " | ".join(f"best {m}" for m in methods) + " | winner |",
+             "|" + "---|" * (2 + len(methods))]
+    for b, g in w.groupby("budget", sort=True):
+        by_m = g.set_index("method")
+        cells = [f"{fmt(by_m.loc[m, 'mean_abs_error'])} ({by_m.loc[m, 'param_name']}={_param(by_m.loc[m, 'param'])})"
+                 if m in by_m.index else "–" for m in methods]
+        win = g[g["winner"]]["method"].iloc[0]
+        lines.append(f"| {b:,} | " + " | ".join(cells) + f" | **{win}** |")
+    return "\n".join(lines)
+
+
+def paper_claim_figure1(summary: pd.DataFrame, env: str) -> tuple[bool, str]:
+    """At the smallest budget: does every adaptive setting with tol > 0 beat every uniform h > 1?"""
+    s = summary[(summary["env"] == env) & (summary["budget_multiplier"] == summary["budget_multiplier"].min())]
+    ad = s[s["method"].str.startswith("adaptive") & (s["param"] > 0)]
+    un = s[s["method"].eq("uniform") & (s["param"] > 1)]
+    un_err = un["mean_abs_error"].where(un["n_infeasible"] == 0, np.inf)
+    worst_ad, best_un = float(ad["mean_abs_error"].max()), float(un_err.min())
+    ok = bool(worst_ad < best_un)
+    return ok, (f"worst adaptive (tol > 0) mean abs error {fmt(worst_ad)} vs best uniform (h > 1) "
+                f"{fmt(best_un)}: {'holds' if ok else 'does not hold'}")

@@ -1,0 +1,227 @@
+"""Run a sweep: collect (or reuse) data, run every (env, method, parameter) job, gather results.
+
+Layout of an output directory::
+
+    run.json          what this directory holds (the spec and options); a rerun
+                      with the same run resumes, a different one needs force
+    data/             collected (and smoothed) TrajectorySets, reused when their spec matches
+    parts/            one Parquet file per finished job, written atomically
+    results.parquet   all rows, long format (DESIGN.md "Files")
+    manifest.json     spec, versions, git revision, true values, timings
+
+Each job recomputes its rows from keys alone (per-cell SeedSequences), so the
+results do not depend on the engine, the number of workers or on resuming.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import datetime as _dt
+import fcntl
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from .. import quadrature as quad
+from ..collect import collect, collection_spec
+from ..engines import run_jobs
+from ..errors import DataError, OutputExists
+from ..estimator import trial_generators
+from ..trajectories import TrajectorySet, package_versions
+from .methods import get_method
+from .spec import EnvSpec, SweepSpec
+
+RESULT_COLUMNS = ["env", "env_id", "method", "method_name", "rule", "accept", "param_name", "param",
+                  "budget", "budget_multiplier", "trial", "estimate", "true_value", "abs_error",
+                  "n_trajectories", "points_used", "feasible", "h_hat", "mean_points"]
+
+
+def _digest(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:12]
+
+
+def write_atomic(path: Path, write) -> None:
+    """Call ``write(tmp_path)`` then rename to ``path``, so readers never see a partial file."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp-{uuid.uuid4().hex[:8]}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+@contextlib.contextmanager
+def locked(directory: Path):
+    """Hold an exclusive lock on ``directory`` so two runs cannot write it at once."""
+    directory.mkdir(parents=True, exist_ok=True)
+    with open(directory / ".lock", "w") as f:
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            raise OutputExists(f"output {str(directory)!r} is being written by another mcquad process") from None
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def git_revision() -> str | None:
+    """The git revision of the mcquad source tree, when it is a checkout."""
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
+                             text=True, timeout=5)
+        return out.stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+# -- data ---------------------------------------------------------------------------------------
+
+def env_data(env: EnvSpec, data_dir: Path, *, engine=None, n_jobs=None, address=None,
+             progress=True) -> Path:
+    """Collect (or reuse) the data of ``env`` and smooth it if asked; returns the set's path."""
+    cspec = collection_spec(env.id, env.policy, env.n_starts, seed0=env.seed0, horizon=env.horizon,
+                            env_kwargs=env.env_kwargs)
+    raw = data_dir / f"{env.label}-{_digest(cspec)}"
+    collect(env.id, env.policy, env.n_starts, seed0=env.seed0, horizon=env.horizon,
+            env_kwargs=env.env_kwargs, out=raw, engine=engine, n_jobs=n_jobs, address=address,
+            progress=progress)
+    if not env.smoothing_degree:
+        return raw
+    from ..smoothing import smooth_set
+
+    smooth = raw.with_name(f"{raw.name}-smooth{env.smoothing_degree}")
+    if smooth.exists():
+        try:
+            TrajectorySet.load(smooth)
+            return smooth
+        except DataError:
+            pass
+    smooth_set(TrajectorySet.load(raw), env.smoothing_degree).save(smooth, overwrite=True)
+    return smooth
+
+
+def true_value(env: EnvSpec, ts: TrajectorySet, gamma: float) -> float:
+    """The value the errors are measured against: the mean fine-grid return, or the exact value."""
+    if env.truth == "exact":
+        from ..envs import env_class
+
+        return float(env_class(env.id).true_value_of(gamma=gamma, horizon=env.horizon, **env.env_kwargs))
+    return float(np.mean(quad.full_many(ts, dt=ts.dt, gamma=gamma)))
+
+
+# -- jobs -----------------------------------------------------------------------------------------
+
+def _job(item: dict) -> str:
+    part = Path(item["part"])
+    if part.is_file():
+        return str(part)
+    ts = TrajectorySet.load(item["data"], verify=False)  # verified once by the parent
+    method = get_method(item["method_name"])
+    options = dict(item["options"])
+    value = item["value"]
+    if method.per_start is not None:
+        vals, costs = method.per_start(ts, value, dt=ts.dt, gamma=item["gamma"], **options)
+        h_hat = quad.h_hat(ts.lengths, costs)
+        mean_points = float(np.mean(costs))
+    rows = []
+    for k, budget in zip(item["multipliers"], item["budgets"]):
+        gens = trial_generators(item["trials"], item["seed"], item["env"], item["method"], value, budget)
+        if method.per_start is not None:
+            from ..estimator import budgeted_trials
+
+            tr = budgeted_trials(vals, costs, budget, gens)
+            hh, mp = h_hat, mean_points
+        else:
+            tr, extra = method.trials(ts, value, budget, gens, dt=ts.dt, gamma=item["gamma"], **options)
+            hh, mp = extra.get("h_hat", np.nan), extra.get("mean_points", np.nan)
+        for t in range(item["trials"]):
+            rows.append((k, budget, t, tr.estimate[t], tr.n_trajectories[t], tr.points_used[t], hh, mp))
+    df = pd.DataFrame(rows, columns=["budget_multiplier", "budget", "trial", "estimate", "n_trajectories",
+                                     "points_used", "h_hat", "mean_points"])
+    df.insert(0, "env", item["env"])
+    df.insert(1, "env_id", item["env_id"])
+    df.insert(2, "method", item["method"])
+    df.insert(3, "method_name", item["method_name"])
+    df.insert(4, "rule", options.get("rule", "trapezoid"))
+    df.insert(5, "accept", options.get("accept", ""))
+    df.insert(6, "param_name", method.param)
+    df.insert(7, "param", float(value))
+    df["true_value"] = item["true_value"]
+    df["abs_error"] = (df["estimate"] - df["true_value"]).abs()
+    df["feasible"] = df["n_trajectories"] > 0
+    write_atomic(part, lambda p: df[RESULT_COLUMNS].to_parquet(p, index=False))
+    return str(part)
+
+
+def sweep_jobs(spec: SweepSpec, data: dict[str, Path], truths: dict[str, float], out: Path) -> list[dict]:
+    """The independent jobs of a sweep, one per (env, method, parameter value)."""
+    jobs = []
+    for env in spec.envs:
+        for m in spec.methods:
+            get_method(m.name)  # fail early on an unknown method
+            for value in m.values:
+                jobs.append(dict(
+                    env=env.label, env_id=env.id, data=str(data[env.label]), method=m.label,
+                    method_name=m.name, options=m.options, value=value, gamma=spec.gamma,
+                    budgets=spec.budgets(env), multipliers=list(spec.budget_multipliers),
+                    trials=spec.trials, seed=spec.seed, true_value=truths[env.label],
+                    part=str(out / "parts" / env.label / m.label / f"{float(value)!r}.parquet")))
+    return jobs
+
+
+def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_jobs: int | None = None,
+              address: str | None = None, progress: bool = True, force: bool = False,
+              quick: bool = False) -> pd.DataFrame:
+    """Run ``spec`` into directory ``out`` (resuming finished jobs) and return the results table."""
+    out = Path(out)
+    run = {"spec": spec.raw, "name": spec.name, "quick": quick}
+    with locked(out):
+        stamp = out / "run.json"
+        if stamp.is_file():
+            if json.loads(stamp.read_text()) != json.loads(json.dumps(run, default=str)):
+                if not force:
+                    raise OutputExists(f"output {str(out)!r} already holds a different run (use --force to replace it)")
+                shutil.rmtree(out / "parts", ignore_errors=True)
+                for f in ("results.parquet", "manifest.json"):
+                    (out / f).unlink(missing_ok=True)
+        elif any(p.name != ".lock" for p in out.iterdir()) and not force:
+            raise OutputExists(f"output {str(out)!r} is not empty and holds no mcquad run (use --force)")
+        write_atomic(stamp, lambda p: p.write_text(json.dumps(run, indent=2, default=str)))
+        t0 = time.perf_counter()
+        data_dir = Path(data_dir) if data_dir is not None else out / "data"
+        data, truths, stats = {}, {}, {}
+        for env in spec.envs:
+            data[env.label] = env_data(env, data_dir, engine=None if engine == "joblib" else engine,
+                                       n_jobs=n_jobs, address=address, progress=progress)
+            ts = TrajectorySet.load(data[env.label])
+            truths[env.label] = true_value(env, ts, spec.gamma)
+            g = quad.full_many(ts, dt=ts.dt, gamma=spec.gamma)
+            stats[env.label] = {"true_value": truths[env.label], "n_starts": len(ts),
+                                "return_min": float(g.min()), "return_max": float(g.max()),
+                                "return_std": float(g.std(ddof=1)) if len(g) > 1 else 0.0,
+                                "length_min": int(ts.lengths.min()), "length_max": int(ts.lengths.max()),
+                                "data": str(data[env.label]), "truth": env.truth}
+        t_data = time.perf_counter() - t0
+        jobs = sweep_jobs(spec, data, truths, out)
+        parts = run_jobs(_job, jobs, engine=engine, n_jobs=n_jobs, address=address, progress=progress,
+                         desc=f"sweep {spec.name}")
+        df = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
+        write_atomic(out / "results.parquet", lambda p: df.to_parquet(p, index=False))
+        manifest = {"name": spec.name, "title": spec.title, "quick": quick, "spec": spec.raw,
+                    "envs": stats, "versions": package_versions(), "git_revision": git_revision(),
+                    "engine": engine, "n_jobs": n_jobs,
+                    "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+                    "seconds": {"data": t_data, "sweep": time.perf_counter() - t0 - t_data}}
+        write_atomic(out / "manifest.json", lambda p: p.write_text(json.dumps(manifest, indent=2, default=str)))
+    return df
