@@ -1,0 +1,89 @@
+"""Budgeted Monte-Carlo estimator (Eq. 8) against a slow reference and hand-checked cases."""
+
+import numpy as np
+import pytest
+
+from mcquad.errors import InvalidArgument
+from mcquad.estimator import budgeted_trials, cell_seed, estimate, trial_generators
+
+
+def reference_trial(values, costs, budget, gen):
+    """One trial, one draw at a time: keep drawing while the running cost stays within budget."""
+    # Same stream as the fast path: numpy's bounded integers are drawn sequentially,
+    # so one big draw has the fast path's blocks as prefixes.
+    draws = gen.integers(0, len(values), size=budget // int(np.min(costs)) + 1)
+    total, kept = 0, []
+    for d in draws:
+        if total + costs[d] > budget:
+            break
+        total += costs[d]
+        kept.append(d)
+    if not kept:
+        return np.nan, 0, 0
+    return float(np.mean(values[kept])), len(kept), total
+
+
+@pytest.mark.parametrize("budget", [1, 5, 17, 1000, 12345])
+def test_matches_reference(budget):
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=50)
+    costs = rng.integers(1, 40, size=50)
+    fast = budgeted_trials(values, costs, budget, trial_generators(20, "k", budget))
+    for t, g in enumerate(trial_generators(20, "k", budget)):
+        est, m, pts = reference_trial(values, costs, budget, g)
+        assert fast.n_trajectories[t] == m
+        assert fast.points_used[t] == pts
+        np.testing.assert_equal(fast.estimate[t], est)
+        assert pts <= budget
+
+
+def test_hand_case():
+    # Every trajectory costs 3: a budget of 10 affords exactly 3 of them.
+    tr = estimate(np.array([1.0, 2.0, 3.0]), np.array([3, 3, 3]), 10, 50, seed=1)
+    assert np.all(tr.n_trajectories == 3) and np.all(tr.points_used == 9)
+    assert set(np.round(tr.estimate * 3).astype(int)) <= set(range(3, 10))
+
+
+def test_infeasible_is_nan_with_m_zero():
+    tr = estimate(np.array([1.0, 2.0]), np.array([11, 12]), 10, 7)
+    assert np.all(np.isnan(tr.estimate)) and np.all(tr.n_trajectories == 0)
+    assert not tr.feasible.any()
+
+
+def test_partly_infeasible():
+    # Start 0 costs more than the budget: trials that draw it first are infeasible, others stop at it.
+    tr = estimate(np.array([5.0, 1.0]), np.array([100, 1]), 10, 200)
+    assert 0 < (~tr.feasible).sum() < 200
+    np.testing.assert_array_equal(tr.estimate[tr.feasible], 1.0)
+
+
+def test_seeding_is_per_cell_and_order_free():
+    a = trial_generators(5, 0, "CartPole", "adaptive", 0.5, 1000)
+    b = trial_generators(10, 0, "CartPole", "adaptive", 0.5, 1000)
+    assert a[3].integers(1 << 30) == b[3].integers(1 << 30)
+    assert cell_seed(0, "x", 1.0).entropy == cell_seed(0, "x", 1.0).entropy
+    assert cell_seed(0, "x", 1.0).entropy != cell_seed(0, "x", 2.0).entropy
+
+
+def test_unbiased_on_average():
+    rng = np.random.default_rng(3)
+    values = rng.normal(10, 2, size=200)
+    tr = estimate(values, np.full(200, 10), 500, 400, seed=2)
+    se = values.std() / np.sqrt(50) / np.sqrt(400)
+    assert abs(tr.estimate.mean() - values.mean()) < 5 * se
+
+
+@pytest.mark.parametrize("budget, match", [(0, "budget"), (-5, "budget"), (1.5, "budget"), (True, "budget")])
+def test_bad_budget(budget, match):
+    with pytest.raises(InvalidArgument, match=match):
+        estimate(np.ones(3), np.ones(3, int), budget, 2)
+
+
+@pytest.mark.parametrize("values, costs, match", [
+    (np.ones(3), np.zeros(3, int), "costs"),
+    (np.array([1.0, np.nan]), np.ones(2, int), "values must be finite"),
+    (np.ones(3), np.ones(2, int), "same"),
+])
+def test_bad_tables(values, costs, match):
+    with pytest.raises(InvalidArgument, match=match):
+        estimate(values, costs, 10, 2)

@@ -1,0 +1,85 @@
+"""TrajectorySet: round trip, atomic save, integrity checks on load."""
+
+import json
+
+import numpy as np
+import pytest
+
+from mcquad import DataError, InvalidArgument, OutputExists, TrajectorySet
+
+
+def make_set(dtype=np.float64):
+    rng = np.random.default_rng(0)
+    trajs = [rng.normal(size=n) for n in (1, 5, 17, 3)]
+    return TrajectorySet.from_list(trajs, seeds=[10, 11, 12, 13], dt=0.5, meta={"env_id": "x"}, dtype=dtype), trajs
+
+
+@pytest.mark.parametrize("dtype", [np.float64, np.float32])
+def test_round_trip(tmp_path, dtype):
+    ts, trajs = make_set(dtype)
+    ts.save(tmp_path / "set")
+    back = TrajectorySet.load(tmp_path / "set")
+    assert len(back) == 4 and back.dt == 0.5 and back.meta["env_id"] == "x"
+    np.testing.assert_array_equal(back.seeds, [10, 11, 12, 13])
+    for a, b in zip(trajs, back):
+        np.testing.assert_array_equal(np.asarray(a, dtype), b)
+    assert back.rewards.dtype == dtype
+    np.testing.assert_array_equal(back.lengths, [1, 5, 17, 3])
+    assert back[-1].shape == (3,)
+    with pytest.raises(IndexError):
+        back[4]
+
+
+def test_no_overwrite_without_force(tmp_path):
+    ts, _ = make_set()
+    ts.save(tmp_path / "set")
+    with pytest.raises(OutputExists, match="already exists"):
+        ts.save(tmp_path / "set")
+    ts.save(tmp_path / "set", overwrite=True)
+    assert [p.name for p in tmp_path.iterdir()] == ["set"]  # no temporary left behind
+
+
+def test_corruption_is_detected(tmp_path):
+    ts, _ = make_set()
+    ts.save(tmp_path / "set")
+    f = tmp_path / "set" / "rewards.npy"
+    data = bytearray(f.read_bytes())
+    data[-1] ^= 0xFF
+    f.write_bytes(bytes(data))
+    with pytest.raises(DataError, match="checksum"):
+        TrajectorySet.load(tmp_path / "set")
+
+
+def test_truncation_and_missing(tmp_path):
+    ts, _ = make_set()
+    ts.save(tmp_path / "set")
+    f = tmp_path / "set" / "offsets.npy"
+    f.write_bytes(f.read_bytes()[:-8])
+    with pytest.raises(DataError):
+        TrajectorySet.load(tmp_path / "set")
+    with pytest.raises(DataError):
+        TrajectorySet.load(tmp_path / "set", verify=False)
+    with pytest.raises(DataError, match="no trajectory set"):
+        TrajectorySet.load(tmp_path / "nothing")
+
+
+def test_wrong_version(tmp_path):
+    ts, _ = make_set()
+    ts.save(tmp_path / "set")
+    meta = json.loads((tmp_path / "set" / "meta.json").read_text())
+    meta["format_version"] = 99
+    (tmp_path / "set" / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(DataError, match="format version 99"):
+        TrajectorySet.load(tmp_path / "set")
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(rewards=np.ones(3), offsets=[0, 2], seeds=[0]), "offsets"),
+    (dict(rewards=np.ones(3), offsets=[0, 0, 3], seeds=[0, 1]), "at least one"),
+    (dict(rewards=np.ones(3), offsets=[0, 3], seeds=[0, 1]), "seeds"),
+    (dict(rewards=np.ones(3), offsets=[0, 3], seeds=[0], dt=0.0), "dt"),
+    (dict(rewards=np.ones(3, int), offsets=[0, 3], seeds=[0]), "float"),
+])
+def test_bad_construction(kwargs, match):
+    with pytest.raises(InvalidArgument, match=match):
+        TrajectorySet(**kwargs)
