@@ -109,8 +109,9 @@ def _cartpole_kernel(states, actions, tau, smooth, alive, k, rewards):
     for j in range(n):
         a = actions[j]
         if a != 0 and a != 1:
-            terminated[:] = False
             return terminated, j
+    for j in range(n):
+        a = actions[j]
         x = states[j, 0]
         x_dot = states[j, 1]
         theta = states[j, 2]
@@ -148,8 +149,9 @@ def _mountaincar_kernel(states, actions, delta, smooth, alive, k, rewards):
     for j in range(n):
         a = actions[j]
         if a < 0 or a > 2:
-            terminated[:] = False
             return terminated, j
+    for j in range(n):
+        a = actions[j]
         position = states[j, 0]
         velocity = states[j, 1]
         # delta * (...) is exactly Gymnasium's increment when delta == 1.
