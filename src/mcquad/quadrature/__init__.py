@@ -1,0 +1,32 @@
+"""Quadrature of reward trajectories from a subset of their samples (DESIGN.md "Semantics").
+
+Pure functions over arrays: no I/O, environments or plots.
+
+- :func:`full` — the ground-truth return G (trapezoid over every sample).
+- :func:`uniform` — Uniform(h), Algorithm 2; :func:`adaptive` — Adaptive(tol), Algorithm 1.
+  Both return a :class:`QuadResult` (``value``, ``n_points``, ``pivots``).
+- :func:`full_many`, :func:`uniform_many`, :func:`adaptive_many` and the sweep
+  forms :func:`uniform_many_hs`, :func:`adaptive_many_tols` — compiled batch
+  versions over a TrajectorySet or a sequence of 1-D arrays, returning
+  ``(values, n_points)`` arrays bitwise equal to the single versions.
+- :func:`h_hat` — Eq. 16, the mean step implied by adaptive point counts.
+- :data:`RULES` / :func:`register_rule` — pluggable rules (``"trapezoid"`` built in).
+
+Example::
+
+    import numpy as np
+    from mcquad import quadrature as q
+    r = np.sin(np.linspace(0, 3, 5001))
+    q.full(r)                          # ground truth
+    res = q.adaptive(r, 1e-3)          # res.value, res.n_points, res.pivots
+    q.uniform(r, 64).n_points
+"""
+
+from .core import (QuadResult, adaptive, adaptive_many, adaptive_many_tols, full, full_many, h_hat, uniform,
+                   uniform_many, uniform_many_hs)
+from .rules import RULES, Rule, get_rule, register_rule
+from .validate import validate
+
+__all__ = ["QuadResult", "full", "uniform", "adaptive", "full_many", "uniform_many", "adaptive_many",
+           "uniform_many_hs", "adaptive_many_tols", "h_hat", "RULES", "Rule", "register_rule", "get_rule",
+           "validate"]

@@ -1,0 +1,203 @@
+"""Argument checks for :mod:`mcquad.quadrature`, all in one place.
+
+Every check raises :class:`mcquad.errors.InvalidArgument` (a ``ValueError``)
+whose message names the argument and says what was expected.  The public
+functions call :func:`validate` once, then hand plain, checked values to the
+compiled kernels, which do no checking of their own.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from ..errors import InvalidArgument
+from ..trajectories import TrajectorySet
+
+_UNSET = object()
+
+
+class Ragged(NamedTuple):
+    """S trajectories as one concatenated array: trajectory s is ``rewards[offsets[s]:offsets[s+1]]``."""
+
+    rewards: np.ndarray  # (sum L_s,) float32 or float64, C-contiguous
+    offsets: np.ndarray  # (S + 1,) int64
+
+    @property
+    def lengths(self) -> np.ndarray:
+        return np.diff(self.offsets)
+
+
+@numba.njit(cache=True, nogil=True)
+def _all_finite(x) -> bool:
+    # A compiled loop rather than np.isfinite(x).all(): no temporary as large as
+    # the data (sets can be hundreds of MB, memory mapped).
+    for i in range(x.shape[0]):
+        if not np.isfinite(x[i]):
+            return False
+    return True
+
+
+def _float_array(a, name: str) -> np.ndarray:
+    """``a`` as a C-contiguous float32/float64 array (float32 kept: MuJoCo sets store it)."""
+    try:
+        arr = np.asarray(a)
+    except (TypeError, ValueError) as e:
+        raise InvalidArgument(f"{name} must be an array of real numbers: {e}") from None
+    if arr.dtype not in (np.float32, np.float64):
+        if arr.dtype.kind not in "biuf":
+            raise InvalidArgument(f"{name} must be an array of real numbers, got dtype {arr.dtype}")
+        arr = arr.astype(np.float64)
+    return np.ascontiguousarray(arr)
+
+
+def _check_finite(arr: np.ndarray, name: str) -> None:
+    if arr.size and not _all_finite(arr.reshape(-1)):
+        bad = int(np.flatnonzero(~np.isfinite(arr.reshape(-1)))[0])
+        raise InvalidArgument(f"{name} must be finite (no NaN or inf), found {arr.reshape(-1)[bad]} at index {bad}")
+
+
+def _rewards(rewards) -> np.ndarray:
+    arr = _float_array(rewards, "rewards")
+    if arr.ndim != 1:
+        raise InvalidArgument(f"rewards must be 1-D (L,), got shape {arr.shape}")
+    if arr.shape[0] == 0:
+        raise InvalidArgument("rewards must hold at least one sample, got an empty array")
+    _check_finite(arr, "rewards")
+    return arr
+
+
+def _trajectories(trajectories) -> Ragged:
+    if isinstance(trajectories, TrajectorySet):
+        # The set already guarantees 1-D, float, non-empty pieces; use its
+        # arrays as they are (np.asarray drops the memmap subclass, no copy).
+        rewards = np.asarray(trajectories.rewards)
+        if rewards.dtype not in (np.float32, np.float64) or not rewards.flags.c_contiguous:
+            rewards = _float_array(rewards, "trajectories")
+        offsets = np.ascontiguousarray(trajectories.offsets, dtype=np.int64)
+    elif isinstance(trajectories, np.ndarray) and trajectories.ndim == 2:
+        # (S, L): S trajectories of equal length, viewed without copying.
+        arr = _float_array(trajectories, "trajectories")
+        S, L = arr.shape
+        if S and L == 0:
+            raise InvalidArgument("trajectories[0] is empty: every trajectory needs at least one reward")
+        rewards = arr.reshape(-1)
+        offsets = np.arange(S + 1, dtype=np.int64) * L
+    else:
+        if isinstance(trajectories, (str, bytes)) or not hasattr(trajectories, "__len__"):
+            raise InvalidArgument("trajectories must be a TrajectorySet or a sequence of 1-D reward arrays, "
+                                  f"got {type(trajectories).__name__}")
+        pieces = []
+        for s, r in enumerate(trajectories):
+            a = _float_array(r, f"trajectories[{s}]")
+            if a.ndim != 1:
+                raise InvalidArgument(f"trajectories[{s}] must be 1-D, got shape {a.shape}")
+            if a.shape[0] == 0:
+                raise InvalidArgument(f"trajectories[{s}] is empty: every trajectory needs at least one reward")
+            pieces.append(a)
+        lengths = np.array([len(a) for a in pieces], dtype=np.int64)
+        offsets = np.zeros(len(pieces) + 1, dtype=np.int64)
+        np.cumsum(lengths, out=offsets[1:])
+        dtype = np.result_type(*pieces) if pieces else np.float64
+        rewards = np.concatenate(pieces).astype(dtype, copy=False) if pieces else np.zeros(0, dtype)
+    if not rewards.size:
+        return Ragged(rewards, offsets)
+    if not _all_finite(rewards):
+        bad = int(np.flatnonzero(~np.isfinite(rewards))[0])
+        s = int(np.searchsorted(offsets, bad, side="right") - 1)
+        raise InvalidArgument(f"rewards must be finite (no NaN or inf), found {rewards[bad]} "
+                              f"in trajectory {s} at index {bad - offsets[s]}")
+    return Ragged(rewards, offsets)
+
+
+def _h(h, name: str = "h") -> int:
+    msg = f"{name} must be an integer >= 1, got {h!r}"
+    if isinstance(h, (bool, np.bool_)):
+        raise InvalidArgument(msg)
+    if isinstance(h, numbers.Integral):
+        h = int(h)
+    elif isinstance(h, numbers.Real) and math.isfinite(h) and float(h).is_integer():
+        h = int(h)  # 4.0 is accepted as 4; 4.5, nan, inf are not
+    else:
+        raise InvalidArgument(msg)
+    if h < 1:
+        raise InvalidArgument(msg)
+    return h
+
+
+def _tol(tol, name: str = "tol") -> float:
+    if isinstance(tol, (bool, np.bool_)) or not isinstance(tol, numbers.Real):
+        raise InvalidArgument(f"{name} must be a number >= 0, got {tol!r}")
+    tol = float(tol)
+    if math.isnan(tol) or tol < 0:
+        raise InvalidArgument(f"{name} must be a number >= 0 (not NaN), got {tol!r}")
+    return tol
+
+
+def _many(values, check, name: str) -> list:
+    try:
+        items = list(np.asarray(values, dtype=object).reshape(-1))
+    except (TypeError, ValueError):
+        raise InvalidArgument(f"{name} must be a sequence of numbers, got {values!r}") from None
+    return [check(v, f"{name}[{k}]") for k, v in enumerate(items)]
+
+
+def _dt(dt) -> float:
+    if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, numbers.Real) or not (math.isfinite(dt) and dt > 0):
+        raise InvalidArgument(f"dt must be a positive finite number, got {dt!r}")
+    return float(dt)
+
+
+def _gamma(gamma) -> float:
+    if isinstance(gamma, (bool, np.bool_)) or not isinstance(gamma, numbers.Real) or not (0 < gamma <= 1):
+        raise InvalidArgument(f"gamma must be in (0, 1], got {gamma!r}")
+    return float(gamma)
+
+
+class Checked(NamedTuple):
+    rewards: np.ndarray | None
+    ragged: Ragged | None
+    h: int | None
+    hs: list | None
+    tol: float | None
+    tols: np.ndarray | None
+    dt: float
+    gamma: float
+    rule: object | None
+    accept: str | None
+
+
+def validate(*, rewards=_UNSET, trajectories=_UNSET, h=_UNSET, hs=_UNSET, tol=_UNSET, tols=_UNSET,
+             dt=1.0, gamma=1.0, rule=_UNSET, accept=_UNSET) -> Checked:
+    """Check the arguments of a quadrature call; return them normalised.
+
+    Only the arguments passed are checked.  ``rewards`` becomes a C-contiguous
+    float32/float64 (L,) array; ``trajectories`` (a TrajectorySet, a sequence of
+    1-D arrays, or an (S, L) array) a :class:`Ragged` (concatenated rewards and
+    offsets, checked for finiteness in one pass); ``rule`` the registered
+    :class:`~mcquad.quadrature.rules.Rule`; ``accept`` a mode that rule knows.
+    """
+    from .rules import get_rule  # late: rules imports nothing from here, but keep the graph obvious
+
+    dt = _dt(dt)
+    gamma = _gamma(gamma)
+    r = _rewards(rewards) if rewards is not _UNSET else None
+    rg = _trajectories(trajectories) if trajectories is not _UNSET else None
+    h_ = _h(h) if h is not _UNSET else None
+    hs_ = _many(hs, _h, "hs") if hs is not _UNSET else None
+    tol_ = _tol(tol) if tol is not _UNSET else None
+    tols_ = np.array(_many(tols, _tol, "tols"), dtype=np.float64) if tols is not _UNSET else None
+    rule_ = get_rule(rule) if rule is not _UNSET else None
+    acc = None
+    if accept is not _UNSET:
+        modes = rule_.accept_modes if rule_ is not None else ("fine", "coarse")
+        if accept not in modes:
+            valid = ", ".join(repr(m) for m in modes)
+            where = f" for rule {rule_.name!r}" if rule_ is not None else ""
+            raise InvalidArgument(f"unknown accept mode {accept!r}{where} (valid: {valid})")
+        acc = accept
+    return Checked(r, rg, h_, hs_, tol_, tols_, dt, gamma, rule_, acc)
