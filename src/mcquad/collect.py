@@ -76,6 +76,7 @@ def collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int 
     env_kwargs = dict(env_kwargs or {})
     cls = env_class(env_id)
     resolve(policy)  # fail early on an unknown policy name
+    fine_dt = cls.fine_dt(**env_kwargs)  # ... and on bad env kwargs, before any work starts
     spec = collection_spec(env_id, policy, n_starts, seed0=seed0, horizon=horizon, env_kwargs=env_kwargs)
     out = Path(out) if out is not None else None
     if out is not None and out.exists():
@@ -116,7 +117,7 @@ def collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int 
     dtype = dtype or getattr(cls, "reward_dtype", np.float64)
     rewards = np.concatenate(flats).astype(dtype, copy=False)
     offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
-    meta = {**spec, "spec": spec, "fine_dt_seconds": cls.fine_dt(**env_kwargs),
+    meta = {**spec, "spec": spec, "fine_dt_seconds": fine_dt,
             "policy": spec["policy"]}
     ts = TrajectorySet(rewards, offsets, seeds, dt=getattr(cls, "trajectory_dt", lambda **kw: 1.0)(**env_kwargs),
                        meta=meta)

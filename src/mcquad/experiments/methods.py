@@ -51,7 +51,7 @@ def get_method(name: str) -> Method:
 
 
 def _uniform(ts, h, *, dt, gamma, **options):
-    return quad.uniform_many(ts, int(h), dt=dt, gamma=gamma, **options)
+    return quad.uniform_many(ts, h, dt=dt, gamma=gamma, **options)
 
 
 def _adaptive(ts, tol, *, dt, gamma, **options):
