@@ -1,0 +1,111 @@
+"""Dask and Ray engines for :func:`mcquad.engines.run_jobs` (optional dependencies).
+
+Both run the same picklable ``fn(item)`` jobs as joblib and return results in
+input order, so results never depend on the engine.  With ``address`` they join
+an existing cluster (a Dask scheduler ``tcp://host:port`` or a Ray cluster
+``host:port`` / ``"auto"``) and leave it running; without it they start a local
+cluster of ``n_jobs`` single-threaded worker processes and shut it down after.
+Jobs write their own results atomically, so for resuming it does not matter
+which worker (or which machine) ran a job; on a real cluster the output
+directory must be on a filesystem every worker sees.
+"""
+
+from __future__ import annotations
+
+import logging
+import warnings
+from collections.abc import Callable, Sequence
+
+from .engines import _progress
+from .errors import InvalidArgument
+
+
+def _missing(engine: str, e: ImportError) -> InvalidArgument:
+    return InvalidArgument(f"engine {engine!r} needs {e.name or engine}: pip install \"mcquad[{engine}]\"")
+
+
+def run_jobs(fn: Callable, items: Sequence, *, engine: str, n_jobs: int, address: str | None = None,
+             progress: bool = True, desc: str = "jobs") -> list:
+    """Run ``fn(item)`` for every item on Dask or Ray; the results in input order."""
+    items = list(items)
+    if engine == "dask":
+        return _run_dask(fn, items, n_jobs, address, progress, desc)
+    if engine == "ray":
+        return _run_ray(fn, items, n_jobs, address, progress, desc)
+    raise InvalidArgument(f"unknown cluster engine {engine!r}; choose dask or ray")
+
+
+def _run_dask(fn, items, n_jobs, address, progress, desc) -> list:
+    try:
+        from distributed import Client, LocalCluster, as_completed
+    except ImportError as e:
+        raise _missing("dask", e) from None
+    cluster = None
+    try:
+        if address:
+            try:
+                client = Client(address, timeout="20s")
+            except (OSError, TimeoutError) as e:
+                raise InvalidArgument(f"cannot reach the Dask scheduler at address {address!r}: {e}") from None
+        else:
+            # processes, one thread each: the jobs hold the GIL (NumPy/Numba loops)
+            cluster = LocalCluster(n_workers=n_jobs, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0")  # any free port, no clash
+            client = Client(cluster)
+        with client:
+            # pure=False: equal items must still each run (they are cheap to tell apart anyway)
+            futures = client.map(fn, items, pure=False)
+            index = {f.key: i for i, f in enumerate(futures)}
+            out = [None] * len(items)
+            with _progress(len(items), desc, progress) as bar:
+                for fut in as_completed(futures):
+                    out[index[fut.key]] = fut.result()  # re-raises a job's exception here
+                    bar.update()
+            return out
+    finally:
+        if cluster is not None:
+            cluster.close()
+
+
+def _call(fn, item):
+    return fn(item)
+
+
+def _run_ray(fn, items, n_jobs, address, progress, desc) -> list:
+    try:
+        import ray
+    except ImportError as e:
+        raise _missing("ray", e) from None
+    started = False
+    if not ray.is_initialized():
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            if address:
+                try:
+                    ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
+                except ConnectionError as e:
+                    raise InvalidArgument(f"cannot reach the Ray cluster at address {address!r}: {e}") from None
+            else:
+                ray.init(num_cpus=n_jobs, include_dashboard=False, log_to_driver=False,
+                         logging_level=logging.WARNING)
+        started = True
+    try:
+        task = ray.remote(num_cpus=1, max_retries=0)(_call)  # _call: fn may be a builtin or a partial
+        fn_ref = ray.put(fn)
+        refs = [task.remote(fn_ref, it) for it in items]
+        index = {r: i for i, r in enumerate(refs)}
+        out = [None] * len(items)
+        pending = list(refs)
+        with _progress(len(items), desc, progress) as bar:
+            while pending:
+                done, pending = ray.wait(pending, num_returns=1)
+                for r in done:
+                    try:
+                        out[index[r]] = ray.get(r)
+                    except ray.exceptions.RayTaskError as e:
+                        raise e.as_instanceof_cause() from None  # the job's own exception type
+                    bar.update()
+        return out
+    finally:
+        if started:
+            ray.shutdown()
