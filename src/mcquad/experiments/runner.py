@@ -199,7 +199,8 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
             raise OutputExists(f"output {str(out)!r} is not empty and holds no mcquad run (use --force)")
         write_atomic(stamp, lambda p: p.write_text(json.dumps(run, indent=2, default=str)))
         t0 = time.perf_counter()
-        data_dir = Path(data_dir) if data_dir is not None else out / "data"
+        # Collected sets are cached by spec: MCQUAD_DATA_DIR shares them between output directories.
+        data_dir = Path(data_dir or os.environ.get("MCQUAD_DATA_DIR") or out / "data")
         data, truths, stats = {}, {}, {}
         for env in spec.envs:
             data[env.label] = env_data(env, data_dir, engine=None if engine == "joblib" else engine,
