@@ -1,0 +1,192 @@
+"""MuJoCo envs at dt = 0.001: batched collection against Gymnasium's own env.step."""
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import mcquad.envs  # noqa: F401  (registers the ids)
+from mcquad.envs import env_class
+from mcquad.envs.mujoco import AntEnv, HopperEnv, SwimmerEnv
+from mcquad.errors import InvalidArgument
+
+NAMES = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant"]
+EXACT = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah"]
+
+
+def linear_tanh(obs_dim, act_dim, seed=1, scale=0.5, record=None):
+    """A fixed random policy tanh(obs W + b).
+
+    The product is an explicit per-row sum, not a BLAS matmul, so that a row's
+    action does not depend on the batch it is evaluated in: then batched and
+    one-at-a-time runs must agree bit for bit.
+    """
+    rng = np.random.default_rng(seed)
+    w = rng.normal(size=(obs_dim, act_dim)) * scale / np.sqrt(obs_dim)
+    b = rng.normal(size=act_dim) * 0.1
+
+    def policy(obs, t=None):
+        if record is not None:
+            record.append((obs.copy(), None if t is None else np.array(t, copy=True)))
+        return np.tanh((obs[:, :, None] * w[None]).sum(axis=1) + b)
+
+    return policy
+
+
+def gym_reference(name, seed, policy, steps, **kwargs):
+    """Rewards, observations and final termination flag of Gymnasium's v5 env stepped one at a time."""
+    env = gymnasium.make(f"{name}-v5", frame_skip=1, max_episode_steps=10**6, **kwargs)
+    env.unwrapped.model.opt.timestep = 0.001
+    obs, _ = env.reset(seed=seed)
+    rewards, observations, infos, term = [], [obs], [], False
+    for _ in range(steps):
+        obs, r, term, _, info = env.step(policy(obs[None])[0])
+        rewards.append(r)
+        infos.append(info)
+        observations.append(obs)
+        if term:
+            break
+    return np.array(rewards), np.array(observations[:-1]), term, infos
+
+
+def _policy_for(cls, **kwargs):
+    env = cls(**kwargs)
+    return env.observation_space.shape[0], env.action_space.shape[0]
+
+
+@pytest.mark.parametrize("name", EXACT)
+def test_rewards_observations_terminations_equal_gymnasium(name):
+    cls = env_class(f"mcquad/{name}-v0")
+    seeds, steps = [0, 5, 11], 300
+    record = []
+    out = cls.rollout_batch(seeds, linear_tanh(*_policy_for(cls), record=record), horizon=steps)
+    # finished rows leave the batch, the others keep their order
+    rows = [[i for i in range(len(seeds)) if len(out[i]) > k] for k in range(len(record))]
+    batch_obs = [np.array([o[rows[k].index(i)] for k, (o, _) in enumerate(record[:len(out[i])])])
+                 for i in range(len(seeds))]
+    for i, s in enumerate(seeds):
+        ref, ref_obs, term, _ = gym_reference(name, s, linear_tanh(*_policy_for(cls)), steps)
+        assert len(out[i]) == len(ref)
+        assert term == (len(ref) < steps)
+        np.testing.assert_allclose(out[i], ref, rtol=1e-9, atol=0)
+        np.testing.assert_array_equal(batch_obs[i], ref_obs)
+
+
+def test_terminations_do_occur_and_compaction_keeps_rows_apart():
+    # A Hopper under a random policy falls at different steps from each start:
+    # the finished rows are dropped from the batch while the others go on.
+    seeds = list(range(6))
+    policy = linear_tanh(*_policy_for(HopperEnv))
+    out = HopperEnv.rollout_batch(seeds, policy, horizon=600)
+    lengths = [len(r) for r in out]
+    assert max(lengths) < 600 and len(set(lengths)) > 1
+    for s, r in zip(seeds, out):
+        np.testing.assert_array_equal(r, HopperEnv.rollout_batch([s], policy, horizon=600)[0])
+
+
+@pytest.mark.parametrize("name", ["InvertedDoublePendulum", "HalfCheetah", "Ant"])
+def test_batched_equals_one_at_a_time(name):
+    cls = env_class(f"mcquad/{name}-v0")
+    seeds = [3, 4, 7, 8]
+    policy = linear_tanh(*_policy_for(cls))
+    batched = cls.rollout_batch(seeds, policy, horizon=250)
+    single = [cls.rollout_batch([s], policy, horizon=250, nthread=1)[0] for s in seeds]
+    for a, b in zip(batched, single):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_ant_rewards_equal_gymnasium_in_contact():
+    # Contact forces come from the rebuilt last RK4 stage (module docstring);
+    # rebuilding rounds at ~1e-15, so the tolerance is 1e-11 relative
+    # (measured: 1.5e-13 worst over 36k steps).
+    steps = 800
+    policy = linear_tanh(*_policy_for(AntEnv), scale=0.3)
+    seeds = [0, 2]
+    out = AntEnv.rollout_batch(seeds, policy, horizon=steps)
+    for s, r in zip(seeds, out):
+        ref, _, term, infos = gym_reference("Ant", s, policy, steps, include_cfrc_ext_in_observation=False)
+        contact = np.array([info["reward_contact"] for info in infos])
+        assert np.count_nonzero(contact) > 50  # the test needs steps in contact
+        assert len(r) == len(ref) and term == (len(ref) < steps)
+        np.testing.assert_allclose(r, ref, rtol=1e-11, atol=0)
+
+
+def test_ant_observation_with_contact_forces_equals_gymnasium():
+    env = AntEnv(include_cfrc_ext_in_observation=True)
+    assert env.observation_space.shape == (105,)
+    steps, record = 700, []
+    policy = linear_tanh(105, 8, scale=0.3, record=record)
+    out = AntEnv.rollout_batch([1], policy, horizon=steps, include_cfrc_ext_in_observation=True)[0]
+    ref, ref_obs, _, infos = gym_reference("Ant", 1, linear_tanh(105, 8, scale=0.3), steps,
+                                           include_cfrc_ext_in_observation=True)
+    assert np.count_nonzero([info["reward_contact"] for info in infos]) > 50
+    assert len(out) == len(ref)
+    np.testing.assert_allclose(out, ref, rtol=1e-11, atol=0)
+    np.testing.assert_allclose(np.concatenate([o for o, _ in record]), ref_obs, rtol=1e-11, atol=1e-11)
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_is_a_gymnasium_env_at_fine_dt(name):
+    env = gymnasium.make(f"mcquad/{name}-v0")
+    u = env.unwrapped
+    assert u.dt == pytest.approx(0.001) and u.frame_skip == 1
+    assert u.model.opt.timestep == 0.001
+    assert type(u).fine_dt() == 0.001
+    check_env(u, skip_render_check=True)
+
+
+def test_ant_observation_default_excludes_contact_forces():
+    assert AntEnv().observation_space.shape == (27,)
+    assert AntEnv(include_cfrc_ext_in_observation=True).observation_space.shape == (105,)
+
+
+def test_horizon_truncates(monkeypatch):
+    env = SwimmerEnv()
+    env.horizon = 5
+    env.reset(seed=0)
+    flags = [env.step(env.action_space.sample())[3] for _ in range(5)]
+    assert flags == [False] * 4 + [True]
+    assert SwimmerEnv.horizon == 40_000 and HopperEnv.horizon == 50_000
+    monkeypatch.setattr(SwimmerEnv, "horizon", 7)
+    out = SwimmerEnv.rollout_batch([0, 1], lambda obs, t: np.zeros((len(obs), 2)))
+    assert [len(r) for r in out] == [7, 7]
+
+
+def test_policy_gets_time_in_seconds():
+    record = []
+    SwimmerEnv.rollout_batch([0, 1], linear_tanh(8, 2, record=record), horizon=4)
+    ts = np.array([t for _, t in record])
+    np.testing.assert_allclose(ts, np.arange(4)[:, None] * 0.001 * np.ones((1, 2)), rtol=1e-12, atol=1e-15)
+
+
+def test_bad_arguments():
+    with pytest.raises(InvalidArgument, match="frame_skip"):
+        HopperEnv(frame_skip=4)
+    with pytest.raises(InvalidArgument, match="horizon"):
+        HopperEnv.rollout_batch([0], lambda o, t: o[:, :3] * 0, horizon=0)
+    with pytest.raises(ValueError):
+        HopperEnv.rollout_batch([0], lambda o, t: np.zeros((1, 2)), horizon=3)  # wrong action size
+    assert HopperEnv.rollout_batch([], lambda o, t: o) == []
+
+
+def test_collect_stores_the_batched_rewards():
+    from mcquad.collect import collect
+
+    policy = linear_tanh(*_policy_for(HopperEnv))
+    ts = collect("mcquad/Hopper-v0", policy, 3, seed0=10, horizon=50, engine="serial", progress=False)
+    assert ts.rewards.dtype == np.float32 and list(ts.seeds) == [10, 11, 12]
+    for i, r in enumerate(HopperEnv.rollout_batch([10, 11, 12], policy, horizon=50)):
+        np.testing.assert_array_equal(ts[i], r.astype(np.float32))
+
+
+def test_shipped_dau_policy_if_present():
+    from mcquad import policies
+
+    if "dau/Hopper" not in policies.available():
+        pytest.skip("dau/Hopper weights not shipped yet")
+    policy = policies.load("dau/Hopper")
+    out = HopperEnv.rollout_batch([0, 1], policy, horizon=200)
+    for s, r in zip([0, 1], out):
+        ref, _, _, _ = gym_reference("Hopper", s, policy, 200)
+        # a BLAS matmul may round a row differently in a batch than alone
+        np.testing.assert_allclose(r, ref[:len(r)], rtol=1e-6, atol=1e-9)
