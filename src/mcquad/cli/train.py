@@ -1,0 +1,61 @@
+"""``mcquad train-dau`` and ``mcquad export-policy`` (need torch, the ``train`` extra)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..errors import InvalidArgument
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("train-dau", help="train a DAU policy on a MuJoCo task",
+                              description="Deep Advantage Updating on ENV (InvertedDoublePendulum, "
+                              "Swimmer, Hopper, HalfCheetah, Ant or their -v5 ids). Writes log.csv, "
+                              "curves.png, last.pt/replay.pt (resume) and best.pt into --out.")
+    p.add_argument("env")
+    p.add_argument("--dt", type=float, default=None, help="control step in seconds (task default)")
+    p.add_argument("--steps", type=int, default=200_000, help="transitions to collect in total")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--n-envs", type=int, default=8)
+    p.add_argument("--utd", type=float, default=None, help="gradient updates per transition")
+    p.add_argument("--batch", type=int, default=None)
+    p.add_argument("--gamma", type=float, default=None, help="discount per second")
+    p.add_argument("--lr", type=float, default=None, help="RMSprop lr per second (used as lr*dt)")
+    p.add_argument("--hidden", type=int, default=None)
+    p.add_argument("--warmup", type=int, default=None)
+    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=_train)
+
+    e = subparsers.add_parser("export-policy", help="export a DAU checkpoint as a NumPy .npz")
+    e.add_argument("checkpoint", type=Path)
+    e.add_argument("--name", required=True, help="policy name, e.g. dau/Hopper")
+    e.add_argument("--out", type=Path, default=None,
+                   help="output .npz (default: the package's weights/NAME.npz)")
+    e.set_defaults(func=_export)
+
+
+def _train(args) -> int:
+    from ..policies.dau.trainer import Config, train
+
+    kw = {k: getattr(args, k) for k in ("utd", "batch", "warmup") if getattr(args, k) is not None}
+    cfg = Config(env=args.env, dt=args.dt, steps=args.steps, seed=args.seed, n_envs=args.n_envs,
+                 gamma=args.gamma, lr=args.lr, hidden=args.hidden, **kw)
+    tr = train(cfg, args.out, resume=args.resume, quiet=args.quiet)
+    print(f"trained {tr.t} transitions, {tr.updates} updates; best eval return rate {tr.best:.4g}; "
+          f"checkpoints in {args.out}")
+    return 0
+
+
+def _export(args) -> int:
+    from ..policies import WEIGHTS_DIR
+    from ..policies.dau.trainer import export_npz
+
+    if not args.name.startswith("dau/") or len(args.name) <= 4:
+        raise InvalidArgument(f"--name must look like dau/ENV, got {args.name!r}")
+    if not args.checkpoint.is_file():
+        raise InvalidArgument(f"checkpoint {args.checkpoint} does not exist")
+    out = args.out or WEIGHTS_DIR / f"{args.name[4:]}.npz"
+    print(export_npz(args.checkpoint, args.name, out))
+    return 0

@@ -1,0 +1,180 @@
+"""DAU trainer, NumPy export and the batched paper-setting evaluator."""
+
+import csv
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+from mcquad.policies.dau import trainer as T  # noqa: E402
+from mcquad.policies.dau.envs import make_gym_env  # noqa: E402
+from mcquad.policies.mlp import load_npz  # noqa: E402
+
+
+def tiny(dt, gamma=0.7):
+    torch.manual_seed(0)
+    return T.DAU(3, 2, dt, gamma, hidden=8, layers=2)
+
+
+def test_advantage_is_exactly_zero_at_policy_action():
+    ag = tiny(0.01)
+    s = torch.randn(64, 3)
+    assert torch.equal(ag.advantage(s, ag.actor(s).detach()), torch.zeros(64))
+    assert not torch.equal(ag.advantage(s, torch.rand(64, 2) * 2 - 1), torch.zeros(64))
+    # hence Q(s, pi(s)) = V(s) at every dt
+    assert torch.equal(ag.q(s, ag.actor(s).detach()), ag.v(s)[:, 0])
+
+
+@pytest.mark.parametrize("dt", [0.001, 0.01, 0.05])
+def test_q_and_target_scale_with_dt(dt):
+    ag = tiny(dt, gamma=0.7)
+    s, s2, a = torch.randn(16, 3), torch.randn(16, 3), torch.rand(16, 2) * 2 - 1
+    r, done = torch.randn(16), (torch.arange(16) % 2).float()
+    v2 = ag.v_target(s2)[:, 0]
+    want = r * dt + 0.7**dt * (1 - done) * v2
+    assert torch.allclose(ag.target(r, done, s2), want, atol=1e-6)
+    assert torch.allclose(ag.target(r, torch.ones(16), s2), r * dt)  # terminal: no bootstrap
+    want_q = ag.v(s)[:, 0] + dt * ag.advantage(s, a)
+    assert torch.allclose(ag.q(s, a), want_q)
+    loss = ag.critic_loss(s, a, r, done, s2)
+    assert torch.allclose(loss, (((want_q - want) / dt) ** 2).mean(), rtol=1e-5)
+
+
+def test_learning_rates_scale_with_dt():
+    for dt in (0.002, 0.02):
+        opt_a, opt_c = tiny(dt).optimizers(lr=0.5)
+        for opt in (opt_a, opt_c):
+            g = opt.param_groups[0]
+            assert isinstance(opt, torch.optim.RMSprop)
+            assert g["lr"] == pytest.approx(0.5 * dt) and g["alpha"] == pytest.approx(1 - dt)
+
+
+def test_ou_noise_is_coherent_in_physical_time(tmp_path):
+    # X <- X (1 - theta dt) + sigma sqrt(dt) N: stationary std sigma sqrt(dt / (1 - (1 - theta dt)^2)),
+    # which tends to sigma / sqrt(2 theta) as dt -> 0, and correlation exp(-theta) after one second
+    for dt in (0.002, 0.05):
+        tr = T.Trainer(T.Config(env="Linear", dt=dt, n_envs=4000, steps=10), tmp_path / str(dt), quiet=True)
+        for _ in range(round(1.0 / dt)):
+            tr._explore(tr.envs.obs)
+        x0 = tr.noise.copy()
+        assert x0.std() == pytest.approx(1.5 * np.sqrt(dt / (1 - (1 - 7.5 * dt) ** 2)), rel=0.05)
+        for _ in range(round(0.2 / dt)):
+            tr._explore(tr.envs.obs)
+        corr = np.corrcoef(x0[:, 0], tr.noise[:, 0])[0, 1]
+        assert corr == pytest.approx((1 - 7.5 * dt) ** round(0.2 / dt), abs=0.06)
+    assert (1 - 7.5 * 0.002) ** 100 == pytest.approx(np.exp(-1.5), rel=0.02)
+
+
+def linear_cfg(**kw):
+    base = dict(env="Linear", steps=4000, n_envs=8, warmup=400, batch=64, utd=0.5, log_every=800,
+                eval_every=800, ckpt_every=2000, eval_episodes=16, buffer_size=10_000)
+    base.update(kw)
+    return T.Config(**base)
+
+
+def test_short_training_improves_the_return(tmp_path):
+    tr = T.Trainer(linear_cfg(), tmp_path / "run", quiet=True)
+    before = tr.evaluate()[0]
+    tr.run()
+    after = tr.evaluate()[0]
+    # return per second of the double integrator: initial actor ~ -0.4, good controllers ~ -0.1
+    assert after > before + 0.1, (before, after)
+    rows = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
+    assert len(rows) == 5 and set(T.CSV_FIELDS) <= set(rows[0])
+    assert (tmp_path / "run" / "curves.png").stat().st_size > 1000
+
+
+def test_export_round_trip_and_load_without_torch(tmp_path):
+    out = tmp_path / "run"
+    T.train(T.Config(env="InvertedDoublePendulum", steps=200, n_envs=2, warmup=50, batch=16,
+                     hidden=16, eval_every=10**6, ckpt_every=10**6, log_every=10**6), out, quiet=True)
+    npz = T.export_npz(out / "last.pt", "dau/Test", tmp_path / "Test.npz")
+    pol = load_npz(npz)
+    assert (pol.name, pol.env_id, pol.obs_dim, pol.act_dim) == ("dau/Test", "InvertedDoublePendulum-v5", 9, 1)
+    tr = T.Trainer(T.Config(env="InvertedDoublePendulum", steps=400, n_envs=2), out, resume=True, quiet=True)
+    obs = np.random.default_rng(1).normal(size=(500, 9)) * tr.norm.std * 3 + tr.norm.mean
+    with torch.no_grad():
+        u = tr.agent.actor(torch.as_tensor(tr.norm(obs), dtype=torch.float32)).numpy()
+    want = tr.envs.low + (u + 1) / 2 * (tr.envs.high - tr.envs.low)
+    np.testing.assert_allclose(pol(obs), want, atol=1e-5)
+    code = ("import sys, mcquad.policies as P, mcquad.policies.mlp as M; "
+            f"P.load('dau/InvertedDoublePendulum') if 'dau/InvertedDoublePendulum' in P.available() else None; "
+            f"p = M.load_npz({str(npz)!r}); p(p.mean[None]); "
+            "assert 'torch' not in sys.modules, 'torch imported'")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_shipped_policies_load_without_torch():
+    code = ("import sys, numpy as np, mcquad.policies as P\n"
+            "for n in [n for n in P.available() if n.startswith('dau/')]:\n"
+            "    p = P.load(n); a = p(np.zeros((3, p.obs_dim)))\n"
+            "    assert a.shape == (3, p.act_dim) and p.env_id.endswith('-v5'), n\n"
+            "assert 'torch' not in sys.modules\n")
+    subprocess.run([sys.executable, "-c", code], check=True)
+
+
+@pytest.mark.parametrize("env", ["Linear", "InvertedDoublePendulum"])
+def test_resume_matches_uninterrupted_run(tmp_path, env):
+    kw = dict(env=env, n_envs=2, warmup=60, batch=16, hidden=16, utd=0.5, log_every=100,
+              eval_every=150, eval_episodes=2, ckpt_every=200, buffer_size=5000)
+    full = T.train(T.Config(steps=400, **kw), tmp_path / "a", quiet=True)
+    T.train(T.Config(steps=200, **kw), tmp_path / "b", quiet=True)
+    part = T.train(T.Config(steps=400, **kw), tmp_path / "b", resume=True, quiet=True)
+    for k, v in full.agent.state_dict().items():
+        assert torch.equal(v, part.agent.state_dict()[k]), k
+    strip = lambda p: [{k: r[k] for k in r if "per_s" not in k and k != "wall_seconds"}
+                       for r in csv.DictReader(open(p))]
+    assert strip(tmp_path / "a" / "log.csv") == strip(tmp_path / "b" / "log.csv")
+    with pytest.raises(ValueError, match="out"):
+        T.Trainer(T.Config(steps=400, **kw), tmp_path / "a")
+
+
+@pytest.mark.parametrize("env_id,kw,steps", [
+    ("InvertedDoublePendulum-v5", {}, 300), ("Hopper-v5", {}, 400), ("HalfCheetah-v5", {}, 200),
+    ("Swimmer-v5", {}, 200), ("Ant-v5", {"include_cfrc_ext_in_observation": False}, 300)])
+def test_batched_evaluator_matches_gymnasium(env_id, kw, steps):
+    from mcquad.policies.dau.evaluate import BatchSim
+
+    seeds = [3, 7]
+    sim = BatchSim(env_id, kw, seeds)
+    rng = np.random.default_rng(0)
+    for j, s in enumerate(seeds):
+        env = make_gym_env(env_id, kw, frame_skip=1, max_episode_steps=10**6)
+        o, _ = env.reset(seed=s)
+        np.testing.assert_array_equal(sim.obs0[j], o)
+    envs = [make_gym_env(env_id, kw, frame_skip=1, max_episode_steps=10**6) for _ in seeds]
+    for e, s in zip(envs, seeds):
+        e.reset(seed=s)
+    lo, hi = envs[0].action_space.low, envs[0].action_space.high
+    alive = [0, 1]
+    for _ in range(steps):
+        idx = np.array(alive)
+        a = rng.uniform(lo, hi, (len(idx), len(lo)))
+        xb = sim.forward_x(idx)
+        sim.step(idx, a)
+        r, term = sim.reward_terminated(idx, xb, a)
+        ob = sim.obs(idx)
+        for k, i in enumerate(idx):
+            o, rg, te, _, _ = envs[i].step(a[k])
+            np.testing.assert_allclose(ob[k], o, rtol=1e-12, atol=1e-12)
+            assert r[k] == pytest.approx(rg, rel=1e-9, abs=1e-9) and term[k] == te
+        alive = [i for k, i in enumerate(idx) if not term[k]]
+        if not alive:
+            break
+
+
+def test_cli_train_and_export(tmp_path):
+    from mcquad.cli import main
+
+    out = tmp_path / "cli"
+    assert main(["train-dau", "Linear", "--steps", "120", "--n-envs", "4", "--warmup", "40",
+                 "--batch", "16", "--out", str(out), "--quiet"]) == 0
+    assert main(["train-dau", "Linear", "--steps", "120", "--out", str(out), "--quiet"]) == 2
+    assert main(["train-dau", "Nope", "--out", str(tmp_path / "x"), "--quiet"]) == 2
+    assert main(["export-policy", str(out / "last.pt"), "--name", "dau/Linear",
+                 "--out", str(tmp_path / "L.npz")]) == 0
+    assert load_npz(tmp_path / "L.npz").act_dim == 1
+    assert main(["export-policy", str(out / "last.pt"), "--name", "Linear"]) == 2
