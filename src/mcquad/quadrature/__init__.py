@@ -11,6 +11,7 @@ Pure functions over arrays: no I/O, environments or plots.
   ``(values, n_points)`` arrays bitwise equal to the single versions.
 - :func:`h_hat` — Eq. 16, the mean step implied by adaptive point counts.
 - :data:`RULES` / :func:`register_rule` — pluggable rules (``"trapezoid"`` built in).
+- :func:`mcquad.quadrature.validate.validate` — every argument check, in one function.
 
 Example::
 
@@ -25,8 +26,6 @@ Example::
 from .core import (QuadResult, adaptive, adaptive_many, adaptive_many_tols, full, full_many, h_hat, uniform,
                    uniform_many, uniform_many_hs)
 from .rules import RULES, Rule, get_rule, register_rule
-from .validate import validate
 
 __all__ = ["QuadResult", "full", "uniform", "adaptive", "full_many", "uniform_many", "adaptive_many",
-           "uniform_many_hs", "adaptive_many_tols", "h_hat", "RULES", "Rule", "register_rule", "get_rule",
-           "validate"]
+           "uniform_many_hs", "adaptive_many_tols", "h_hat", "RULES", "Rule", "register_rule", "get_rule"]

@@ -144,15 +144,26 @@ def _tree_sum(r, dt, gamma):
     return vs[0]
 
 
+def _workspace():
+    """Stacks for :func:`_adaptive_core`, allocated once per trajectory, reused across tolerances."""
+    return np.empty((4, _STACK), np.int64), np.empty((5, _STACK), np.float64)
+
+
+_workspace_jit = _jit(_workspace)
+
+
 @_jit
-def _adaptive_core(r, tol, dt, gamma, coarse, record, piv):
+def _adaptive_core(r, tol, dt, gamma, coarse, record, piv, wi, wf):
     """Algorithm 1 on one trajectory.  Returns (value, n_points); when ``record``,
     writes the sorted pivots into ``piv[:n_points]`` (``piv`` must hold L entries).
+    ``wi``, ``wf``: workspace from :func:`_workspace`.
 
-    Leaves (intervals returned without splitting) come out left to right, so
-    emitting each leaf's new points (its midpoint if it was an accepted split
-    candidate, then its right end) after the initial 0 yields the pivots
-    already sorted and unique.
+    Each stack entry carries its endpoints' weighted rewards and its Q, computed
+    by the parent with the very same expression, so a node reads one sample
+    (its midpoint) and evaluates one pow at most.  Leaves (intervals returned
+    without splitting) come out left to right, so emitting each leaf's new
+    points (its midpoint if it was an accepted split candidate, then its right
+    end) after the initial 0 yields the pivots already sorted and unique.
     """
     L = r.shape[0]
     if record:
@@ -164,28 +175,27 @@ def _adaptive_core(r, tol, dt, gamma, coarse, record, piv):
             for k in range(L):
                 piv[k] = k
         return _tree_sum(r, dt, gamma), L
-    si = np.empty(_STACK, np.int64)
-    sj = np.empty(_STACK, np.int64)
-    st = np.empty(_STACK, np.float64)
-    sd = np.empty(_STACK, np.int64)
-    vs = np.empty(_STACK, np.float64)
-    vd = np.empty(_STACK, np.int64)
+    si, sj, sd, vd = wi[0], wi[1], wi[2], wi[3]
+    st, sxi, sxj, sq, vs = wf[0], wf[1], wf[2], wf[3], wf[4]
     nv = 0
     n = 1
     si[0] = 0
     sj[0] = L - 1
-    st[0] = tol
     sd[0] = 0
+    st[0] = tol
+    sxi[0] = _wr(r, 0, dt, gamma)
+    sxj[0] = _wr(r, L - 1, dt, gamma)
+    sq[0] = (L - 1) * dt * (sxi[0] + sxj[0]) / 2
     top = 1
     while top > 0:
         top -= 1
         i = si[top]
         j = sj[top]
-        t = st[top]
         d = sd[top]
-        xi = _wr(r, i, dt, gamma)
-        xj = _wr(r, j, dt, gamma)
-        qij = (j - i) * dt * (xi + xj) / 2
+        t = st[top]
+        xi = sxi[top]
+        xj = sxj[top]
+        qij = sq[top]
         if j - i <= 1:
             v = qij
             if record:
@@ -200,12 +210,19 @@ def _adaptive_core(r, tol, dt, gamma, coarse, record, piv):
                 # Right half below the left one: the left half is processed first.
                 si[top] = c
                 sj[top] = j
-                st[top] = t / 2
                 sd[top] = d + 1
-                si[top + 1] = i
-                sj[top + 1] = c
-                st[top + 1] = t / 2
-                sd[top + 1] = d + 1
+                st[top] = t / 2
+                sxi[top] = xc
+                sxj[top] = xj
+                sq[top] = qcj
+                k = top + 1
+                si[k] = i
+                sj[k] = c
+                sd[k] = d + 1
+                st[k] = t / 2
+                sxi[k] = xi
+                sxj[k] = xc
+                sq[k] = qic
                 top += 2
                 continue
             v = qij if coarse else qic + qcj
@@ -250,11 +267,12 @@ def _adaptive_many_serial(rewards, offsets, tols, dt, gamma, coarse):
     T = tols.shape[0]
     values = np.empty((T, S), np.float64)
     counts = np.empty((T, S), np.int64)
-    dummy = np.empty(1, np.int64)
+    dummy = np.empty(1, np.int64)  # never written: record is False
     for s in range(S):
         r = rewards[offsets[s]:offsets[s + 1]]
+        wi, wf = _workspace_jit()
         for k in range(T):
-            values[k, s], counts[k, s] = _adaptive_core(r, tols[k], dt, gamma, coarse, False, dummy)
+            values[k, s], counts[k, s] = _adaptive_core(r, tols[k], dt, gamma, coarse, False, dummy, wi, wf)
     return values, counts
 
 
@@ -267,8 +285,9 @@ def _adaptive_many_parallel(rewards, offsets, tols, dt, gamma, coarse):
     dummy = np.empty(1, np.int64)  # never written: record is False
     for s in numba.prange(S):
         r = rewards[offsets[s]:offsets[s + 1]]
+        wi, wf = _workspace_jit()
         for k in range(T):
-            values[k, s], counts[k, s] = _adaptive_core(r, tols[k], dt, gamma, coarse, False, dummy)
+            values[k, s], counts[k, s] = _adaptive_core(r, tols[k], dt, gamma, coarse, False, dummy, wi, wf)
     return values, counts
 
 
@@ -293,7 +312,7 @@ def adaptive(r, tol, dt, gamma, accept):
         # Every point is a pivot: skip the pivot buffer and the split tests.
         return float(_tree_sum(r, dt, gamma)), np.arange(L, dtype=np.int64)
     piv = np.empty(L, np.int64)
-    value, n = _adaptive_core(r, tol, dt, gamma, accept == "coarse", True, piv)
+    value, n = _adaptive_core(r, tol, dt, gamma, accept == "coarse", True, piv, *_workspace())
     # Copy a short prefix so a result does not pin an L-sized buffer.
     return float(value), (piv[:n].copy() if 2 * n < L else piv[:n])
 

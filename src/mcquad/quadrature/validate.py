@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import math
 import numbers
+import weakref
 from typing import NamedTuple
 
-import numba
 import numpy as np
 
 from ..errors import InvalidArgument
@@ -32,14 +32,17 @@ class Ragged(NamedTuple):
         return np.diff(self.offsets)
 
 
-@numba.njit(cache=True, nogil=True)
-def _all_finite(x) -> bool:
-    # A compiled loop rather than np.isfinite(x).all(): no temporary as large as
-    # the data (sets can be hundreds of MB, memory mapped).
-    for i in range(x.shape[0]):
-        if not np.isfinite(x[i]):
-            return False
-    return True
+_CHUNK = 1 << 20
+# Loaded TrajectorySets whose rewards are known finite -> that array.  A
+# read-only memory map (TrajectorySet.load, checksum verified) cannot change
+# under us, so repeated calls on one loaded set (a sweep) scan it once.
+_KNOWN_FINITE: "weakref.WeakKeyDictionary[TrajectorySet, np.ndarray]" = weakref.WeakKeyDictionary()
+
+
+def _all_finite(x: np.ndarray) -> bool:
+    # Chunked so that no temporary is as large as the data (sets can be
+    # hundreds of MB, memory mapped); np.isfinite is SIMD-vectorised.
+    return all(np.isfinite(x[a:a + _CHUNK]).all() for a in range(0, x.shape[0], _CHUNK))
 
 
 def _float_array(a, name: str) -> np.ndarray:
@@ -106,11 +109,17 @@ def _trajectories(trajectories) -> Ragged:
         rewards = np.concatenate(pieces).astype(dtype, copy=False) if pieces else np.zeros(0, dtype)
     if not rewards.size:
         return Ragged(rewards, offsets)
+    cacheable = (isinstance(trajectories, TrajectorySet) and isinstance(trajectories.rewards, np.memmap)
+                 and trajectories.rewards.mode == "r")
+    if cacheable and _KNOWN_FINITE.get(trajectories) is trajectories.rewards:
+        return Ragged(rewards, offsets)
     if not _all_finite(rewards):
         bad = int(np.flatnonzero(~np.isfinite(rewards))[0])
         s = int(np.searchsorted(offsets, bad, side="right") - 1)
         raise InvalidArgument(f"rewards must be finite (no NaN or inf), found {rewards[bad]} "
                               f"in trajectory {s} at index {bad - offsets[s]}")
+    if cacheable:
+        _KNOWN_FINITE[trajectories] = trajectories.rewards
     return Ragged(rewards, offsets)
 
 
