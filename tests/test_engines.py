@@ -1,0 +1,211 @@
+"""Engines give bit-identical results: serial, joblib (2 workers), Dask (2-worker local cluster), Ray.
+
+Also the README's cluster example, run for real on 127.0.0.1: a ``dask
+scheduler`` and a ``dask worker`` in subprocesses, and ``mcquad sweep
+--engine dask --address tcp://127.0.0.1:PORT`` joining them.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mcquad.collect import collect
+from mcquad.engines import run_jobs
+from mcquad.errors import DataError, InvalidArgument
+from mcquad.experiments.runner import run_sweep
+from mcquad.experiments.spec import load_spec
+from mcquad.trajectories import TrajectorySet
+
+BIN = Path(sys.executable).parent
+
+TINY = """
+name = "tiny"
+seed = 3
+trials = 5
+budget_multipliers = [1, 4]
+
+[[env]]
+id = "mcquad/CartPole-v0"
+label = "CartPole"
+policy = "cartpole/drop"
+n_starts = 6
+budget_base = 200
+env_kwargs = { refine = 3 }
+
+[[method]]
+name = "uniform"
+values = [1, 4, 16]
+
+[[method]]
+name = "adaptive"
+values = [0, 0.5, 8]
+"""
+
+COLLECT = dict(env_id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=7,
+               env_kwargs={"refine": 2}, chunk_size=2, progress=False)
+
+
+@pytest.fixture(scope="module")
+def tiny(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("spec") / "tiny.toml"
+    p.write_text(TINY)
+    return p
+
+
+@pytest.fixture(scope="module")
+def serial_results(tiny, tmp_path_factory) -> pd.DataFrame:
+    out = tmp_path_factory.mktemp("serial")
+    return run_sweep(load_spec(tiny), out, engine="serial", progress=False)
+
+
+@pytest.fixture(scope="module")
+def serial_set():
+    return collect(**COLLECT, engine="serial")
+
+
+@pytest.fixture(scope="module")
+def ray_local():
+    # one local Ray instance per module: it costs seconds and ~440 MB to start
+    ray = pytest.importorskip("ray")
+    import logging
+
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False, logging_level=logging.WARNING)
+    yield ray
+    ray.shutdown()
+
+
+def _same_set(a, b):
+    assert a.rewards.dtype == b.rewards.dtype
+    assert a.rewards.tobytes() == b.rewards.tobytes()
+    assert np.array_equal(a.offsets, b.offsets) and np.array_equal(a.seeds, b.seeds)
+
+
+def _same_results(a: pd.DataFrame, b: pd.DataFrame):
+    pd.testing.assert_frame_equal(a, b, check_exact=True)
+    assert a["estimate"].to_numpy().tobytes() == b["estimate"].to_numpy().tobytes()
+
+
+# -- collection ---------------------------------------------------------------------------------
+
+def test_collect_joblib_two_workers_bit_identical(serial_set):
+    _same_set(collect(**COLLECT, engine="joblib", n_jobs=2), serial_set)
+
+
+def test_collect_dask_local_cluster_bit_identical(serial_set):
+    pytest.importorskip("distributed")
+    _same_set(collect(**COLLECT, engine="dask", n_jobs=2), serial_set)  # starts and stops its own cluster
+
+
+def test_collect_ray_bit_identical(serial_set, ray_local):
+    _same_set(collect(**COLLECT, engine="ray", n_jobs=2), serial_set)
+
+
+# -- sweeps ---------------------------------------------------------------------------------------
+
+def test_sweep_joblib_two_workers_bit_identical(tiny, serial_results, tmp_path):
+    _same_results(run_sweep(load_spec(tiny), tmp_path, engine="joblib", n_jobs=2, progress=False),
+                  serial_results)
+
+
+def test_sweep_dask_bit_identical(tiny, serial_results, dask_address, tmp_path):
+    _same_results(run_sweep(load_spec(tiny), tmp_path, engine="dask", address=dask_address, progress=False),
+                  serial_results)
+
+
+def test_sweep_ray_bit_identical(tiny, serial_results, ray_local, tmp_path):
+    _same_results(run_sweep(load_spec(tiny), tmp_path, engine="ray", n_jobs=2, progress=False), serial_results)
+
+
+# -- the engines themselves ------------------------------------------------------------------------
+
+def test_dask_order_and_job_errors(dask_address):
+    items = list(range(20))[::-1]
+    assert run_jobs(abs, [-i for i in items], engine="dask", address=dask_address, progress=False) == items
+    with pytest.raises(DataError, match="no trajectory set"):  # the job's own error type, from a worker
+        run_jobs(TrajectorySet.load, ["/nonexistent"], engine="dask", address=dask_address, progress=False)
+
+
+def test_ray_order_and_job_errors(ray_local):
+    items = list(range(20))[::-1]
+    assert run_jobs(abs, [-i for i in items], engine="ray", progress=False) == items
+    with pytest.raises(DataError, match="no trajectory set"):
+        run_jobs(TrajectorySet.load, ["/nonexistent"], engine="ray", progress=False)
+    assert ray_local.is_initialized()  # an instance it did not start is left running
+
+
+@pytest.mark.parametrize("engine, module", [("dask", "distributed"), ("ray", "ray")])
+def test_missing_engine_package_is_one_clear_error(engine, module, monkeypatch):
+    monkeypatch.setitem(sys.modules, module, None)  # makes "import module" fail
+    with pytest.raises(InvalidArgument, match=rf'pip install "mcquad\[{engine}\]"'):
+        run_jobs(abs, [1, 2], engine=engine, n_jobs=2, progress=False)
+
+
+# -- README cluster example, for real on localhost -----------------------------------------------
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _stop(proc: subprocess.Popen) -> None:
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=5)
+
+
+@pytest.fixture(scope="module")
+def dask_address(tmp_path_factory):
+    """The README's cluster: ``dask scheduler`` and ``dask worker`` processes on 127.0.0.1."""
+    pytest.importorskip("distributed")
+    from distributed import Client
+
+    tmp = tmp_path_factory.mktemp("dask")
+    port = _free_port()
+    address = f"tcp://127.0.0.1:{port}"
+    log = open(tmp / "cluster.log", "w")
+    procs = []
+    try:
+        procs.append(subprocess.Popen([str(BIN / "dask"), "scheduler", "--host", "127.0.0.1", "--port", str(port),
+                                       "--no-dashboard"], stdout=log, stderr=log, start_new_session=True))
+        procs.append(subprocess.Popen([str(BIN / "dask"), "worker", address, "--nworkers", "2", "--nthreads", "1",
+                                       "--no-dashboard", "--local-directory", str(tmp / "worker")],
+                                      stdout=log, stderr=log, start_new_session=True))
+        deadline = time.monotonic() + 60
+        while True:  # jobs must really run on these workers, so wait for both of them
+            try:
+                with Client(address, timeout="5s") as c:
+                    c.wait_for_workers(2, timeout=max(1, deadline - time.monotonic()))
+                break
+            except OSError:
+                if time.monotonic() > deadline:
+                    raise
+                time.sleep(0.5)
+        yield address
+    finally:
+        for p in reversed(procs):
+            _stop(p)
+        log.close()
+
+
+def test_readme_cluster_example_mcquad_sweep_joins_dask_scheduler(tiny, serial_results, dask_address, tmp_path):
+    out = tmp_path / "out"
+    r = subprocess.run([str(BIN / "mcquad"), "sweep", str(tiny), "--out", str(out), "--engine", "dask",
+                        "--address", dask_address, "--quiet"], capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    assert "results:" in r.stdout
+    _same_results(pd.read_parquet(out / "results.parquet"), serial_results)
