@@ -24,6 +24,7 @@ _BUILTIN = {
     "cartpole/drop": "mcquad.policies.classic:cartpole_drop",
     "cartpole/balance": "mcquad.policies.classic:cartpole_balance",
     "mountaincar/energy": "mcquad.policies.classic:mountaincar_energy",
+    "linear/zero": "mcquad.envs.linear:zero_policy",  # LinearQuadratic-v0: offset 0, u = -k x
 }
 
 
