@@ -39,6 +39,8 @@ absolute, 1.5e-13 relative; tested at 1e-11 relative.  The cost is one extra
 
 from __future__ import annotations
 
+import contextlib
+
 import mujoco
 import mujoco.batch
 import numpy as np
@@ -54,6 +56,19 @@ from ..errors import InvalidArgument
 
 FINE_DT = 0.001
 _STATE = int(mujoco.mjtState.mjSTATE_INTEGRATION)
+
+
+def _one_blas_thread():
+    """Limit BLAS to one thread while the policy runs between simulation calls.
+
+    Idle OpenBLAS threads spin and take the cores from the simulation threads:
+    on 2 cores a 2x256 MLP then runs several times slower than on one thread.
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # optional: without it BLAS keeps its own threads
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
 
 
 class _FineMujoco:
@@ -97,6 +112,10 @@ class _FineMujoco:
                       **env_kwargs) -> list[np.ndarray]:
         """Per-fine-step rewards of ``policy`` from each start ``env.reset(seed=s)``.
 
+        BLAS is limited to one thread meanwhile (threadpoolctl), since its idle
+        threads would compete with the simulation threads; a torch policy
+        should likewise run with ``torch.set_num_threads(1)``.
+
         Parameters
         ----------
         seeds : (S,) ints, reset seeds.
@@ -119,6 +138,12 @@ class _FineMujoco:
         n = len(seeds)
         if n == 0:
             return []
+        with _one_blas_thread():
+            return cls._rollout(env, seeds, policy, horizon, nthread)
+
+    @classmethod
+    def _rollout(cls, env, seeds, policy, horizon, nthread):
+        n = len(seeds)
         batch = mujoco.batch.Batch(cls._batch_model(env), nsim=n, nthread=nthread or default_jobs())
         for i, s in enumerate(seeds):
             env.reset(seed=int(s))

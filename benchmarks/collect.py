@@ -1,0 +1,168 @@
+"""Collection throughput with the policy in the loop against physics-only ``mujoco.rollout``.
+
+For each MuJoCo env, side by side in one run, over the same reset states:
+
+- ``rollout``: physics only, one ``mujoco.rollout.Rollout`` call stepping every
+  start with zero controls for all steps (``nthread`` = usable cores);
+- ``batch``: physics only through the ``mujoco.batch.Batch`` loop that
+  collection uses, one call per fine step, constant controls, no policy;
+- ``collect``: ``Env.rollout_batch`` with a 2x256 float32 MLP (Linear,
+  LayerNorm, ReLU blocks and a tanh output, as the DAU actors) evaluated on the
+  batch every fine step, rewards computed, only rewards kept.
+
+Hopper and Ant run with ``terminate_when_unhealthy=False`` so that the random
+MLP's falls do not shrink the batch (a trained policy keeps it full).  Then the
+peak RSS of ``mcquad.collect.collect`` in fresh processes at two horizons,
+extrapolated linearly to 1,000 starts x 50,000 steps.
+
+    python benchmarks/collect.py [--starts 500] [--steps 400] [--repeat 3] [--envs Hopper Ant ...]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import resource
+import subprocess
+import sys
+import time
+
+import mujoco
+import mujoco.batch
+import mujoco.rollout
+import numpy as np
+
+NAMES = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant"]
+NO_TERMINATION = {"Hopper": {"terminate_when_unhealthy": False}, "Ant": {"terminate_when_unhealthy": False}}
+
+
+def mlp_policy(obs_dim: int, act_dim: int, width: int = 256, seed: int = 0):
+    """A random 2 x ``width`` float32 actor, ``(batch, obs_dim) -> (batch, act_dim)`` in [-1, 1]."""
+    rng = np.random.default_rng(seed)
+    sizes = [obs_dim, width, width, act_dim]
+    ws = [(rng.normal(size=(a, b)) / np.sqrt(a)).astype(np.float32) for a, b in zip(sizes[:-1], sizes[1:])]
+    bs = [np.zeros(b, np.float32) for b in sizes[1:]]
+
+    def policy(obs, t=None):
+        x = np.asarray(obs, np.float32)
+        for w, b in zip(ws[:-1], bs[:-1]):
+            x = x @ w + b
+            x = (x - x.mean(1, keepdims=True)) / np.sqrt(x.var(1, keepdims=True) + 1e-5)
+            np.maximum(x, 0, out=x)
+        return np.tanh((x @ ws[-1] + bs[-1]).astype(np.float64))
+
+    return policy
+
+
+def start_states(env, seeds, spec):
+    out = np.empty((len(seeds), mujoco.mj_stateSize(env.model, spec)))
+    for i, s in enumerate(seeds):
+        env.reset(seed=int(s))
+        mujoco.mj_getState(env.model, env.data, out[i], spec)
+    return out
+
+
+def physics_rollout(env, seeds, steps, nthread):
+    """Steps/s of one open-loop mujoco.rollout call, zero controls."""
+    full = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+    x0 = start_states(env, seeds, full)
+    control = np.zeros((len(seeds), steps, env.model.nu))
+    state = np.empty((len(seeds), steps, x0.shape[1]))
+    sensordata = np.empty((len(seeds), steps, env.model.nsensordata))
+    with mujoco.rollout.Rollout(nthread=nthread) as pool:
+        datas = [mujoco.MjData(env.model) for _ in range(max(nthread, 1))]
+        t0 = time.perf_counter()
+        pool.rollout([env.model] * len(seeds), datas, x0, control, state=state, sensordata=sensordata,
+                     nstep=steps, skip_checks=True)
+        dt = time.perf_counter() - t0
+    return len(seeds) * steps / dt
+
+
+def physics_batch(env, seeds, steps, nthread):
+    """Steps/s of the per-fine-step Batch loop, constant controls, no policy."""
+    b = mujoco.batch.Batch(env.model, nsim=len(seeds), nthread=nthread)
+    b.state[:] = start_states(env, seeds, int(mujoco.mjtState.mjSTATE_INTEGRATION))
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        b.step()
+    return len(seeds) * steps / (time.perf_counter() - t0)
+
+
+def collection(cls, seeds, steps, kwargs, nthread):
+    env = cls(**kwargs)
+    policy = mlp_policy(env.observation_space.shape[0], env.action_space.shape[0])
+    t0 = time.perf_counter()
+    out = cls.rollout_batch(seeds, policy, horizon=steps, nthread=nthread, **kwargs)
+    dt = time.perf_counter() - t0
+    return sum(len(r) for r in out) / dt
+
+
+def rss_child(name, starts, steps):
+    """Run one collect() and print its peak RSS in MB (called in a fresh process)."""
+    from mcquad.collect import collect
+    from mcquad.envs import env_class
+
+    cls = env_class(f"mcquad/{name}-v0")
+    kwargs = NO_TERMINATION.get(name, {})
+    env = cls(**kwargs)
+    policy = mlp_policy(env.observation_space.shape[0], env.action_space.shape[0])
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    ts = collect(f"mcquad/{name}-v0", policy, starts, horizon=steps, env_kwargs=kwargs, engine="serial",
+                 progress=False)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"before_mb": before, "peak_mb": peak, "n_rewards": int(len(ts.rewards))}))
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--starts", type=int, default=500, help="starts per env (one batch)")
+    p.add_argument("--steps", type=int, default=400, help="fine steps per start")
+    p.add_argument("--envs", nargs="+", default=NAMES, choices=NAMES)
+    p.add_argument("--repeat", type=int, default=3, help="rounds per env (medians are printed)")
+    p.add_argument("--threads", type=int, default=None, help="default: usable cores")
+    p.add_argument("--rss-env", default="Ant", help="env of the peak-RSS measurement ('' to skip)")
+    p.add_argument("--rss-starts", type=int, default=1000)
+    p.add_argument("--rss-steps", type=int, nargs=2, default=[500, 1500])
+    p.add_argument("--rss-child", nargs=3, help=argparse.SUPPRESS)
+    args = p.parse_args(argv)
+    if args.rss_child:
+        return rss_child(args.rss_child[0], int(args.rss_child[1]), int(args.rss_child[2]))
+
+    from mcquad.engines import default_jobs
+    from mcquad.envs import env_class
+
+    nthread = args.threads or default_jobs()
+    seeds = np.arange(args.starts)
+    print(f"{args.starts} starts x {args.steps} fine steps, {nthread} threads, median of {args.repeat} rounds; "
+          f"steps/s; ratio = collect / rollout; 1000x50k = estimated time of 1,000 starts x the env's horizon")
+    print(f"{'env':<24}{'rollout':>10}{'batch':>10}{'collect':>10}{'ratio':>8}{'1000x50k':>10}")
+    for name in args.envs:
+        cls = env_class(f"mcquad/{name}-v0")
+        kwargs = NO_TERMINATION.get(name, {})
+        env = cls(**kwargs)
+        # The machine is shared: measure in back-to-back rounds and take medians,
+        # the ratio per round, so that load changes hit both sides alike.
+        rounds = np.array([(physics_rollout(env, seeds, args.steps, nthread),
+                            physics_batch(env, seeds, args.steps, nthread),
+                            collection(cls, seeds, args.steps, kwargs, nthread)) for _ in range(args.repeat)])
+        phys, batch, coll = np.median(rounds, axis=0)
+        ratio = np.median(rounds[:, 2] / rounds[:, 0])
+        full = 1000 * cls.horizon / coll / 60
+        print(f"{name:<24}{phys:>10.0f}{batch:>10.0f}{coll:>10.0f}{ratio:>8.2f}{full:>8.0f} min", flush=True)
+    if args.rss_env:
+        peaks = []
+        for steps in args.rss_steps:
+            res = subprocess.run([sys.executable, __file__, "--rss-child", args.rss_env, str(args.rss_starts),
+                                  str(steps)], capture_output=True, text=True, check=True)
+            peaks.append(json.loads(res.stdout.strip().splitlines()[-1]))
+        (t1, t2), (a, b) = args.rss_steps, peaks
+        slope = (b["peak_mb"] - a["peak_mb"]) / (t2 - t1)
+        horizon = env_class(f"mcquad/{args.rss_env}-v0").horizon
+        est = b["peak_mb"] + slope * (horizon - t2)
+        print(f"peak RSS of collect({args.rss_env}, {args.rss_starts} starts): {t1} steps {a['peak_mb']:.0f} MB, "
+              f"{t2} steps {b['peak_mb']:.0f} MB (import {b['before_mb']:.0f} MB); "
+              f"linear extrapolation to {horizon} steps: {est:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
