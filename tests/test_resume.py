@@ -1,0 +1,153 @@
+"""SIGKILL a real ``mcquad sweep`` / ``mcquad collect`` mid-run, rerun it, and get what an uninterrupted run gives.
+
+Each run is small but has enough jobs (sweep parameter values, collection
+chunks) that the kill lands after some are written and before all are.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mcquad.collect import collect
+from mcquad.experiments.runner import run_sweep
+from mcquad.experiments.spec import load_spec
+from mcquad.trajectories import TrajectorySet
+
+MCQUAD = str(Path(sys.executable).parent / "mcquad")
+N_VALUES = 20
+
+SLOW = f"""
+name = "slow"
+seed = 1
+trials = 60
+budget_multipliers = [1, 2, 5, 10, 20]
+
+[[env]]
+id = "mcquad/CartPole-v0"
+label = "CartPole"
+policy = "cartpole/drop"
+n_starts = 10
+budget_base = 300
+env_kwargs = {{ refine = 4 }}
+
+[[method]]
+name = "uniform"
+values = {list(range(1, N_VALUES + 1))}
+"""
+
+COLLECT = dict(env_id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=600, env_kwargs={"refine": 40})
+N_CHUNKS = 6  # n_starts / the CartPole default chunk size of 100
+
+
+def _kill_when(cmd: list[str], ready, timeout: float = 120) -> None:
+    """Start ``cmd``, SIGKILL it as soon as ``ready()`` is true; fail if it finished first."""
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.monotonic() + timeout
+    try:
+        while not ready():
+            if proc.poll() is not None:
+                pytest.fail(f"the run ended (status {proc.returncode}) before it could be killed: "
+                            f"{proc.stderr.read().decode()[-500:]}")
+            if time.monotonic() > deadline:
+                pytest.fail("the run made no progress before the timeout")
+            time.sleep(0.01)
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+        proc.stderr.close()
+    assert proc.returncode == -signal.SIGKILL
+
+
+def _files(d: Path, pattern: str) -> dict[str, tuple[int, int]]:
+    return {p.name: (p.stat().st_ino, p.stat().st_mtime_ns) for p in d.glob(pattern)} if d.is_dir() else {}
+
+
+def test_sweep_killed_mid_run_resumes_to_the_uninterrupted_result(tmp_path):
+    spec_file = tmp_path / "slow.toml"
+    spec_file.write_text(SLOW)
+    out = tmp_path / "out"
+    parts = out / "parts" / "CartPole" / "uniform"
+    cmd = [MCQUAD, "sweep", str(spec_file), "--out", str(out), "--engine", "serial", "--quiet"]
+
+    _kill_when(cmd, lambda: len(_files(parts, "*.parquet")) >= 3)
+    done = _files(parts, "*.parquet")
+    assert 3 <= len(done) < N_VALUES, "the kill did not land mid-run"
+    assert not (out / "results.parquet").exists()
+    for name in done:  # every part left behind is whole
+        assert len(pd.read_parquet(parts / name)) > 0
+
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    after = _files(parts, "*.parquet")
+    assert len(after) == N_VALUES
+    assert {k: after[k] for k in done} == done, "finished parts were recomputed instead of skipped"
+
+    reference = run_sweep(load_spec(spec_file), tmp_path / "uninterrupted", engine="serial", progress=False)
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "results.parquet"), reference, check_exact=True)
+
+
+def test_collect_killed_mid_run_resumes_to_the_uninterrupted_result(tmp_path):
+    out = tmp_path / "set"
+    partial = tmp_path / "set.partial"
+    cmd = [MCQUAD, "collect", COLLECT["env_id"], "--policy", COLLECT["policy"],
+           "--n-starts", str(COLLECT["n_starts"]), "--refine", str(COLLECT["env_kwargs"]["refine"]),
+           "--engine", "serial", "--quiet", "--out", str(out)]
+
+    _kill_when(cmd, lambda: len(_files(partial, "chunk-*[0-9].npz")) >= 2)
+    done = _files(partial, "chunk-*[0-9].npz")
+    assert 2 <= len(done) < N_CHUNKS, "the kill did not land mid-run"
+    assert not out.exists()
+
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stderr
+    assert not partial.exists()  # cleaned up once the set is whole
+    resumed = TrajectorySet.load(out)
+
+    reference = collect(**COLLECT, engine="serial", progress=False)
+    assert resumed.rewards.dtype == reference.rewards.dtype
+    assert resumed.rewards.tobytes() == reference.rewards.tobytes()
+    assert np.array_equal(resumed.offsets, reference.offsets)
+    assert np.array_equal(resumed.seeds, reference.seeds)
+    assert resumed.meta["spec"] == reference.meta["spec"]
+
+
+def test_collect_resume_skips_finished_chunks(tmp_path, monkeypatch):
+    """In process: chunks already on disk are not simulated again (counted via the env's simulator)."""
+    from mcquad.envs.classic import CartPoleEnv
+
+    kw = dict(env_id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=6, env_kwargs={"refine": 2},
+              chunk_size=2, engine="serial", progress=False)
+    full = collect(**kw)
+    out = tmp_path / "set"
+    partial = tmp_path / "set.partial"
+    calls = []
+    real = CartPoleEnv.rollout_batch.__func__
+
+    def counting(cls, seeds, *a, **k):
+        calls.append(list(seeds))
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # the "crash", after the first chunk was written
+        return real(cls, seeds, *a, **k)
+
+    monkeypatch.setattr(CartPoleEnv, "rollout_batch", classmethod(counting))
+    with pytest.raises(KeyboardInterrupt):
+        collect(**kw, out=out)
+    assert len(list(partial.glob("chunk-*[0-9].npz"))) == 1
+    calls.clear()
+    monkeypatch.setattr(CartPoleEnv, "rollout_batch", classmethod(lambda cls, s, *a, **k: (calls.append(list(s)),
+                                                                                             real(cls, s, *a, **k))[1]))
+    resumed = collect(**kw, out=out)
+    assert calls == [[2, 3], [4, 5]]
+    assert resumed.rewards.tobytes() == full.rewards.tobytes()
