@@ -26,6 +26,11 @@ Example::
 from .core import (QuadResult, adaptive, adaptive_many, adaptive_many_tols, full, full_many, h_hat, uniform,
                    uniform_many, uniform_many_hs)
 from .rules import RULES, Rule, get_rule, register_rule
+from . import simpson as _simpson  # noqa: F401,E402  (registers the "simpson" rule)
+from .causal import causal, causal_many
+from .global_adaptive import global_adaptive, global_adaptive_many
+from .schedule import fixed, fixed_many
 
 __all__ = ["QuadResult", "full", "uniform", "adaptive", "full_many", "uniform_many", "adaptive_many",
-           "uniform_many_hs", "adaptive_many_tols", "h_hat", "RULES", "Rule", "register_rule", "get_rule"]
+           "uniform_many_hs", "adaptive_many_tols", "h_hat", "RULES", "Rule", "register_rule", "get_rule",
+           "global_adaptive", "global_adaptive_many", "causal", "causal_many", "fixed", "fixed_many"]

@@ -1,0 +1,171 @@
+"""Causal sampling: each next observation time is chosen from past observations only.
+
+Step-size control as in an ODE solver, on the weighted integrand ``y_i = w_i r_i``.
+After observing index t (observations ``t_0 = 0 < t_1 < ... < t_k = t``), the next
+index is ``min(t + n, L-1)``; the run always ends with L-1, and nothing after t is
+read before t + n is chosen.  The step n (in samples) comes from a local error
+model of the rule, with the time derivative D estimated by a divided difference
+over the last ``p + 1`` observations (p = the rule's order):
+
+- ``"trapezoid"`` (p = 2): local error of one step H (seconds, ``H = n dt``) is
+  ``H^3 |f''| / 12``, with ``D = 2 f[t_{k-2}, t_{k-1}, t_k]``;
+- ``"simpson"`` (p = 4): error of a pair of steps H is ``(2H)^5 |f''''| / 2880``,
+  ``D = 24 f[t_{k-4}, ..., t_k]``; the step changes only after a completed pair,
+  so each Simpson pair has equal halves (except where L-1 cuts the last one).
+
+The step is chosen so that the error per unit time equals ``tol / T``, with
+``T = (L-1) dt`` (the horizon, taken as known in advance): trapezoid
+``H = (12 tol / (T |D|))^(1/2)``, Simpson ``H = (180 tol / (T |D|))^(1/4)``;
+then ``n = floor(0.9 H / dt)`` (0.9: safety factor), limited to
+``[n_prev / 4, 4 n_prev]`` (as ODE solvers do, so one odd estimate cannot
+derail the step) and to ``>= 1``.  ``D == 0`` grows the step by the full factor 4.
+The first p steps have n = 1 (p + 1 observations are needed for D), which is
+how an unknown signal is approached.  Steps are never rejected: a live system
+cannot go back, so a too-large step is corrected only from the next one on.
+
+The value is the rule over the observed pivots: the trapezoid, or the
+composite Simpson of :mod:`.simpson` (exact where the pivots are consecutive
+samples).  ``tol = 0`` keeps n = 1: every sample is observed and the value is G
+(bitwise, for the trapezoid).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+from ..errors import InvalidArgument
+from .simpson import _composite, _wr
+from .validate import validate
+
+_jit = numba.njit(cache=True, nogil=True)
+
+SAFETY = 0.9
+GROW = 4.0
+SHRINK = 0.25
+RULE_CODES = {"trapezoid": 0, "simpson": 1}
+
+
+@_jit
+def _divided(ts, ys, k, p, dt):
+    """p! times the p-th divided difference of the last p+1 entries (ring buffers of size 5), time in seconds."""
+    d = np.empty(5, np.float64)
+    tt = np.empty(5, np.float64)
+    for q in range(p + 1):
+        idx = (k - p + q) % 5
+        d[q] = ys[idx]
+        tt[q] = ts[idx] * dt
+    for level in range(1, p + 1):
+        for q in range(p, level - 1, -1):
+            d[q] = (d[q] - d[q - 1]) / (tt[q] - tt[q - level])
+    f = 1.0
+    for q in range(2, p + 1):
+        f *= q
+    return f * d[p]
+
+
+@_jit
+def _causal_core(r, tol, dt, gamma, simpson, piv):
+    """Causal sampler on one trajectory: (value, n_points); all pivots into piv (size L).
+
+    Only ``r[t]`` for the indices t it decides to observe is read, in increasing order.
+    """
+    L = r.shape[0]
+    piv[0] = 0
+    if L == 1:
+        return 0.0, 1
+    last = L - 1
+    T = last * dt
+    p = 4 if simpson else 2
+    C = 180.0 if simpson else 12.0
+    period = 2 if simpson else 1
+    ts = np.empty(5, np.int64)
+    ys = np.empty(5, np.float64)
+    ts[0] = 0
+    ys[0] = _wr(r, 0, dt, gamma)
+    k = 0  # index of the latest observation
+    t = 0
+    s = 0.0
+    step = 1
+    while t < last:
+        nxt = min(t + step, last)
+        y = _wr(r, nxt, dt, gamma)
+        if not simpson:
+            s += (nxt - t) * dt * (ys[k % 5] + y) / 2
+        k += 1
+        ts[k % 5] = nxt
+        ys[k % 5] = y
+        piv[k] = nxt
+        t = nxt
+        if k >= p and k % period == 0:
+            D = abs(_divided(ts, ys, k, p, dt))
+            if D == 0.0:
+                grown = step * GROW
+            else:
+                grown = SAFETY * (C * tol / (T * D)) ** (1.0 / p) / dt
+                grown = min(max(grown, step * SHRINK), step * GROW)
+            step = max(1, int(math.floor(grown)))
+    n = k + 1
+    if simpson:
+        s = _composite(r, piv, n, dt, gamma)
+    return s, n
+
+
+@_jit
+def _many_serial(rewards, offsets, tol, dt, gamma, simpson):
+    S = offsets.shape[0] - 1
+    values = np.empty(S, np.float64)
+    counts = np.empty(S, np.int64)
+    for s in range(S):
+        r = rewards[offsets[s]:offsets[s + 1]]
+        piv = np.empty(r.shape[0], np.int64)
+        values[s], counts[s] = _causal_core(r, tol, dt, gamma, simpson, piv)
+    return values, counts
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _many_parallel(rewards, offsets, tol, dt, gamma, simpson):
+    S = offsets.shape[0] - 1
+    values = np.empty(S, np.float64)
+    counts = np.empty(S, np.int64)
+    for s in numba.prange(S):
+        r = rewards[offsets[s]:offsets[s + 1]]
+        piv = np.empty(r.shape[0], np.int64)
+        values[s], counts[s] = _causal_core(r, tol, dt, gamma, simpson, piv)
+    return values, counts
+
+
+def _simpson_flag(rule) -> bool:
+    if rule.name not in RULE_CODES:
+        valid = ", ".join(repr(k) for k in RULE_CODES)
+        raise InvalidArgument(f"rule {rule.name!r} is not supported by causal (valid: {valid})")
+    return RULE_CODES[rule.name] == 1
+
+
+def causal(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid"):
+    """Causal step-size-controlled sampling of one trajectory (see the module docstring).
+
+    rewards : (L,) reward rate at ``t_i = i*dt``; tol : >= 0 target total error in
+    value units (reward x time).  Returns a :class:`QuadResult`; pivot k+1 depends
+    only on the rewards at pivots 0..k.
+    """
+    from .core import QuadResult
+
+    a = validate(rewards=rewards, tol=tol, dt=dt, gamma=gamma, rule=rule)
+    simpson = _simpson_flag(a.rule)
+    piv = np.empty(a.rewards.shape[0], np.int64)
+    value, n = _causal_core(a.rewards, a.tol, a.dt, a.gamma, simpson, piv)
+    return QuadResult(float(value), int(n), piv[:n].copy())
+
+
+def causal_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=None):
+    """Causal sampling of S trajectories: ``(values (S,) float64, n_points (S,) int64)``, equal to :func:`causal`."""
+    from .core import _parallel
+
+    a = validate(trajectories=trajectories, tol=tol, dt=dt, gamma=gamma, rule=rule)
+    simpson = _simpson_flag(a.rule)
+    rg = a.ragged
+    kernel = _many_parallel if _parallel(parallel, rg) else _many_serial
+    return kernel(rg.rewards, rg.offsets, a.tol, a.dt, a.gamma, simpson)

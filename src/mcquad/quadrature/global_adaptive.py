@@ -1,0 +1,327 @@
+"""Global adaptive quadrature over grid indices (QUADPACK QAG style) with a total tolerance or a point budget.
+
+Every interval ("node") between observed indices is in one of three states:
+
+- *exact*: every sample in it is observed; its value is the trapezoid over
+  them, its exact share of G, and its error is 0;
+- *evaluated*: its rule's finer estimate and an error estimate are known;
+  it waits in a binary max-heap ordered by that error (ties: leftmost first);
+- *coarse*: only the points its parent used are observed; its value is the
+  coarse estimate from those (this happens only on the budget's last step).
+
+Rules (value, error estimate, and what evaluating a node [i, j], m = j - i, observes):
+
+- ``"trapezoid"``: observe ``c = (i+j)//2``; value ``Q(i,c) + Q(c,j)``, error
+  ``|Q(i,j) - Q(i,c) - Q(c,j)|``; coarse value ``Q(i,j)``.  ``m == 1`` is exact at no
+  cost, ``m == 2`` becomes exact.  The value is then the trapezoid over the pivots.
+- ``"simpson"``: observe the quarter points ``c1 = (i+c)//2``, ``c2 = (c+j)//2``
+  (c is already observed); value ``S2``, error ``|S2 - S1|/15`` (S2's estimated error,
+  see :mod:`.simpson`); coarse value ``S1 = S(i, c, j)``.  ``m <= 4`` becomes exact
+  (observe its remaining samples; ``m <= 2`` costs nothing).
+
+Algorithm: observe 0 and L-1 (and, for Simpson, the root's midpoint), evaluate
+the root, then repeatedly pop the worst node and evaluate its two halves,
+until (checked before each split) the heap is empty, ``tol > 0`` and the sum of
+the heap's error estimates is ``<= tol``, or the budget is used up.  When the
+worst node's split costs more than the points left, its halves are evaluated
+left to right as far as the points allow (the others stay coarse) and the run
+stops: the point count never exceeds ``max_points`` and equals it whenever a
+point can still be used (Simpson may stop one short: a node costs 2).
+``tol=None`` or ``0`` never stops on the tolerance, so with ``max_points >= L``
+(or None) every sample is observed and the value is G up to rounding.  The
+error sum is kept as a running sum (parent's error out, children's in).
+
+The value is the sum of the leaves' values, left to right.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import numba
+import numpy as np
+
+from ..errors import InvalidArgument
+from .simpson import _fine, _simp, _wr
+from .validate import validate
+
+_jit = numba.njit(cache=True, nogil=True)
+
+RULE_CODES = {"trapezoid": 0, "simpson": 1}
+MIN_POINTS = {"trapezoid": 2, "simpson": 3}
+
+
+@_jit
+def _cost(m, simpson):
+    """Points that evaluating a node of length m observes (its parent observed its ends and midpoint)."""
+    if simpson:
+        if m <= 2:
+            return 0
+        if m == 3:
+            return 1
+        return 2
+    return 0 if m <= 1 else 1
+
+
+@_jit
+def _coarse(r, i, j, dt, gamma, simpson):
+    if simpson and j - i >= 2:
+        c = (i + j) // 2
+        return _simp(_wr(r, i, dt, gamma), _wr(r, c, dt, gamma), _wr(r, j, dt, gamma), c - i, j - c, dt)
+    return (j - i) * dt * (_wr(r, i, dt, gamma) + _wr(r, j, dt, gamma)) / 2
+
+
+@_jit
+def _evaluate(r, i, j, dt, gamma, simpson, record, piv, n):
+    """Evaluate node [i, j]: write the newly observed indices into piv[n:] (when record).
+
+    Returns (value, error, exact).
+    """
+    m = j - i
+    if simpson:
+        if m <= 4:
+            if record:
+                c = (i + j) // 2
+                for k in range(i + 1, j):
+                    if k != c:
+                        piv[n] = k
+                        n += 1
+            return _fine(r, i, j, dt, gamma), 0.0, True
+        c = (i + j) // 2
+        c1 = (i + c) // 2
+        c2 = (c + j) // 2
+        if record:
+            piv[n] = c1
+            piv[n + 1] = c2
+        xi = _wr(r, i, dt, gamma)
+        xc = _wr(r, c, dt, gamma)
+        xj = _wr(r, j, dt, gamma)
+        s1 = _simp(xi, xc, xj, c - i, j - c, dt)
+        s2 = _simp(xi, _wr(r, c1, dt, gamma), xc, c1 - i, c - c1, dt) + \
+            _simp(xc, _wr(r, c2, dt, gamma), xj, c2 - c, j - c2, dt)
+        return s2, abs(s2 - s1) / 15.0, False
+    if m <= 1:
+        return (j - i) * dt * (_wr(r, i, dt, gamma) + _wr(r, j, dt, gamma)) / 2, 0.0, True
+    c = (i + j) // 2
+    if record:
+        piv[n] = c
+    xi = _wr(r, i, dt, gamma)
+    xc = _wr(r, c, dt, gamma)
+    xj = _wr(r, j, dt, gamma)
+    fine = (c - i) * dt * (xi + xc) / 2 + (j - c) * dt * (xc + xj) / 2
+    if m == 2:
+        return fine, 0.0, True
+    return fine, abs((j - i) * dt * (xi + xj) / 2 - fine), False
+
+
+@_jit
+def _before(e1, i1, e2, i2):
+    """Heap order: larger error first, then the leftmost interval (a strict total order)."""
+    return e1 > e2 or (e1 == e2 and i1 < i2)
+
+
+@_jit
+def _heap_push(he, hi, hj, hv, size, e, i, j, v):
+    k = size
+    while k > 0:
+        p = (k - 1) // 2
+        if not _before(e, i, he[p], hi[p]):
+            break
+        he[k] = he[p]
+        hi[k] = hi[p]
+        hj[k] = hj[p]
+        hv[k] = hv[p]
+        k = p
+    he[k] = e
+    hi[k] = i
+    hj[k] = j
+    hv[k] = v
+    return size + 1
+
+
+@_jit
+def _heap_pop(he, hi, hj, hv, size):
+    """Remove the top entry (the caller has read it); returns the new size."""
+    size -= 1
+    e, i, j, v = he[size], hi[size], hj[size], hv[size]
+    k = 0
+    while True:
+        a = 2 * k + 1
+        if a >= size:
+            break
+        b = a + 1
+        if b < size and _before(he[b], hi[b], he[a], hi[a]):
+            a = b
+        if not _before(he[a], hi[a], e, i):
+            break
+        he[k] = he[a]
+        hi[k] = hi[a]
+        hj[k] = hj[a]
+        hv[k] = hv[a]
+        k = a
+    if size > 0:
+        he[k] = e
+        hi[k] = i
+        hj[k] = j
+        hv[k] = v
+    return size
+
+
+@_jit
+def _global_core(r, tol, max_points, dt, gamma, simpson, record, piv):
+    """Global adaptive on one trajectory: (value, n_points); pivots (unsorted) into piv when record.
+
+    ``max_points`` is already clipped to [min points, L]; ``piv`` holds >= max_points entries.
+    """
+    L = r.shape[0]
+    if record:
+        piv[0] = 0
+    if L == 1:
+        return 0.0, 1
+    last = L - 1
+    if record:
+        piv[1] = last
+    n = 2
+    if simpson and last >= 2:
+        if record:
+            piv[2] = last // 2
+        n = 3
+    cap = max_points + 2
+    he = np.empty(cap, np.float64)
+    hi = np.empty(cap, np.int64)
+    hj = np.empty(cap, np.int64)
+    hv = np.empty(cap, np.float64)
+    li = np.empty(cap, np.int64)  # finished leaves: left end, value
+    lv = np.empty(cap, np.float64)
+    nl = 0
+    size = 0
+    esum = 0.0
+    if _cost(last, simpson) <= max_points - n:
+        v, e, exact = _evaluate(r, 0, last, dt, gamma, simpson, record, piv, n)
+        n += _cost(last, simpson)
+        if exact:
+            li[nl] = 0
+            lv[nl] = v
+            nl += 1
+        else:
+            size = _heap_push(he, hi, hj, hv, size, e, 0, last, v)
+            esum = e
+    else:
+        li[nl] = 0
+        lv[nl] = _coarse(r, 0, last, dt, gamma, simpson)
+        nl += 1
+    while size > 0 and n < max_points and not (tol > 0.0 and esum <= tol):
+        e, i, j = he[0], hi[0], hj[0]
+        size = _heap_pop(he, hi, hj, hv, size)
+        esum -= e
+        c = (i + j) // 2
+        left = max_points - n
+        full_split = _cost(c - i, simpson) + _cost(j - c, simpson) <= left
+        for a, b in ((i, c), (c, j)):
+            k = _cost(b - a, simpson)
+            if k <= max_points - n:
+                v, ec, exact = _evaluate(r, a, b, dt, gamma, simpson, record, piv, n)
+                n += k
+                if exact:
+                    li[nl] = a
+                    lv[nl] = v
+                    nl += 1
+                else:
+                    size = _heap_push(he, hi, hj, hv, size, ec, a, b, v)
+                    esum += ec
+            else:
+                li[nl] = a
+                lv[nl] = _coarse(r, a, b, dt, gamma, simpson)
+                nl += 1
+        if not full_split:
+            break
+    for k in range(size):
+        li[nl] = hi[k]
+        lv[nl] = hv[k]
+        nl += 1
+    order = np.argsort(li[:nl])
+    s = 0.0
+    for k in range(nl):
+        s += lv[order[k]]
+    return s, n
+
+
+@_jit
+def _many_serial(rewards, offsets, tol, max_points, dt, gamma, simpson):
+    S = offsets.shape[0] - 1
+    values = np.empty(S, np.float64)
+    counts = np.empty(S, np.int64)
+    dummy = np.empty(1, np.int64)
+    for s in range(S):
+        r = rewards[offsets[s]:offsets[s + 1]]
+        mp = min(max_points, r.shape[0])
+        values[s], counts[s] = _global_core(r, tol, mp, dt, gamma, simpson, False, dummy)
+    return values, counts
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _many_parallel(rewards, offsets, tol, max_points, dt, gamma, simpson):
+    S = offsets.shape[0] - 1
+    values = np.empty(S, np.float64)
+    counts = np.empty(S, np.int64)
+    dummy = np.empty(1, np.int64)  # never written: record is False
+    for s in numba.prange(S):
+        r = rewards[offsets[s]:offsets[s + 1]]
+        mp = min(max_points, r.shape[0])
+        values[s], counts[s] = _global_core(r, tol, mp, dt, gamma, simpson, False, dummy)
+    return values, counts
+
+
+# -- public functions ---------------------------------------------------------------------------
+
+def _check(tol, max_points, rule):
+    """(tol as float, max_points as int or None, simpson flag); InvalidArgument naming the argument."""
+    name = getattr(rule, "name", None)
+    if name not in RULE_CODES:
+        valid = ", ".join(repr(k) for k in RULE_CODES)
+        raise InvalidArgument(f"rule {name!r} is not supported by global_adaptive (valid: {valid})")
+    if tol is None and max_points is None:
+        raise InvalidArgument("global_adaptive needs tol or max_points (got neither)")
+    tol = 0.0 if tol is None else validate(tol=tol).tol
+    if max_points is not None:
+        lo = MIN_POINTS[name]
+        bad = isinstance(max_points, (bool, np.bool_)) or not isinstance(max_points, numbers.Integral)
+        if bad or max_points < lo:
+            raise InvalidArgument(f"max_points must be an integer >= {lo} for rule {name!r}, got {max_points!r}")
+        max_points = int(max_points)
+    return tol, max_points, RULE_CODES[name] == 1
+
+
+def global_adaptive(rewards, *, tol=None, max_points=None, dt=1.0, gamma=1.0, rule="trapezoid"):
+    """Global adaptive quadrature of one trajectory (see the module docstring).
+
+    rewards : (L,) reward rate at ``t_i = i*dt``; tol : >= 0 total error target in
+    value units (reward x time), or None; max_points : int point budget (>= 2 for
+    the trapezoid, >= 3 for Simpson; >= L means no limit), or None.  At least one
+    of tol and max_points is required.  Returns a :class:`QuadResult`.
+    """
+    from .core import QuadResult
+
+    a = validate(rewards=rewards, dt=dt, gamma=gamma, rule=rule)
+    tol, max_points, simpson = _check(tol, max_points, a.rule)
+    L = a.rewards.shape[0]
+    mp = L if max_points is None else min(max_points, L)
+    piv = np.empty(mp + 1, np.int64)
+    value, n = _global_core(a.rewards, tol, mp, a.dt, a.gamma, simpson, True, piv)
+    return QuadResult(float(value), int(n), np.sort(piv[:n]))
+
+
+def global_adaptive_many(trajectories, *, tol=None, max_points=None, dt=1.0, gamma=1.0, rule="trapezoid",
+                         parallel=None):
+    """Global adaptive on S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
+
+    Equal to :func:`global_adaptive` one trajectory at a time; ``max_points`` is per trajectory.
+    """
+    from .core import _parallel
+
+    a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
+    tol, max_points, simpson = _check(tol, max_points, a.rule)
+    rg = a.ragged
+    mp = np.iinfo(np.int64).max if max_points is None else max_points
+    kernel = _many_parallel if _parallel(parallel, rg) else _many_serial
+    return kernel(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, simpson)

@@ -1,0 +1,147 @@
+"""Fixed (non-uniform) observation schedules: the same pivot times applied to every trajectory.
+
+A *schedule* is one sorted int64 array of fine-step indices, chosen in advance
+(e.g. once from a pilot set of trajectories: a "shared schedule").  On a
+trajectory of length L the observed pivots are ``{0} ∪ {p in pivots : p < L-1} ∪ {L-1}``:
+indices at or past the end are dropped and the two ends are always observed,
+so a shorter trajectory uses the pivots before its end plus its last index.
+The value is the rule over those pivots: the trapezoid (default) or the
+composite Simpson of :mod:`.simpson`.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from ..errors import InvalidArgument
+from .simpson import _composite, _wr
+from .validate import validate
+
+_jit = numba.njit(cache=True, nogil=True)
+
+RULE_CODES = {"trapezoid": 0, "simpson": 1}
+
+
+@_jit
+def _clip(pivots, L, out):
+    """Write the trajectory's pivots (0, the schedule's entries in (0, L-1), L-1) into out; return the count."""
+    out[0] = 0
+    n = 1
+    for k in range(pivots.shape[0]):
+        p = pivots[k]
+        if p >= L - 1:
+            break
+        if p > 0:
+            out[n] = p
+            n += 1
+    if L > 1:
+        out[n] = L - 1
+        n += 1
+    return n
+
+
+@_jit
+def _trapezoid(r, piv, n, dt, gamma):
+    s = 0.0
+    a = piv[0]
+    wa = _wr(r, a, dt, gamma)
+    for k in range(1, n):
+        b = piv[k]
+        wb = _wr(r, b, dt, gamma)
+        s += (b - a) * dt * (wa + wb) / 2
+        a = b
+        wa = wb
+    return s
+
+
+@_jit
+def _fixed_core(r, pivots, dt, gamma, simpson, out):
+    n = _clip(pivots, r.shape[0], out)
+    if simpson:
+        return _composite(r, out, n, dt, gamma), n
+    return _trapezoid(r, out, n, dt, gamma), n
+
+
+@_jit
+def _many_serial(rewards, offsets, pivots, dt, gamma, simpson):
+    S = offsets.shape[0] - 1
+    values = np.empty(S, np.float64)
+    counts = np.empty(S, np.int64)
+    out = np.empty(pivots.shape[0] + 2, np.int64)
+    for s in range(S):
+        r = rewards[offsets[s]:offsets[s + 1]]
+        values[s], counts[s] = _fixed_core(r, pivots, dt, gamma, simpson, out)
+    return values, counts
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _many_parallel(rewards, offsets, pivots, dt, gamma, simpson):
+    S = offsets.shape[0] - 1
+    values = np.empty(S, np.float64)
+    counts = np.empty(S, np.int64)
+    for s in numba.prange(S):
+        r = rewards[offsets[s]:offsets[s + 1]]
+        out = np.empty(pivots.shape[0] + 2, np.int64)
+        values[s], counts[s] = _fixed_core(r, pivots, dt, gamma, simpson, out)
+    return values, counts
+
+
+def check_pivots(pivots) -> np.ndarray:
+    """``pivots`` as a (P,) int64 array, strictly increasing and >= 0; InvalidArgument otherwise."""
+    try:
+        arr = np.asarray(pivots)
+    except (TypeError, ValueError) as e:
+        raise InvalidArgument(f"pivots must be a 1-D array of integers: {e}") from None
+    if arr.ndim != 1:
+        raise InvalidArgument(f"pivots must be a 1-D array of integers, got shape {arr.shape}")
+    if arr.size == 0:
+        return np.zeros(0, np.int64)
+    if arr.dtype.kind not in "iu":
+        raise InvalidArgument(f"pivots must be integers (fine-step indices), got dtype {arr.dtype}")
+    if arr.dtype.kind == "u" and arr.max() > np.iinfo(np.int64).max:
+        raise InvalidArgument("pivots must fit in int64")
+    arr = np.ascontiguousarray(arr, dtype=np.int64)
+    if arr[0] < 0:
+        raise InvalidArgument(f"pivots must be >= 0, got {arr[0]}")
+    bad = np.flatnonzero(np.diff(arr) <= 0)
+    if bad.size:
+        k = int(bad[0])
+        raise InvalidArgument(f"pivots must be strictly increasing, got {arr[k]} then {arr[k + 1]} at index {k + 1}")
+    return arr
+
+
+def _simpson_flag(rule) -> bool:
+    if rule.name not in RULE_CODES:
+        valid = ", ".join(repr(k) for k in RULE_CODES)
+        raise InvalidArgument(f"rule {rule.name!r} is not supported by fixed schedules (valid: {valid})")
+    return RULE_CODES[rule.name] == 1
+
+
+def fixed(rewards, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid"):
+    """The rule over a given schedule on one trajectory.
+
+    rewards : (L,) reward rate at ``t_i = i*dt``; pivots : (P,) strictly increasing
+    int indices >= 0 (fine steps; entries >= L-1 are dropped, 0 and L-1 added).
+    Returns a :class:`QuadResult` whose pivots are the ones observed.
+    """
+    from .core import QuadResult
+
+    a = validate(rewards=rewards, dt=dt, gamma=gamma, rule=rule)
+    simpson = _simpson_flag(a.rule)
+    p = check_pivots(pivots)
+    out = np.empty(p.shape[0] + 2, np.int64)
+    value, n = _fixed_core(a.rewards, p, a.dt, a.gamma, simpson, out)
+    return QuadResult(float(value), int(n), out[:n].copy())
+
+
+def fixed_many(trajectories, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=None):
+    """One schedule applied to S trajectories: ``(values (S,) float64, n_points (S,) int64)``, equal to :func:`fixed`."""
+    from .core import _parallel
+
+    a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
+    simpson = _simpson_flag(a.rule)
+    p = check_pivots(pivots)
+    rg = a.ragged
+    kernel = _many_parallel if _parallel(parallel, rg) else _many_serial
+    return kernel(rg.rewards, rg.offsets, p, a.dt, a.gamma, simpson)
