@@ -8,8 +8,11 @@ to ``<out>.partial/`` so an interrupted collection resumes where it stopped.
 
 from __future__ import annotations
 
+import fcntl
+import functools
 import json
 import shutil
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -45,10 +48,10 @@ def _chunk_job(job):
     return path
 
 
-def collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int | None = None,
-            env_kwargs: dict | None = None, out=None, force: bool = False, chunk_size: int | None = None,
-            engine: str | None = None, n_jobs: int | None = None, address: str | None = None,
-            dtype=None, progress: bool = True) -> TrajectorySet:
+def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int | None = None,
+             env_kwargs: dict | None = None, out=None, force: bool = False, chunk_size: int | None = None,
+             engine: str | None = None, n_jobs: int | None = None, address: str | None = None,
+             dtype=None, progress: bool = True) -> TrajectorySet:
     """Collect ``n_starts`` reward trajectories of ``policy`` in ``env_id``.
 
     Parameters
@@ -109,8 +112,11 @@ def collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int 
     lengths, flats = [], []
     for res in results:
         if isinstance(res, str):
-            with np.load(res, allow_pickle=False) as z:
-                res = (z["lengths"], z["rewards"])
+            try:
+                with np.load(res, allow_pickle=False) as z:
+                    res = (z["lengths"], z["rewards"])
+            except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+                raise DataError(f"partial chunk {res!r} is corrupt ({e}); delete it to recollect it") from None
         lengths.append(res[0])
         flats.append(res[1])
     lengths = np.concatenate(lengths)
@@ -125,3 +131,17 @@ def collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int 
         ts.save(out, overwrite=True)
         shutil.rmtree(partial, ignore_errors=True)
     return ts
+
+
+@functools.wraps(_collect)
+def collect(*args, **kwargs) -> TrajectorySet:
+    out = kwargs.get("out")
+    if out is None:
+        return _collect(*args, **kwargs)
+    # Two processes collecting into one output take turns (the second then finds the
+    # finished set); without this one could delete the .partial chunks the other reads.
+    lock = Path(out).with_name(f".{Path(out).name}.lock")
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock, "w") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        return _collect(*args, **kwargs)
