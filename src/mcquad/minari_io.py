@@ -114,7 +114,7 @@ def export_minari(trajectories, dataset_id: str, *, force: bool = False, descrip
         for lo in range(_BATCH, len(ts), _BATCH):
             ds.storage.update_episodes(buffers(lo, min(lo + _BATCH, len(ts))))
     ds.storage.update_metadata({META_KEY: info})
-    return ds
+    return minari.load_dataset(dataset_id)  # afresh: a MinariDataset does not see episodes added after it
 
 
 def import_minari(dataset_id: str, out=None, *, force: bool = False) -> TrajectorySet:

@@ -1,0 +1,133 @@
+"""Minari export/import: a round trip gives back the same rewards and metadata."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("minari")
+pytest.importorskip("h5py")
+
+import minari  # noqa: E402
+
+from mcquad import minari_io  # noqa: E402
+from mcquad.cli import main  # noqa: E402
+from mcquad.collect import collect  # noqa: E402
+from mcquad.errors import DataError, InvalidArgument, OutputExists  # noqa: E402
+from mcquad.trajectories import TrajectorySet  # noqa: E402
+
+DATASET = "mcquad/CartPole/drop-v0"
+
+
+@pytest.fixture(autouse=True)
+def minari_root(tmp_path, monkeypatch):
+    root = tmp_path / "minari"
+    monkeypatch.setenv("MINARI_DATASETS_PATH", str(root))
+    return root
+
+
+@pytest.fixture(scope="module")
+def cartpole(tmp_path_factory):
+    out = tmp_path_factory.mktemp("data") / "cartpole"
+    collect("mcquad/CartPole-v0", "cartpole/drop", 5, seed0=7, env_kwargs={"refine": 3}, out=out,
+            engine="serial", progress=False)
+    return out
+
+
+def test_round_trip_same_rewards_and_metadata(cartpole, tmp_path, minari_root, monkeypatch):
+    monkeypatch.setattr(minari_io, "_BATCH", 2)  # several batches of episodes
+    ts = TrajectorySet.load(cartpole)
+    ds = minari_io.export_minari(cartpole, DATASET)
+    assert (minari_root / "mcquad" / "CartPole" / "drop-v0" / "data" / "main_data.hdf5").is_file()
+    assert ds.total_episodes == len(ts) and ds.total_steps == int(ts.lengths.sum())
+
+    back = minari_io.import_minari(DATASET, tmp_path / "back")
+    assert back.rewards.dtype == ts.rewards.dtype and back.rewards.tobytes() == ts.rewards.tobytes()
+    assert np.array_equal(back.offsets, ts.offsets) and np.array_equal(back.seeds, ts.seeds)
+    assert back.dt == ts.dt
+    assert back.meta == ts.meta
+    assert TrajectorySet.load(tmp_path / "back").meta == ts.meta
+
+
+def test_dataset_is_valid_minari_with_time_grid_and_spec_in_metadata(cartpole):
+    ts = TrajectorySet.load(cartpole)
+    minari_io.export_minari(cartpole, DATASET)
+    ds = minari.load_dataset(DATASET)  # what any Minari user does
+    info = ds.storage.metadata["mcquad"]
+    assert info["dt"] == ts.dt and info["time_grid"] == {"start": 0.0, "step": ts.dt, "unit": "fine steps"}
+    assert info["env_id"] == "mcquad/CartPole-v0" and info["env_kwargs"] == {"refine": 3}
+    assert info["policy"] == "cartpole/drop" and info["seeds"] == [7, 8, 9, 10, 11]
+    assert info["fine_dt_seconds"] == pytest.approx(0.02 / 3)
+    for s, ep in enumerate(ds.iterate_episodes()):
+        L = ts.lengths[s]
+        assert np.array_equal(ep.rewards, ts[s])
+        assert ep.observations.shape == (L + 1, 1) and ep.actions.shape == (L,)
+        assert np.array_equal(ep.observations[:, 0], np.arange(L + 1) * ts.dt)  # the sample times
+        assert ep.terminations.sum() + ep.truncations.sum() == 1  # only the last step ends it
+        assert ep.terminations[-1] or ep.truncations[-1]
+    assert ds.observation_space.contains(ep.observations[0]) and ds.action_space.contains(int(ep.actions[0]))
+
+
+def test_dt_in_seconds_survives(tmp_path):
+    ts = TrajectorySet.from_list([np.linspace(0, 1, 4), np.ones(2, np.float32)], seeds=[3, 9], dt=0.25,
+                                 meta={"env_id": "toy"}, dtype=np.float32)
+    ts.save(tmp_path / "toy")
+    minari_io.export_minari(tmp_path / "toy", "toy/line-v1")
+    back = minari_io.import_minari("toy/line-v1")
+    assert back.dt == 0.25 and back.rewards.dtype == np.float32
+    assert back.rewards.tobytes() == ts.rewards.tobytes()
+    assert minari.load_dataset("toy/line-v1").storage.metadata["mcquad"]["time_grid"]["unit"] == "seconds"
+
+
+def test_existing_dataset_and_output_need_force(cartpole, tmp_path):
+    minari_io.export_minari(cartpole, DATASET)
+    with pytest.raises(OutputExists, match="already exists"):
+        minari_io.export_minari(cartpole, DATASET)
+    minari_io.export_minari(cartpole, DATASET, force=True)
+    (tmp_path / "taken").mkdir()
+    with pytest.raises(OutputExists):
+        minari_io.import_minari(DATASET, tmp_path / "taken")
+    assert len(minari_io.import_minari(DATASET, tmp_path / "taken", force=True)) == 5
+
+
+@pytest.mark.parametrize("bad", ["nover", "a/b/c/d-v0", "", "x y-v0"])
+def test_bad_dataset_ids(bad, cartpole):
+    with pytest.raises(InvalidArgument, match="dataset_id"):
+        minari_io.export_minari(cartpole, bad)
+
+
+def test_missing_dataset_is_a_data_error():
+    with pytest.raises(DataError, match="no local Minari dataset"):
+        minari_io.import_minari("mcquad/CartPole/absent-v0")
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")  # Minari's advice on metadata
+def test_foreign_minari_dataset_imports_rewards(tmp_path):
+    """A dataset not written by mcquad: episode rewards, dt = 1, its metadata under meta['minari']."""
+    import gymnasium as gym
+    from minari.data_collector import EpisodeBuffer
+
+    bufs = [EpisodeBuffer(id=i, observations=np.zeros((n + 1, 2)), actions=np.zeros((n, 1)),
+                          rewards=np.arange(n, dtype=np.float64), terminations=np.eye(n, dtype=bool)[-1],
+                          truncations=np.zeros(n, dtype=bool), infos={}) for i, n in enumerate((3, 6))]
+    minari.create_dataset_from_buffers("other/thing-v0", bufs, observation_space=gym.spaces.Box(-1, 1, (2,)),
+                                       action_space=gym.spaces.Box(-1, 1, (1,)), author="someone")
+    ts = minari_io.import_minari("other/thing-v0")
+    assert ts.dt == 1.0 and list(ts.lengths) == [3, 6]
+    assert np.array_equal(ts[1], np.arange(6.0))
+    assert ts.meta["minari_dataset_id"] == "other/thing-v0"
+
+
+def test_cli_round_trip(cartpole, tmp_path, capsys):
+    assert main(["export-minari", str(cartpole), "--dataset-id", DATASET]) == 0
+    assert "5 episodes" in capsys.readouterr().out
+    assert main(["export-minari", str(cartpole), "--dataset-id", DATASET]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--force" in err
+    assert main(["import-minari", DATASET, "--out", str(tmp_path / "back")]) == 0
+    back = TrajectorySet.load(tmp_path / "back")
+    ts = TrajectorySet.load(cartpole)
+    assert back.rewards.tobytes() == ts.rewards.tobytes()
+    assert json.dumps(back.meta, sort_keys=True) == json.dumps(ts.meta, sort_keys=True)
