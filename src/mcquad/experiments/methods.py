@@ -60,3 +60,5 @@ def _adaptive(ts, tol, *, dt, gamma, **options):
 
 register_method(Method("uniform", "h", per_start=_uniform))
 register_method(Method("adaptive", "tol", per_start=_adaptive))
+
+from . import methods_extra as _methods_extra  # noqa: E402,F401  (registers global, causal, shared, auto)

@@ -41,7 +41,7 @@ from .spec import EnvSpec, SweepSpec
 
 RESULT_COLUMNS = ["env", "env_id", "method", "method_name", "rule", "accept", "param_name", "param",
                   "budget", "budget_multiplier", "trial", "estimate", "true_value", "abs_error",
-                  "n_trajectories", "points_used", "feasible", "h_hat", "mean_points"]
+                  "n_trajectories", "points_used", "feasible", "h_hat", "mean_points", "choice"]
 
 
 def _digest(obj) -> str:
@@ -96,19 +96,47 @@ def env_data(env: EnvSpec, data_dir: Path, *, engine=None, n_jobs=None, address=
     collect(env.id, env.policy, env.n_starts, seed0=env.seed0, horizon=env.horizon,
             env_kwargs=env.env_kwargs, out=raw, engine=engine, n_jobs=n_jobs, address=address,
             progress=progress)
-    if not env.smoothing_degree:
-        return raw
-    from ..smoothing import smooth_set
+    base = raw
+    if env.smoothing_degree:
+        from ..smoothing import smooth_set
 
-    smooth = raw.with_name(f"{raw.name}-smooth{env.smoothing_degree}")
-    if smooth.exists():
-        try:
-            TrajectorySet.load(smooth)
-            return smooth
-        except DataError:
-            pass
-    smooth_set(TrajectorySet.load(raw), env.smoothing_degree).save(smooth, overwrite=True)
-    return smooth
+        base = raw.with_name(f"{raw.name}-smooth{env.smoothing_degree}")
+        if not _is_set(base):
+            smooth_set(TrajectorySet.load(raw), env.smoothing_degree).save(base, overwrite=True)
+    if env.reward_noise:
+        return noisy_set(base, env.reward_noise)
+    return base
+
+
+def _is_set(path: Path) -> bool:
+    try:
+        TrajectorySet.load(path)
+        return True
+    except (DataError, OSError):
+        return False
+
+
+def noisy_set(source: Path, std: float) -> Path:
+    """The set at ``source`` with i.i.d. N(0, std²) observation noise on every reward sample.
+
+    Saved beside it as ``<source>-noise<std>``; the noise is seeded from the source's
+    name (which holds its spec digest) and ``std``, so it is the same on every rerun.
+    ``meta["reward_noise"]`` records the std, the source and the seed keys; the
+    sweep's true value is the noise-free one (:func:`true_value` reads the source).
+    """
+    from ..estimator import cell_seed
+
+    source = Path(source)
+    out = source.with_name(f"{source.name}-noise{float(std):g}")
+    if _is_set(out):
+        return out
+    ts = TrajectorySet.load(source)
+    keys = ["reward-noise", source.name, float(std)]
+    noise = np.random.default_rng(cell_seed(*keys)).standard_normal(len(ts.rewards))
+    meta = {**ts.meta, "reward_noise": {"std": float(std), "source": str(source), "seed_keys": keys}}
+    TrajectorySet(np.asarray(ts.rewards, np.float64) + float(std) * noise, ts.offsets, ts.seeds, dt=ts.dt,
+                  meta=meta).save(out, overwrite=True)
+    return out
 
 
 def true_value(env: EnvSpec, ts: TrajectorySet, gamma: float) -> float:
@@ -117,6 +145,9 @@ def true_value(env: EnvSpec, ts: TrajectorySet, gamma: float) -> float:
         from ..envs import env_class
 
         return float(env_class(env.id).true_value_of(gamma=gamma, horizon=env.horizon, **env.env_kwargs))
+    source = ts.meta.get("reward_noise", {}).get("source")
+    if source is not None:  # observation noise is not part of the value
+        ts = TrajectorySet.load(source, verify=False)
     return float(np.mean(quad.full_many(ts, dt=ts.dt, gamma=gamma)))
 
 
@@ -141,14 +172,15 @@ def _job(item: dict) -> str:
             from ..estimator import budgeted_trials
 
             tr = budgeted_trials(vals, costs, budget, gens)
-            hh, mp = h_hat, mean_points
+            hh, mp, choice = h_hat, mean_points, [""] * item["trials"]
         else:
             tr, extra = method.trials(ts, value, budget, gens, dt=ts.dt, gamma=item["gamma"], **options)
             hh, mp = extra.get("h_hat", np.nan), extra.get("mean_points", np.nan)
+            choice = extra.get("choice", [""] * item["trials"])  # what a self-tuning method picked, per trial
         for t in range(item["trials"]):
-            rows.append((k, budget, t, tr.estimate[t], tr.n_trajectories[t], tr.points_used[t], hh, mp))
+            rows.append((k, budget, t, tr.estimate[t], tr.n_trajectories[t], tr.points_used[t], hh, mp, choice[t]))
     df = pd.DataFrame(rows, columns=["budget_multiplier", "budget", "trial", "estimate", "n_trajectories",
-                                     "points_used", "h_hat", "mean_points"])
+                                     "points_used", "h_hat", "mean_points", "choice"])
     df.insert(0, "env", item["env"])
     df.insert(1, "env_id", item["env_id"])
     df.insert(2, "method", item["method"])

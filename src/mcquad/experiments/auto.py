@@ -1,0 +1,169 @@
+"""``auto``: choose the method and its parameter for a budget B from the data alone.
+
+Each trial, with its own generator:
+
+1. **Pilot** (charged to B).  ``pilot`` start states are drawn; each is observed by
+   global adaptive within ``pilot_fraction * B / pilot`` points, plus ``probes``
+   adjacent pairs of samples at random places (the noise probe).
+2. **Surrogates.**  From what the pilot observed only: a shape-preserving
+   interpolant (PCHIP) through its pivots on the fine grid, plus Gaussian noise
+   of the std measured by the probes (``var(r_{i+1} − r_i) / 2``), so that noisy
+   rewards look noisy to the candidates.
+3. **Estimated MSE per candidate** (uniform h over powers of two, Zhang et al.'s
+   ``h* = (σ² L̄ / (2 C_a B'))^(1/3)`` with ``C_a`` fitted from the uniform
+   candidates' bias², adaptive tolerances relative to the pilot's mean |return|,
+   global adaptive point budgets, uniform Simpson): run it on the
+   surrogates; its error there ``e`` gives ``bias = mean(e)`` and the
+   per-trajectory spread ``var(G) + var(e)``; with ``M = P + (B − pilot cost) / n̄``
+   trajectories, ``MSE = bias² + (var(G) + var(e)) / M``.
+4. **Spend** the rest of the budget on the minimiser (draws with the same
+   generator), and average the pilot returns with the new ones.
+
+The true value is never an input: ``auto_trials`` sees only the trajectories,
+the budget and the generators.  The choice of each trial is returned in
+``extra["choice"]`` (one string per trial) and shown in the compare report.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+
+import numpy as np
+from scipy.interpolate import PchipInterpolator
+
+from .. import quadrature as quad
+from ..errors import InvalidArgument
+from ..estimator import Trials
+from .methods import Method, register_method
+from .methods_extra import _pilot, _spend
+
+
+def candidates(mean_length: float, scale: float) -> list[tuple[str, float]]:
+    """Candidate (family, parameter) pairs for trajectories of ``mean_length`` samples.
+
+    ``scale`` (the pilot's mean |return|) sets the tolerances' units.
+    """
+    L = max(float(mean_length), 2.0)
+    hs = [2 ** k for k in range(0, int(np.log2(L)) + 1)]
+    out = [("uniform", h) for h in hs]
+    out += [("uniform-simpson", h) for h in hs if h >= 2]
+    s = max(scale, 1e-300)
+    out += [("adaptive", s * 2.0 ** -k) for k in range(4, 26, 2)]
+    out += [("global", m) for m in (2 ** k + 1 for k in range(1, 13)) if m <= L]
+    return out
+
+
+def run_candidate(family: str, param: float, trajectories, *, dt: float, gamma: float):
+    """``(values (S,), n_points (S,))`` of one candidate on S trajectories."""
+    if family == "uniform":
+        return quad.uniform_many(trajectories, int(param), dt=dt, gamma=gamma)
+    if family == "uniform-simpson":
+        return quad.uniform_many(trajectories, int(param), dt=dt, gamma=gamma, rule="simpson")
+    if family == "adaptive":
+        return quad.adaptive_many(trajectories, float(param), dt=dt, gamma=gamma)
+    if family == "global":
+        return quad.global_adaptive_many(trajectories, max_points=int(param), dt=dt, gamma=gamma)
+    raise InvalidArgument(f"unknown auto candidate family {family!r}")
+
+
+def _label(family: str, param: float) -> str:
+    return f"{family} {'h' if family.startswith('uniform') else 'tol' if family == 'adaptive' else 'max_points'}" \
+           f"={param:.4g}"
+
+
+def _probe_noise(ts, starts, probes: int, generator) -> tuple[float, int]:
+    """Noise std from ``probes`` adjacent pairs per pilot trajectory: ``(std, points charged)``."""
+    diffs, cost = [], 0
+    for s in starts:
+        r = np.asarray(ts[int(s)], np.float64)
+        if len(r) < 3 or probes < 1:
+            continue
+        i = generator.integers(0, len(r) - 1, size=probes)
+        diffs.append(r[i + 1] - r[i])
+        cost += len(np.unique(np.concatenate([i, i + 1])))
+    if not diffs:
+        return 0.0, cost
+    d = np.concatenate(diffs)
+    return float(np.sqrt(np.mean(d * d) / 2)), cost
+
+
+def _surrogates(ts, starts, pivots, noise: float, generator) -> list[np.ndarray]:
+    out = []
+    for s, p in zip(starts, pivots):
+        r = np.asarray(ts[int(s)], np.float64)
+        x = np.arange(len(r))
+        y = PchipInterpolator(p, r[p])(x) if len(p) >= 2 else np.full(len(r), r[p[0]])
+        if noise > 0:
+            y = y + noise * generator.standard_normal(len(r))
+            y[p] = r[p]  # the observed samples stay what they were
+        out.append(y)
+    return out
+
+
+def choose(surrogates, n_pilot: int, remaining: int, sigma2: float, *, dt: float, gamma: float):
+    """The candidate with the smallest estimated MSE: ``(family, param, table of estimates)``."""
+    ref = quad.full_many(surrogates, dt=dt, gamma=gamma)
+    mean_len = float(np.mean([len(r) for r in surrogates]))
+    rows = []
+
+    def score(family, param):
+        v, n = run_candidate(family, param, surrogates, dt=dt, gamma=gamma)
+        e = v - ref
+        nbar = float(np.mean(n))
+        m = n_pilot + (remaining // nbar if remaining >= nbar else 0)
+        spread = sigma2 + (float(np.var(e, ddof=1)) if len(e) > 1 else 0.0)
+        rows.append((family, param, float(np.mean(e)), nbar, m, float(np.mean(e)) ** 2 + spread / m))
+
+    for family, param in candidates(mean_len, float(np.mean(np.abs(ref)))):
+        score(family, param)
+    # Zhang et al.: uniform MSE ≈ C_a h² + σ² n(h) / B', so h* = (σ² L̄ / (2 C_a B'))^(1/3)
+    u = [(p, b) for f, p, b, *_ in rows if f == "uniform" and p > 1 and b != 0]
+    if u and remaining > 0:
+        c_a = float(np.median([b * b / (p * p) for p, b in u]))
+        h_star = (max(sigma2, 1e-300) * mean_len / (2 * c_a * remaining)) ** (1 / 3)
+        h_star = int(np.clip(round(h_star), 1, max(1, mean_len - 1)))
+        score("uniform", h_star)
+    best = min(rows, key=lambda r: r[-1])
+    return best[0], best[1], rows
+
+
+def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, probes=4):
+    """Budget-aware ``auto`` trials (see the module docstring).
+
+    pilot_fraction : share of B the pilot's adaptive observations may use (0 < f < 1).
+    pilot : pilot start states per trial (>= 2, for a variance).  probes : noise-probe pairs each.
+    Returns ``(Trials, {"choice": [str per trial], "mean_points": ..., "h_hat": nan})``.
+    """
+    f = float(pilot_fraction)
+    if not 0 < f < 1 or int(pilot) < 2:
+        raise InvalidArgument(f"auto needs 0 < pilot_fraction < 1 and pilot >= 2, got {pilot_fraction!r}, {pilot!r}")
+    pilot = int(pilot)
+    T = len(generators)
+    est, m_used, pts = np.full(T, np.nan), np.zeros(T, np.int64), np.zeros(T, np.int64)
+    choices, points, cache = [], [], {}
+    for t, g in enumerate(generators):
+        per = max(3, int(f * budget) // pilot)
+        starts, pvals, pivs, cost = _pilot(ts, g, pilot, per, dt=dt, gamma=gamma, rule="trapezoid")
+        noise, probe_cost = _probe_noise(ts, starts, int(probes), g)
+        cost += probe_cost
+        if cost > budget:
+            choices.append("infeasible")
+            continue
+        sur = _surrogates(ts, starts, pivs, noise, g)
+        sigma2 = float(np.var(pvals, ddof=1))
+        family, param, _ = choose(sur, pilot, budget - cost, sigma2, dt=dt, gamma=gamma)
+        key = (family, param)
+        if key not in cache:
+            cache[key] = run_candidate(family, param, ts, dt=dt, gamma=gamma)
+        vals, costs = cache[key]
+        total, m, used = _spend(vals, costs, budget - cost, g)
+        est[t] = (pvals.sum() + total) / (pilot + m)
+        m_used[t], pts[t] = pilot + m, cost + used
+        choices.append(_label(family, param))
+        points.append(float(np.mean(costs)))
+    extra = {"choice": choices, "mean_points": float(np.mean(points)) if points else np.nan,
+             "choice_counts": dict(Counter(choices))}
+    return Trials(est, m_used, pts), extra
+
+
+register_method(Method("auto", "pilot_fraction", trials=auto_trials))
