@@ -397,3 +397,23 @@ def test_bad_input_raises_invalid_argument(call, match):
 def test_integral_float_h_is_accepted():
     assert q.uniform(GOOD, 2.0).pivots.tolist() == q.uniform(GOOD, 2).pivots.tolist() == [0, 2, 4]
     assert q.uniform(GOOD, np.int32(2)).n_points == 3
+
+
+def test_finiteness_scan_is_remembered_only_for_read_only_loaded_sets(tmp_path):
+    ts = TrajectorySet.from_list([np.ones(5)])
+    q.full_many(ts)
+    ts.rewards[2] = np.nan  # an in-memory set can change, so it is scanned on every call
+    with pytest.raises(InvalidArgument, match="trajectory 0 at index 2"):
+        q.full_many(ts)
+    TrajectorySet.from_list([np.ones(5), np.ones(3)]).save(tmp_path / "s")
+    np.save(tmp_path / "s" / "rewards.npy", np.array([1, 1, 1, 1, 1, 1, np.inf, 1]))
+    bad = TrajectorySet.load(tmp_path / "s", verify=False)
+    for _ in range(2):  # a failed scan is not remembered
+        with pytest.raises(InvalidArgument, match="trajectory 1 at index 1"):
+            q.adaptive_many(bad, 1.0)
+
+
+def test_tol0_pivots_are_a_shared_read_only_range():
+    a, b = q.adaptive(np.ones(10), 0.0), q.adaptive(np.ones(7), 0.0)
+    assert a.pivots.tolist() == list(range(10)) and b.pivots.tolist() == list(range(7))
+    assert not a.pivots.flags.writeable

@@ -18,8 +18,6 @@ from ..trajectories import TrajectorySet
 from . import trapezoid as _trapezoid  # noqa: F401  (registers the "trapezoid" rule)
 from .validate import validate
 
-# Below this many samples in total a parallel loop costs more than it saves.
-_PARALLEL_MIN_SAMPLES = 100_000
 
 
 @dataclass(frozen=True, eq=False)
@@ -42,11 +40,11 @@ class QuadResult:
         return f"QuadResult(value={self.value!r}, n_points={self.n_points})"
 
 
-def _parallel(parallel, ragged) -> bool:
-    if parallel is None:
-        return (len(ragged.offsets) > 2 and ragged.rewards.shape[0] >= _PARALLEL_MIN_SAMPLES
-                and numba.get_num_threads() > 1)
-    return bool(parallel)
+def _parallel(parallel) -> bool:
+    # Serial unless asked: on a shared machine (or inside joblib workers) a
+    # parallel loop whose threads get descheduled was measured up to 40x slower
+    # than serial, against at best 2x faster on 2 free cores.
+    return bool(parallel) and numba.get_num_threads() > 1
 
 
 def full(rewards, *, dt=1.0, gamma=1.0) -> float:
@@ -87,33 +85,34 @@ def adaptive(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine"
     return QuadResult(float(value), int(len(pivots)), pivots)
 
 
-def full_many(trajectories, *, dt=1.0, gamma=1.0, parallel=None) -> np.ndarray:
+def full_many(trajectories, *, dt=1.0, gamma=1.0, parallel=False) -> np.ndarray:
     """(S,) float64 ground-truth returns of S trajectories, each bitwise equal to :func:`full`.
 
     trajectories : a TrajectorySet, a sequence of 1-D reward arrays, or an (S, L) array.
-    parallel : None (decide by size), True or False; results are identical either way.
+    parallel : run a prange over trajectories (Numba threads); results are bitwise
+        identical either way.  Off by default: see ``_parallel``.
     """
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma)
     rg = a.ragged
-    values, _ = _trapezoid.uniform_many(rg.rewards, rg.offsets, 1, a.dt, a.gamma, _parallel(parallel, rg))
+    values, _ = _trapezoid.uniform_many(rg.rewards, rg.offsets, 1, a.dt, a.gamma, _parallel(parallel))
     return values
 
 
-def uniform_many(trajectories, h, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=None):
+def uniform_many(trajectories, h, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
     """Uniform(h) on S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
 
     Bitwise equal to :func:`uniform` one trajectory at a time; no pivots are built.
     """
     a = validate(trajectories=trajectories, h=h, dt=dt, gamma=gamma, rule=rule)
     rg = a.ragged
-    return a.rule.uniform_many(rg.rewards, rg.offsets, a.h, a.dt, a.gamma, _parallel(parallel, rg))
+    return a.rule.uniform_many(rg.rewards, rg.offsets, a.h, a.dt, a.gamma, _parallel(parallel))
 
 
-def uniform_many_hs(trajectories, hs, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=None):
+def uniform_many_hs(trajectories, hs, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
     """Uniform on S trajectories for each step in ``hs``: ``(values (n_h, S), n_points (n_h, S))``."""
     a = validate(trajectories=trajectories, hs=hs, dt=dt, gamma=gamma, rule=rule)
     rg = a.ragged
-    par = _parallel(parallel, rg)
+    par = _parallel(parallel)
     S = len(rg.offsets) - 1
     values = np.empty((len(a.hs), S), np.float64)
     counts = np.empty((len(a.hs), S), np.int64)
@@ -122,7 +121,7 @@ def uniform_many_hs(trajectories, hs, *, dt=1.0, gamma=1.0, rule="trapezoid", pa
     return values, counts
 
 
-def adaptive_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine", parallel=None):
+def adaptive_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine", parallel=False):
     """Adaptive(tol) on S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
 
     Bitwise equal to :func:`adaptive` one trajectory at a time; no pivots are built.
@@ -130,15 +129,15 @@ def adaptive_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", acc
     a = validate(trajectories=trajectories, tol=tol, dt=dt, gamma=gamma, rule=rule, accept=accept)
     rg = a.ragged
     values, counts = a.rule.adaptive_many(rg.rewards, rg.offsets, np.array([a.tol]), a.dt, a.gamma,
-                                          a.accept, _parallel(parallel, rg))
+                                          a.accept, _parallel(parallel))
     return values[0], counts[0]
 
 
-def adaptive_many_tols(trajectories, tols, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine", parallel=None):
+def adaptive_many_tols(trajectories, tols, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine", parallel=False):
     """Adaptive on S trajectories for each tolerance: ``(values (n_tol, S), n_points (n_tol, S))``."""
     a = validate(trajectories=trajectories, tols=tols, dt=dt, gamma=gamma, rule=rule, accept=accept)
     rg = a.ragged
-    return a.rule.adaptive_many(rg.rewards, rg.offsets, a.tols, a.dt, a.gamma, a.accept, _parallel(parallel, rg))
+    return a.rule.adaptive_many(rg.rewards, rg.offsets, a.tols, a.dt, a.gamma, a.accept, _parallel(parallel))
 
 
 def h_hat(lengths, n_points):

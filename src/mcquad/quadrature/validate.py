@@ -39,6 +39,18 @@ _CHUNK = 1 << 20
 _KNOWN_FINITE: "weakref.WeakKeyDictionary[TrajectorySet, np.ndarray]" = weakref.WeakKeyDictionary()
 
 
+def _read_only_map(a: np.ndarray) -> bool:
+    """True if ``a`` is a read-only view of a file mapped read-only (np.load(mmap_mode="r"))."""
+    if a.flags.writeable:
+        return False
+    b = a
+    while b is not None:
+        if isinstance(b, np.memmap):
+            return b.mode == "r"
+        b = getattr(b, "base", None)
+    return False
+
+
 def _all_finite(x: np.ndarray) -> bool:
     # Chunked so that no temporary is as large as the data (sets can be
     # hundreds of MB, memory mapped); np.isfinite is SIMD-vectorised.
@@ -105,12 +117,11 @@ def _trajectories(trajectories) -> Ragged:
         lengths = np.array([len(a) for a in pieces], dtype=np.int64)
         offsets = np.zeros(len(pieces) + 1, dtype=np.int64)
         np.cumsum(lengths, out=offsets[1:])
-        dtype = np.result_type(*pieces) if pieces else np.float64
-        rewards = np.concatenate(pieces).astype(dtype, copy=False) if pieces else np.zeros(0, dtype)
+        dtype = np.float32 if pieces and all(a.dtype == np.float32 for a in pieces) else np.float64
+        rewards = np.concatenate(pieces, dtype=dtype) if pieces else np.zeros(0, dtype)
     if not rewards.size:
         return Ragged(rewards, offsets)
-    cacheable = (isinstance(trajectories, TrajectorySet) and isinstance(trajectories.rewards, np.memmap)
-                 and trajectories.rewards.mode == "r")
+    cacheable = isinstance(trajectories, TrajectorySet) and _read_only_map(trajectories.rewards)
     if cacheable and _KNOWN_FINITE.get(trajectories) is trajectories.rewards:
         return Ragged(rewards, offsets)
     if not _all_finite(rewards):
