@@ -37,7 +37,7 @@ import numba
 import numpy as np
 
 from ..errors import InvalidArgument
-from .simpson import _composite, _wr
+from .simpson import _composite, _wr, use_parallel
 from .validate import validate
 
 _jit = numba.njit(cache=True, nogil=True)
@@ -160,12 +160,10 @@ def causal(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid"):
     return QuadResult(float(value), int(n), piv[:n].copy())
 
 
-def causal_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=None):
+def causal_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
     """Causal sampling of S trajectories: ``(values (S,) float64, n_points (S,) int64)``, equal to :func:`causal`."""
-    from .core import _parallel
-
     a = validate(trajectories=trajectories, tol=tol, dt=dt, gamma=gamma, rule=rule)
     simpson = _simpson_flag(a.rule)
     rg = a.ragged
-    kernel = _many_parallel if _parallel(parallel, rg) else _many_serial
+    kernel = _many_parallel if use_parallel(parallel) else _many_serial
     return kernel(rg.rewards, rg.offsets, a.tol, a.dt, a.gamma, simpson)

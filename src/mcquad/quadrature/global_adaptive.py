@@ -42,7 +42,7 @@ import numba
 import numpy as np
 
 from ..errors import InvalidArgument
-from .simpson import _fine, _simp, _wr
+from .simpson import _fine, _simp, _wr, use_parallel
 from .validate import validate
 
 _jit = numba.njit(cache=True, nogil=True)
@@ -312,16 +312,14 @@ def global_adaptive(rewards, *, tol=None, max_points=None, dt=1.0, gamma=1.0, ru
 
 
 def global_adaptive_many(trajectories, *, tol=None, max_points=None, dt=1.0, gamma=1.0, rule="trapezoid",
-                         parallel=None):
+                         parallel=False):
     """Global adaptive on S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
 
     Equal to :func:`global_adaptive` one trajectory at a time; ``max_points`` is per trajectory.
     """
-    from .core import _parallel
-
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
     tol, max_points, simpson = _check(tol, max_points, a.rule)
     rg = a.ragged
     mp = np.iinfo(np.int64).max if max_points is None else max_points
-    kernel = _many_parallel if _parallel(parallel, rg) else _many_serial
+    kernel = _many_parallel if use_parallel(parallel) else _many_serial
     return kernel(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, simpson)

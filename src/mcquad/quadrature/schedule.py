@@ -15,7 +15,7 @@ import numba
 import numpy as np
 
 from ..errors import InvalidArgument
-from .simpson import _composite, _wr
+from .simpson import _composite, _wr, use_parallel
 from .validate import validate
 
 _jit = numba.njit(cache=True, nogil=True)
@@ -135,13 +135,11 @@ def fixed(rewards, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid"):
     return QuadResult(float(value), int(n), out[:n].copy())
 
 
-def fixed_many(trajectories, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=None):
+def fixed_many(trajectories, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
     """One schedule applied to S trajectories: ``(values (S,) float64, n_points (S,) int64)``, equal to :func:`fixed`."""
-    from .core import _parallel
-
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
     simpson = _simpson_flag(a.rule)
     p = check_pivots(pivots)
     rg = a.ragged
-    kernel = _many_parallel if _parallel(parallel, rg) else _many_serial
+    kernel = _many_parallel if use_parallel(parallel) else _many_serial
     return kernel(rg.rewards, rg.offsets, p, a.dt, a.gamma, simpson)

@@ -56,6 +56,12 @@ _STACK = 130
 # the same expressions keep the two rules' weights and sum trees identical.
 
 
+def use_parallel(parallel) -> bool:
+    """The batch kernels run serially unless asked (as mcquad.quadrature.core does: on a shared
+    machine a parallel loop with descheduled threads is far slower than serial)."""
+    return bool(parallel) and numba.get_num_threads() > 1
+
+
 @_jit
 def _wr(r, i, dt, gamma):
     """w_i * r_i in float64 (gamma == 1 skips pow: 1.0 * x == x exactly)."""

@@ -1,0 +1,592 @@
+"""Tests of the Simpson rule, global adaptive, the causal sampler and fixed schedules.
+
+Each compiled method is compared with a slow, obvious pure-Python reference
+below (same expressions in the same order, so results are bitwise equal),
+with closed forms (fitted convergence orders) and with scipy.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+import pytest
+import scipy.integrate
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra import numpy as hnp
+
+from mcquad import TrajectorySet
+from mcquad import quadrature as q
+from mcquad.errors import InvalidArgument
+
+EPS = np.finfo(np.float64).eps
+LENGTHS = (1, 2, 3, 4, 5, 6, 7, 9, 17, 100, 1000)
+SETTINGS = [(1.0, 1.0), (0.01, 1.0), (3.0, 0.999), (1.0, 0.9)]
+
+
+# -- the slow reference ---------------------------------------------------------------------------
+
+def wr(r, i, dt, gamma):
+    return gamma ** (i * dt) * float(r[i])
+
+
+def simp(xa, xm, xb, h0, h1, dt):
+    H = h0 + h1
+    return H * dt / 6 * ((2 - h1 / h0) * xa + (H * H) / (h0 * h1) * xm + (2 - h0 / h1) * xb)
+
+
+def fine(r, i, j, dt, gamma):
+    s = 0.0
+    for k in range(i, j):
+        s += dt * (wr(r, k, dt, gamma) + wr(r, k + 1, dt, gamma)) / 2
+    return s
+
+
+def trap(r, a, b, dt, gamma):
+    return (b - a) * dt * (wr(r, a, dt, gamma) + wr(r, b, dt, gamma)) / 2
+
+
+def composite_simpson(r, piv, dt, gamma):
+    """Simpson pairs, Cartwright's last interval when odd; fully observed stretches by the trapezoid."""
+    n = len(piv)
+    if n < 2:
+        return 0.0
+    if n == 2:
+        return trap(r, piv[0], piv[1], dt, gamma)
+    s = 0.0
+    k = 0
+    while k + 2 <= n - 1:
+        a, m, b = piv[k:k + 3]
+        s += fine(r, a, b, dt, gamma) if b - a == 2 else simp(wr(r, a, dt, gamma), wr(r, m, dt, gamma),
+                                                               wr(r, b, dt, gamma), m - a, b - m, dt)
+        k += 2
+    if k < n - 1:
+        a, m, b = piv[n - 3:]
+        if b - m == 1:
+            s += fine(r, m, b, dt, gamma)
+        else:
+            h0, h1 = m - a, b - m
+            alpha = (2 * h1 * h1 + 3 * h0 * h1) / (6 * (h1 + h0))
+            beta = (h1 * h1 + 3 * h0 * h1) / (6 * h0)
+            eta = (h1 * h1 * h1) / (6 * h0 * (h0 + h1))
+            s += dt * (alpha * wr(r, b, dt, gamma) + beta * wr(r, m, dt, gamma) - eta * wr(r, a, dt, gamma))
+    return s
+
+
+def uniform_pivots(L, h):
+    p = list(range(0, L, h))
+    if p[-1] != L - 1:
+        p.append(L - 1)
+    return p
+
+
+def adaptive_simpson(r, tol, dt=1.0, gamma=1.0, accept="fine"):
+    L = len(r)
+    seen = {0, L - 1}
+
+    def rec(i, j, t):
+        if j - i <= 4:
+            seen.update(range(i, j + 1))
+            return fine(r, i, j, dt, gamma)
+        c = (i + j) // 2
+        c1, c2 = (i + c) // 2, (c + j) // 2
+        seen.update((c1, c, c2))
+        xi, xc, xj = wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma)
+        s1 = simp(xi, xc, xj, c - i, j - c, dt)
+        s2 = simp(xi, wr(r, c1, dt, gamma), xc, c1 - i, c - c1, dt) + simp(xc, wr(r, c2, dt, gamma), xj,
+                                                                           c2 - c, j - c2, dt)
+        if abs(s2 - s1) > 15.0 * t or t == 0.0:
+            return rec(i, c, t / 2) + rec(c, j, t / 2)
+        return {"fine": s2, "coarse": s1, "richardson": s2 + (s2 - s1) / 15.0}[accept]
+
+    if L == 1:
+        return 0.0, [0]
+    return rec(0, L - 1, tol), sorted(seen)
+
+
+def global_ref(r, tol, max_points, dt=1.0, gamma=1.0, rule="trapezoid"):
+    """QAG over indices with heapq: (value, sorted pivots).  tol None/0: no tolerance stop."""
+    simpson = rule == "simpson"
+    L = len(r)
+    if L == 1:
+        return 0.0, [0]
+    last = L - 1
+    budget = L if max_points is None else min(max_points, L)
+    tol = 0.0 if tol is None else tol
+    seen = {0, last}
+    if simpson and last >= 2:
+        seen.add(last // 2)
+
+    def cost(m):
+        if simpson:
+            return 0 if m <= 2 else (1 if m == 3 else 2)
+        return 0 if m <= 1 else 1
+
+    def coarse(i, j):
+        if simpson and j - i >= 2:
+            c = (i + j) // 2
+            return simp(wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma), c - i, j - c, dt)
+        return trap(r, i, j, dt, gamma)
+
+    def evaluate(i, j):
+        """(value, error, exact); observes the node's new points."""
+        m = j - i
+        c = (i + j) // 2
+        if simpson:
+            if m <= 4:
+                seen.update(range(i, j + 1))
+                return fine(r, i, j, dt, gamma), 0.0, True
+            c1, c2 = (i + c) // 2, (c + j) // 2
+            seen.update((c1, c2))
+            xi, xc, xj = wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma)
+            s1 = simp(xi, xc, xj, c - i, j - c, dt)
+            s2 = simp(xi, wr(r, c1, dt, gamma), xc, c1 - i, c - c1, dt) + simp(xc, wr(r, c2, dt, gamma), xj,
+                                                                               c2 - c, j - c2, dt)
+            return s2, abs(s2 - s1) / 15.0, False
+        if m <= 1:
+            return trap(r, i, j, dt, gamma), 0.0, True
+        seen.add(c)
+        xi, xc, xj = wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma)
+        f = (c - i) * dt * (xi + xc) / 2 + (j - c) * dt * (xc + xj) / 2
+        if m == 2:
+            return f, 0.0, True
+        return f, abs((j - i) * dt * (xi + xj) / 2 - f), False
+
+    leaves = []
+    heap = []
+    esum = 0.0
+
+    def place(i, j):
+        nonlocal esum
+        if cost(j - i) <= budget - len(seen):
+            v, e, exact = evaluate(i, j)
+            if exact:
+                leaves.append((i, v))
+            else:
+                heapq.heappush(heap, (-e, i, j, v))
+                esum += e
+        else:
+            leaves.append((i, coarse(i, j)))
+
+    place(0, last)
+    while heap and len(seen) < budget and not (tol > 0 and esum <= tol):
+        e, i, j, _ = heapq.heappop(heap)
+        esum -= -e
+        c = (i + j) // 2
+        full_split = cost(c - i) + cost(j - c) <= budget - len(seen)
+        place(i, c)
+        place(c, j)
+        if not full_split:
+            break
+    leaves += [(i, v) for _, i, _, v in heap]
+    s = 0.0
+    for _, v in sorted(leaves):
+        s += v
+    return s, sorted(seen)
+
+
+def divided(ts, ys, dt):
+    d = list(ys)
+    tt = [t * dt for t in ts]
+    p = len(ts) - 1
+    for level in range(1, p + 1):
+        for k in range(p, level - 1, -1):
+            d[k] = (d[k] - d[k - 1]) / (tt[k] - tt[k - level])
+    f = 1.0
+    for k in range(2, p + 1):
+        f *= k
+    return f * d[p]
+
+
+def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid"):
+    """Reads r only through observe(), which records the index: the pivots are what was read."""
+    simpson = rule == "simpson"
+    L = len(r)
+    piv, ys = [0], [wr(r, 0, dt, gamma)]
+    if L == 1:
+        return 0.0, piv
+    p, C, period = (4, 180.0, 2) if simpson else (2, 12.0, 1)
+    T = (L - 1) * dt
+    step, s = 1, 0.0
+    while piv[-1] < L - 1:
+        nxt = min(piv[-1] + step, L - 1)
+        y = wr(r, nxt, dt, gamma)
+        s += (nxt - piv[-1]) * dt * (ys[-1] + y) / 2
+        piv.append(nxt)
+        ys.append(y)
+        k = len(piv) - 1
+        if k >= p and k % period == 0:
+            D = abs(divided(piv[-p - 1:], ys[-p - 1:], dt))
+            if D == 0.0:
+                grown = step * 4.0
+            else:
+                grown = min(max(0.9 * (C * tol / (T * D)) ** (1.0 / p) / dt, step * 0.25), step * 4.0)
+            step = max(1, math.floor(grown))
+    if simpson:
+        s = composite_simpson(r, piv, dt, gamma)
+    return s, piv
+
+
+def signals(rng, L):
+    t = np.arange(L, dtype=np.float64)
+    spike = np.zeros(L)
+    spike[rng.integers(L)] = 5.0
+    return {
+        "noise": rng.normal(size=L),
+        "smooth": np.sin(t / max(L, 1) * 7.0) + 0.1 * t / max(L, 1),
+        "steps": np.repeat(rng.integers(-3, 4, size=L // 7 + 1), 7)[:L].astype(np.float64),
+        "spike": spike,
+        "float32": rng.normal(size=L).astype(np.float32),
+    }
+
+
+def _check_pivots(res, L):
+    p = res.pivots
+    assert p.dtype == np.int64
+    assert res.n_points == len(p) <= L
+    assert p[0] == 0 and p[-1] == L - 1
+    assert np.all(np.diff(p) > 0)
+
+
+# -- Simpson ------------------------------------------------------------------------------------
+
+CLOSED_FORMS = {
+    "exp": (np.exp, lambda T: math.exp(T) - 1, 3.0),
+    "sin": (np.sin, lambda T: 1 - math.cos(T), 4.0),
+    "quartic": (lambda t: t**4 - t, lambda T: T**5 / 5 - T**2 / 2, 2.0),
+}
+
+
+@pytest.mark.parametrize("name", sorted(CLOSED_FORMS))
+@pytest.mark.parametrize("L", [2**12 + 1, 3 * 2**11 + 17])  # an even, then an odd number of intervals
+def test_uniform_simpson_converges_at_order_four(name, L):
+    f, exact, T = CLOSED_FORMS[name]
+    dt = T / (L - 1)
+    r = f(np.arange(L) * dt)
+    hs = np.array([8, 16, 32, 64])
+    res = [q.uniform(r, int(h), dt=dt, rule="simpson") for h in hs]
+    assert all(x.pivots[-1] - x.pivots[-2] > 1 for x in res)  # no unit last interval: pure Simpson
+    errors = np.array([abs(x.value - exact(T)) for x in res])
+    order = np.polyfit(np.log(hs * dt), np.log(errors), 1)[0]
+    # Composite Simpson: error = -(T/180) f''''(xi) h^4 + O(h^6); Cartwright's last interval is O(h^4) too.
+    assert 3.8 < order < 4.2, (order, errors)
+
+
+def test_uniform_simpson_is_exact_on_cubics_and_matches_scipy():
+    L = 4097
+    x = np.arange(L, dtype=np.float64)
+    r = 2 * x**3 - x**2 + 3
+    exact = (L - 1) ** 4 / 2 - (L - 1) ** 3 / 3 + 3 * (L - 1)
+    for h in (2, 8, 64, 512):  # equal halves: Simpson integrates cubics exactly
+        assert q.uniform(r, h, rule="simpson").value == pytest.approx(exact, rel=1e-13)
+    rng = np.random.default_rng(5)
+    for L in (3, 4, 5, 17, 1000, 1001):
+        r = rng.normal(size=L)
+        for dt, gamma in [(1.0, 1.0), (0.05, 0.97)]:
+            for h in (2, 3, 10, 64):
+                res = q.uniform(r, h, dt=dt, gamma=gamma, rule="simpson")
+                p = res.pivots
+                assert p.tolist() == q.uniform(r, h).pivots.tolist()  # same cost as the trapezoid
+                if len(p) > 2 and p[-1] - p[-2] == 1:
+                    continue  # documented: a unit last interval is the trapezoid, not Cartwright's
+                expected = scipy.integrate.simpson(gamma ** (p * dt) * r[p], x=p * dt)
+                # Same formulas, different association: agree to a few ulps of the sum of |terms|.
+                scale = dt * h * np.abs(r).sum() + 1e-300
+                assert abs(res.value - expected) <= 100 * EPS * scale, (L, h)
+
+
+@pytest.mark.parametrize("L", LENGTHS)
+def test_simpson_matches_reference_exactly(L):
+    rng = np.random.default_rng(L)
+    for name, r in signals(rng, L).items():
+        for dt, gamma in SETTINGS:
+            for h in (1, 2, 3, 5, 16, 999, 5000):
+                res = q.uniform(r, h, dt=dt, gamma=gamma, rule="simpson")
+                piv = uniform_pivots(L, h)
+                assert res.value == composite_simpson(r, piv, dt, gamma), (name, h)
+                assert res.pivots.tolist() == piv
+            for tol in (0.0, 1e-9, 1e-3, 0.3, 10.0, math.inf):
+                for accept in ("fine", "coarse", "richardson"):
+                    res = q.adaptive(r, tol, dt=dt, gamma=gamma, rule="simpson", accept=accept)
+                    value, pivots = adaptive_simpson(r, tol, dt, gamma, accept)
+                    ctx = (name, dt, gamma, tol, accept)
+                    assert res.value == value, ctx
+                    assert res.pivots.tolist() == pivots, ctx
+                    assert res.n_points == len(pivots)
+
+
+def test_simpson_sees_every_point_gives_the_ground_truth():
+    rng = np.random.default_rng(2)
+    for L in (1, 2, 3, 6, 1001):
+        r = rng.normal(size=L)
+        G = q.full(r, dt=0.1)
+        bound = 4 * L * EPS * 0.1 * np.abs(r).sum() + 1e-300  # summation order only
+        assert abs(q.uniform(r, 1, dt=0.1, rule="simpson").value - G) <= bound
+        res = q.adaptive(np.ones(L) if L > 3 else r, 0.0, rule="simpson")
+        assert res.n_points == L
+        assert abs(q.adaptive(r, 0.0, dt=0.1, rule="simpson").value - G) <= bound
+
+
+@pytest.mark.parametrize("name", ["exp", "sin"])
+def test_adaptive_simpson_error_follows_n_to_the_minus_four(name):
+    f, exact, T = CLOSED_FORMS[name]
+    L = 2**16 + 1
+    dt = T / (L - 1)
+    r = f(np.arange(L) * dt)
+    tols = 10.0 ** -np.arange(4, 11)
+    res = [q.adaptive(r, tol, dt=dt, rule="simpson") for tol in tols]
+    n = np.array([x.n_points for x in res])
+    err = np.array([abs(x.value - exact(T)) for x in res])
+    assert np.all(np.diff(n) > 0)
+    assert np.all(err <= 2 * tols), (err, tols)  # the 15 tol test bounds S2's error by ~tol
+    order = np.polyfit(np.log(n), np.log(err), 1)[0]
+    assert -4.6 < order < -3.4, (order, n, err)
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_simpson_many_equal_single(parallel):
+    rng = np.random.default_rng(3)
+    trajs = [np.cumsum(rng.normal(size=L)) for L in (1, 2, 3, 5, 17, 1000, 4097)]
+    for source in (trajs, TrajectorySet.from_list(trajs)):
+        v, n = q.uniform_many(source, 7, dt=0.1, gamma=0.9, rule="simpson", parallel=parallel)
+        singles = [q.uniform(r, 7, dt=0.1, gamma=0.9, rule="simpson") for r in trajs]
+        assert v.tolist() == [s.value for s in singles] and n.tolist() == [s.n_points for s in singles]
+        tols = [0.0, 1e-3, 0.5]
+        V, N = q.adaptive_many_tols(source, tols, rule="simpson", accept="richardson", parallel=parallel)
+        for k, tol in enumerate(tols):
+            singles = [q.adaptive(r, tol, rule="simpson", accept="richardson") for r in trajs]
+            assert V[k].tolist() == [s.value for s in singles] and N[k].tolist() == [s.n_points for s in singles]
+
+
+# -- global adaptive --------------------------------------------------------------------------
+
+@pytest.mark.parametrize("L", LENGTHS)
+def test_global_adaptive_matches_reference_exactly(L):
+    rng = np.random.default_rng(50 + L)
+    for name, r in signals(rng, L).items():
+        for dt, gamma in SETTINGS[:3]:
+            for rule in ("trapezoid", "simpson"):
+                for tol, mp in [(None, 3), (None, 4), (None, 7), (None, 40), (None, 10**6), (1e-3, None),
+                                (0.5, 20), (0.0, None), (math.inf, 5)]:
+                    res = q.global_adaptive(r, tol=tol, max_points=mp, dt=dt, gamma=gamma, rule=rule)
+                    value, pivots = global_ref(r, tol, mp, dt, gamma, rule)
+                    ctx = (name, dt, gamma, rule, tol, mp)
+                    assert res.value == value, ctx
+                    assert res.pivots.tolist() == pivots, ctx
+                    _check_pivots(res, L)
+
+
+@settings(max_examples=60, deadline=None)
+@given(hnp.arrays(np.float64, st.integers(1, 300), elements=st.floats(-1e3, 1e3)),
+       st.integers(3, 400), st.sampled_from(["trapezoid", "simpson"]))
+def test_prop_global_adaptive_never_exceeds_max_points(r, mp, rule):
+    res = q.global_adaptive(r, max_points=mp, rule=rule)
+    _check_pivots(res, len(r))
+    assert res.n_points <= mp
+    if rule == "trapezoid":
+        assert res.n_points == min(mp, len(r))  # one point per evaluation: the budget is used exactly
+    else:
+        assert res.n_points >= min(mp, len(r)) - 1
+    v, n = q.global_adaptive_many([r, r[: len(r) // 2 + 1]], max_points=mp, rule=rule)
+    assert (v[0], n[0]) == (res.value, res.n_points)
+
+
+def test_global_adaptive_full_budget_and_zero_tol_give_the_ground_truth():
+    rng = np.random.default_rng(8)
+    for L in (1, 2, 5, 64, 1001):
+        r = rng.normal(size=L)
+        G = q.full(r)
+        bound = 4 * L * EPS * np.abs(r).sum() + 1e-300
+        for rule in ("trapezoid", "simpson"):
+            for kw in ({"max_points": max(L, 3)}, {"max_points": 10 * L + 3}, {"tol": 0.0}):
+                res = q.global_adaptive(r, rule=rule, **kw)
+                assert res.n_points == L and abs(res.value - G) <= bound, (L, rule, kw)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(3, 3000), st.floats(0, 1), st.integers(-20, 20), st.sampled_from(["trapezoid", "simpson"]))
+def test_prop_global_adaptive_is_exact_on_piecewise_linear_signals(L, u, slope, rule):
+    # One kink at a grid index k: every node containing k inside has a nonzero error estimate
+    # (three points of the trapezoid's test are not collinear), so refinement closes in on k,
+    # and the linear pieces are integrated exactly.  Integer data and dt = 1 keep the
+    # trapezoid exact in binary; Simpson's 1/6 leaves a rounding error.
+    x = np.arange(L, dtype=np.float64)
+    k = int(u * (L - 1))
+    r = 3.0 + slope * np.maximum(x - k, 0.0)
+    res = q.global_adaptive(r, tol=1e-9, max_points=L, rule=rule)
+    if rule == "trapezoid":
+        assert res.value == q.full(r)
+    else:
+        assert res.value == pytest.approx(q.full(r), rel=1e-13, abs=1e-12)
+    assert res.n_points <= 5 + 6 * math.ceil(math.log2(L))  # refines only around the kink
+
+
+def test_global_adaptive_with_several_kinks_and_a_full_budget_is_exact():
+    x = np.arange(4001, dtype=np.float64)
+    r = 1.0 + 2 * np.maximum(x - 1234, 0) - 5 * np.maximum(x - 2900, 0) + 3 * np.maximum(x - 3333, 0)
+    for rule in ("trapezoid", "simpson"):
+        res = q.global_adaptive(r, tol=1e-9, max_points=4001, rule=rule)
+        assert res.value == pytest.approx(q.full(r), rel=1e-14) and res.n_points < 200, rule
+    # Several kinks inside one node can cancel in an error estimate (S1 == S2 by coincidence):
+    # then only observing everything is sure to be exact.
+    r = 3.0 + np.maximum(x[:65] - 5, 0) + np.maximum(x[:65] - 7, 0)
+    assert q.global_adaptive(r, tol=1e-9, rule="simpson").value != q.full(r)
+    assert q.global_adaptive(r, max_points=65, rule="simpson").value == pytest.approx(q.full(r), rel=1e-15)
+
+
+def test_global_adaptive_beats_uniform_at_equal_points_on_a_jump():
+    L = 50001
+    t = np.arange(L) / (L - 1)
+    r = np.sin(3 * t) + (t > 0.3137)
+    G = q.full(r)
+    for rule in ("trapezoid", "simpson"):
+        g = q.global_adaptive(r, max_points=101, rule=rule)
+        u = q.uniform(r, 500, rule=rule)
+        assert g.n_points <= u.n_points
+        assert abs(g.value - G) < 0.1 * abs(u.value - G), rule
+
+
+# -- causal -------------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("L", LENGTHS)
+def test_causal_matches_reference_exactly(L):
+    rng = np.random.default_rng(70 + L)
+    for name, r in signals(rng, L).items():
+        for dt, gamma in SETTINGS:
+            for rule in ("trapezoid", "simpson"):
+                for tol in (0.0, 1e-6, 1e-2, 1.0, 1e3, math.inf):
+                    res = q.causal(r, tol, dt=dt, gamma=gamma, rule=rule)
+                    value, pivots = causal_ref(r, tol, dt, gamma, rule)
+                    ctx = (name, dt, gamma, rule, tol)
+                    assert res.value == value, ctx
+                    assert res.pivots.tolist() == pivots, ctx
+                    _check_pivots(res, L)
+
+
+@settings(max_examples=80, deadline=None)
+@given(hnp.arrays(np.float64, st.integers(2, 400), elements=st.floats(-100, 100)),
+       st.floats(0, 1), st.floats(1e-6, 1e3), st.integers(0, 2**32 - 1), st.sampled_from(["trapezoid", "simpson"]))
+def test_prop_causal_pivots_before_t_ignore_the_future(r, u, tol, seed, rule):
+    L = len(r)
+    t = int(u * (L - 1))
+    changed = r.copy()
+    changed[t + 1:] = np.random.default_rng(seed).normal(scale=50, size=L - t - 1)
+    a = q.causal(r, tol, rule=rule).pivots
+    b = q.causal(changed, tol, rule=rule).pivots
+    assert a[a <= t].tolist() == b[b <= t].tolist()
+    # Even the first observation after t is decided before it is read.
+    assert a[a > t][:1].tolist() == b[b > t][:1].tolist()
+
+
+def test_causal_zero_tol_is_the_ground_truth_and_smooth_signals_grow_the_step():
+    rng = np.random.default_rng(9)
+    r = rng.normal(size=777)
+    res = q.causal(r, 0.0, dt=0.3, gamma=0.9)
+    assert res.n_points == 777 and res.value == q.full(r, dt=0.3, gamma=0.9)
+    L = 50001
+    smooth = np.sin(np.arange(L) / L * 6.0) + 1.0
+    G = q.full(smooth)  # ~5e4
+    for rule in ("trapezoid", "simpson"):
+        n_prev = 0
+        for tol in (1.0, 0.1):
+            c = q.causal(smooth, tol, rule=rule)
+            assert n_prev < c.n_points < L / 20
+            assert abs(c.value - G) <= 2 * tol, (rule, tol)  # errors per step add up to ~tol at most
+            n_prev = c.n_points
+
+
+# -- fixed schedules ----------------------------------------------------------------------------
+
+def test_fixed_clips_to_each_trajectory_and_matches_numpy():
+    rng = np.random.default_rng(11)
+    sched = np.array([0, 3, 10, 50, 200, 999, 1000, 5000])
+    trajs = [rng.normal(size=L) for L in (1, 2, 4, 11, 51, 1000, 1001, 6000)]
+    for r in trajs:
+        L = len(r)
+        res = q.fixed(r, sched, dt=0.5, gamma=0.99)
+        expected = sorted({0, L - 1} | {int(p) for p in sched if p < L - 1})
+        assert res.pivots.tolist() == expected
+        p = res.pivots
+        np.testing.assert_allclose(res.value, np.trapezoid(0.99 ** (p * 0.5) * r[p], x=p * 0.5), rtol=1e-12,
+                                   atol=1e-12)
+        s = q.fixed(r, sched, rule="simpson")
+        assert s.value == composite_simpson(r, expected, 1.0, 1.0)
+    for parallel in (False, True):
+        for rule in ("trapezoid", "simpson"):
+            v, n = q.fixed_many(trajs, sched, dt=0.5, gamma=0.99, rule=rule, parallel=parallel)
+            singles = [q.fixed(r, sched, dt=0.5, gamma=0.99, rule=rule) for r in trajs]
+            assert v.tolist() == [s.value for s in singles] and n.tolist() == [s.n_points for s in singles]
+    r = rng.normal(size=300)
+    assert q.fixed(r, np.arange(300)).value == q.full(r)
+    assert q.fixed(r, []).pivots.tolist() == [0, 299]
+    assert q.fixed(r, q.uniform(r, 7).pivots).value == q.uniform(r, 7).value
+
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_global_and_causal_many_equal_single(parallel):
+    rng = np.random.default_rng(12)
+    trajs = [np.cumsum(rng.normal(size=L)).astype(np.float32) for L in (1, 2, 3, 5, 17, 1000, 4097)]
+    for source in (trajs, TrajectorySet.from_list(trajs, dtype=np.float32)):
+        for rule in ("trapezoid", "simpson"):
+            v, n = q.global_adaptive_many(source, tol=1e-2, max_points=60, dt=0.1, rule=rule, parallel=parallel)
+            singles = [q.global_adaptive(r, tol=1e-2, max_points=60, dt=0.1, rule=rule) for r in trajs]
+            assert v.tolist() == [s.value for s in singles] and n.tolist() == [s.n_points for s in singles]
+            v, n = q.causal_many(source, 0.1, dt=0.1, gamma=0.95, rule=rule, parallel=parallel)
+            singles = [q.causal(r, 0.1, dt=0.1, gamma=0.95, rule=rule) for r in trajs]
+            assert v.tolist() == [s.value for s in singles] and n.tolist() == [s.n_points for s in singles]
+
+
+# -- bad inputs ---------------------------------------------------------------------------------
+
+GOOD = np.arange(5.0)
+BAD_CALLS = [
+    (lambda: q.global_adaptive(GOOD), r"needs tol or max_points"),
+    (lambda: q.global_adaptive_many([GOOD]), r"needs tol or max_points"),
+    (lambda: q.global_adaptive(GOOD, max_points=1), r"max_points must be an integer >= 2 for rule 'trapezoid', got 1"),
+    (lambda: q.global_adaptive(GOOD, max_points=2, rule="simpson"), r"max_points must be an integer >= 3 for rule 'simp"),
+    (lambda: q.global_adaptive(GOOD, max_points=4.0), r"max_points must be an integer"),
+    (lambda: q.global_adaptive(GOOD, max_points=True), r"max_points must be an integer"),
+    (lambda: q.global_adaptive(GOOD, tol=-1.0), r"tol must be a number >= 0"),
+    (lambda: q.global_adaptive(GOOD, tol=float("nan")), r"tol must be a number >= 0"),
+    (lambda: q.global_adaptive(GOOD, tol=1.0, rule="xyz"), r"unknown rule 'xyz'"),
+    (lambda: q.global_adaptive(np.array([1.0, np.nan]), tol=1.0), r"rewards must be finite"),
+    (lambda: q.global_adaptive(GOOD, tol=1.0, dt=0.0), r"dt must be a positive finite number"),
+    (lambda: q.causal(GOOD, -1.0), r"tol must be a number >= 0"),
+    (lambda: q.causal(GOOD, None), r"tol must be a number >= 0"),
+    (lambda: q.causal(GOOD, 1.0, gamma=2.0), r"gamma must be in \(0, 1\]"),
+    (lambda: q.causal_many([GOOD, np.zeros(0)], 1.0), r"trajectories\[1\] is empty"),
+    (lambda: q.causal(np.zeros((2, 2)), 1.0), r"rewards must be 1-D"),
+    (lambda: q.fixed(GOOD, [3, 1]), r"pivots must be strictly increasing, got 3 then 1 at index 1"),
+    (lambda: q.fixed(GOOD, [1, 1]), r"pivots must be strictly increasing"),
+    (lambda: q.fixed(GOOD, [-1, 2]), r"pivots must be >= 0, got -1"),
+    (lambda: q.fixed(GOOD, [0.5, 2.0]), r"pivots must be integers"),
+    (lambda: q.fixed(GOOD, [[1, 2]]), r"pivots must be a 1-D array"),
+    (lambda: q.fixed_many([GOOD], [2, 1]), r"pivots must be strictly increasing"),
+    (lambda: q.fixed(GOOD, [1], rule="nope"), r"unknown rule 'nope'"),
+    (lambda: q.uniform(GOOD, 0, rule="simpson"), r"h must be an integer >= 1, got 0"),
+    (lambda: q.adaptive(GOOD, 1.0, rule="simpson", accept="xyz"),
+     r"unknown accept mode 'xyz' for rule 'simpson' \(valid: 'fine', 'coarse', 'richardson'\)"),
+]
+
+
+@pytest.mark.parametrize("call,match", BAD_CALLS, ids=[m for _, m in BAD_CALLS])
+def test_bad_input_raises_invalid_argument(call, match):
+    with pytest.raises(InvalidArgument, match=match):
+        call()
+
+
+def test_rules_without_a_global_or_causal_kernel_are_refused():
+    def unsupported(*args):
+        raise NotImplementedError
+
+    q.register_rule(q.Rule("left_test", unsupported, unsupported, unsupported, unsupported))
+    try:
+        for call in (lambda: q.global_adaptive(GOOD, tol=1.0, rule="left_test"),
+                     lambda: q.causal(GOOD, 1.0, rule="left_test"),
+                     lambda: q.fixed(GOOD, [2], rule="left_test")):
+            with pytest.raises(InvalidArgument, match=r"rule 'left_test' is not supported .*'trapezoid', 'simpson'"):
+                call()
+    finally:
+        del q.RULES["left_test"]
