@@ -312,6 +312,7 @@ class Trainer:
         bar = tqdm(total=c.steps, initial=self.t, unit="step", disable=self.quiet,
                    desc=f"DAU {c.env}", smoothing=0.05)
         obs = self.envs.obs.copy()
+        last_plot = time.perf_counter()
         while self.t < c.steps:
             a = self._explore(obs)
             s2, r, te, tr, nxt = self.envs.step(a)
@@ -344,8 +345,11 @@ class Trainer:
                 bar.set_postfix(ret=f"{self._recent()[0]:.3g}", ev=f"{self.last_eval[0]:.3g}")
             if self.t % c.ckpt_every < n or self.t >= c.steps:
                 self._save(self.out / "last.pt", replay=True)
-                self.plot()
+                if time.perf_counter() - last_plot > 300:
+                    self.plot()
+                    last_plot = time.perf_counter()
         bar.close()
+        self.plot()
         return self
 
     def _recent(self, k=20):
