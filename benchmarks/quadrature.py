@@ -86,44 +86,46 @@ def main(argv=None):
     X = smooth_rewards(rng, S, L)
     ts = TrajectorySet.from_list(list(X), dtype=np.float32)
     tol = tol_for_points(ts, args.points)
-    _, n = q.adaptive_many(ts, tol)
-    nref = args.ref_starts
-    t_ref = best(lambda: [ref.adaptive(ts[s], tol) for s in range(nref)], repeat=3) / nref
-    for s in range(nref):  # the fast path and the reference agree bitwise
-        assert ref.adaptive(ts[s], tol)[0] == q.adaptive(ts[s], tol).value
-    t_one = best(lambda: [q.adaptive(ts[s], tol) for s in range(S)], repeat=3) / S
-    t_mem = best(lambda: q.adaptive_many(ts, tol, parallel=False)) / S
-    with tempfile.TemporaryDirectory() as tmp:
-        loaded = TrajectorySet.load(ts.save(Path(tmp) / "set"))  # memory mapped, as sweeps see it
-        assert np.array_equal(q.adaptive_many(loaded, tol)[0], q.adaptive_many(ts, tol)[0])
-        t_ser = best(lambda: q.adaptive_many(loaded, tol, parallel=False)) / S
-        t_par = best(lambda: q.adaptive_many(loaded, tol, parallel=True), repeat=15) / S
-        del loaded
-    print(f"[2] adaptive_many, {S} x {L:,} float32, tol={tol:.4g}, mean points {n.mean():.0f}")
-    print(f"    reference (pure Python, {nref} traj) {t_ref * 1e6:9.1f} us/traj "
-          f"({t_ref / n[:nref].mean() * 1e6:.2f} us/point)")
-    print(f"    adaptive, one call per traj        {t_one * 1e6:9.2f} us/traj {t_ref / t_one:7.0f}x faster")
-    print(f"    adaptive_many, in-memory set       {t_mem * 1e6:9.2f} us/traj {t_ref / t_mem:7.0f}x faster "
-          "(includes the finiteness scan of all samples)")
-    print(f"    adaptive_many, loaded set, serial  {t_ser * 1e6:9.2f} us/traj {t_ref / t_ser:7.0f}x faster "
-          "(target >= 300x; scan cached)")
-    print(f"    adaptive_many, loaded set, parallel{t_par * 1e6:9.2f} us/traj {t_ref / t_par:7.0f}x faster")
-
-    # 3. uniform_many at the step giving the same ~500 points, and full_many vs numpy
     h = max(1, (L - 1) // (args.points - 1))
-    _, nu = q.uniform_many(ts, h)
-    t_uref = best(lambda: [ref.uniform(ts[s], h) for s in range(nref)], repeat=3) / nref
-    t_user = best(lambda: q.uniform_many(ts, h, parallel=False)) / S
-    t_upar = best(lambda: q.uniform_many(ts, h, parallel=True)) / S
-    t_fnp = best(lambda: np.trapezoid(X, axis=1), repeat=5) / S
-    t_fm = best(lambda: q.full_many(ts), repeat=5) / S
-    print(f"[3] uniform_many, h={h}, points {nu.mean():.0f}")
-    print(f"    reference                    {t_uref * 1e6:9.1f} us/traj")
-    print(f"    uniform_many serial          {t_user * 1e6:9.2f} us/traj   {t_uref / t_user:7.0f}x faster")
-    print(f"    uniform_many parallel        {t_upar * 1e6:9.2f} us/traj   {t_uref / t_upar:7.0f}x faster")
+    nref = args.ref_starts
+    with tempfile.TemporaryDirectory() as tmp:
+        # A loaded (memory-mapped, read-only) set, as sweeps see it: its finiteness
+        # scan is done once per set and remembered, so calls time the kernels.
+        loaded = TrajectorySet.load(ts.save(Path(tmp) / "set"))
+        v, n = q.adaptive_many(loaded, tol)
+        assert np.array_equal(v, q.adaptive_many(ts, tol)[0])
+        for s in range(nref):  # the fast path and the reference agree bitwise
+            assert ref.adaptive(ts[s], tol)[0] == v[s]
+        t_ref = best(lambda: [ref.adaptive(ts[s], tol) for s in range(nref)], repeat=3) / nref
+        t_one = best(lambda: [q.adaptive(ts[s], tol) for s in range(S)], repeat=3) / S
+        t_scan = best(lambda: q.validate.validate(trajectories=ts)) / S
+        t_mem = best(lambda: q.adaptive_many(ts, tol)) / S
+        t_ser = best(lambda: q.adaptive_many(loaded, tol)) / S
+        t_par = best(lambda: q.adaptive_many(loaded, tol, parallel=True), repeat=15) / S
+
+        _, nu = q.uniform_many(loaded, h)
+        t_uref = best(lambda: [ref.uniform(ts[s], h) for s in range(nref)], repeat=3) / nref
+        t_user = best(lambda: q.uniform_many(loaded, h)) / S
+        t_upar = best(lambda: q.uniform_many(loaded, h, parallel=True), repeat=15) / S
+        t_fnp = best(lambda: np.trapezoid(X, axis=1), repeat=5) / S
+        t_fm = best(lambda: q.full_many(loaded), repeat=5) / S
+        del loaded
+
+    print(f"[2] adaptive_many, {S} x {L:,} float32, tol={tol:.4g}, mean points {n.mean():.0f}")
+    print(f"    reference (pure Python, {nref} traj)  {t_ref * 1e6:9.1f} us/traj "
+          f"({t_ref / n[:nref].mean() * 1e6:.2f} us/point)")
+    print(f"    adaptive, one call per traj         {t_one * 1e6:9.2f} us/traj {t_ref / t_one:6.0f}x faster")
+    print(f"    adaptive_many, loaded set, serial   {t_ser * 1e6:9.2f} us/traj {t_ref / t_ser:6.0f}x faster"
+          " (target >= 300x)")
+    print(f"    adaptive_many, loaded set, parallel {t_par * 1e6:9.2f} us/traj {t_ref / t_par:6.0f}x faster")
+    print(f"    adaptive_many, in-memory set        {t_mem * 1e6:9.2f} us/traj {t_ref / t_mem:6.0f}x faster"
+          f" (rescans every sample for NaN/inf: {t_scan * 1e6:.1f} us/traj of it)")
+    print(f"[3] uniform_many, h={h}, points {nu.mean():.0f}, loaded set")
+    print(f"    reference                           {t_uref * 1e6:9.1f} us/traj")
+    print(f"    uniform_many serial                 {t_user * 1e6:9.2f} us/traj {t_uref / t_user:6.0f}x faster")
+    print(f"    uniform_many parallel               {t_upar * 1e6:9.2f} us/traj {t_uref / t_upar:6.0f}x faster")
     print(f"    full_many vs numpy.trapezoid(X, axis=1): {t_fm * 1e6:.1f} vs {t_fnp * 1e6:.1f} us/traj "
           f"(ratio {t_fm / t_fnp:.2f}x)")
-
 
 if __name__ == "__main__":
     main()

@@ -32,7 +32,7 @@ class Ragged(NamedTuple):
         return np.diff(self.offsets)
 
 
-_CHUNK = 1 << 20
+_CHUNK = 1 << 18
 # Loaded TrajectorySets whose rewards are known finite -> that array.  A
 # read-only memory map (TrajectorySet.load, checksum verified) cannot change
 # under us, so repeated calls on one loaded set (a sweep) scan it once.
