@@ -30,8 +30,8 @@ from numba.extending import intrinsic
 
 from .rules import Rule, register_rule
 
-# Bisection depth is at most ceil(log2(L)) <= 63; each stack holds at most one
-# entry per depth level plus one.
+# Bisection depth is at most ceil(log2(L)) <= 63; a depth-first stack holds at
+# most one pending right half per level plus the current pair.
 _STACK = 130
 
 _jit = numba.njit(cache=True, nogil=True)
@@ -44,7 +44,7 @@ def _prefetch(typingctx, arr, idx):
     Adaptive traversal reads one sample per node at an address that depends on
     the previous decision, so on sets larger than the cache every node waits for
     memory; fetching both children's midpoints early overlaps those waits
-    (measured 10-40% faster on 40 MB - 400 MB sets, benchmarks/quadrature.py).
+    (measured 10-40% faster on float32 sets of 40-400 MB, ~500 points each).
     """
     def codegen(context, builder, signature, args):
         aryty = signature.args[0]
