@@ -52,6 +52,15 @@ def test_adaptive_matches_reference_exactly(L):
                     assert res.n_points == len(pivots), ctx
 
 
+def test_tol0_matches_reference_exactly_for_every_small_length():
+    # tol = 0 has its own kernel that unrolls blocks of up to 8 leaves: cover every block size.
+    rng = np.random.default_rng(0)
+    for L in list(range(1, 70)) + [1025, 4099]:
+        r = rng.normal(size=L)
+        for dt, gamma in [(1.0, 1.0), (0.3, 0.99)]:
+            assert q.adaptive(r, 0.0, dt=dt, gamma=gamma).value == ref.adaptive(r, 0.0, dt, gamma)[0], L
+
+
 @pytest.mark.parametrize("L", LENGTHS)
 def test_uniform_and_full_match_reference_exactly(L):
     rng = np.random.default_rng(100 + L)

@@ -114,11 +114,26 @@ def _push_value(vs, vd, nv, v, d):
     return nv
 
 
+@numba.njit(inline="always")
+def _t2(q, o):
+    return q[o] + q[o + 1]
+
+
+@numba.njit(inline="always")
+def _t3(q, o):
+    return q[o] + (q[o + 1] + q[o + 2])
+
+
+@numba.njit(inline="always")
+def _t4(q, o):
+    return (q[o] + q[o + 1]) + (q[o + 2] + q[o + 3])
+
+
 @_jit
 def _tree_sum(r, dt, gamma):
     """Adaptive(tol=0): every interval splits, so the value is the leaves Q(k, k+1)
-    summed over the bisection tree of [0, L-1].  Blocks of <= 4 leaves are
-    unrolled in the same tree order (left half = floor(n/2) leaves)."""
+    summed over the bisection tree of [0, L-1].  Blocks of <= 8 leaves are
+    unrolled in the same tree order (a block of n splits into n//2 and n - n//2)."""
     L = r.shape[0]
     if L == 1:
         return 0.0
@@ -127,6 +142,7 @@ def _tree_sum(r, dt, gamma):
     sd = np.empty(_STACK, np.int64)
     vs = np.empty(_STACK, np.float64)
     vd = np.empty(_STACK, np.int64)
+    q = np.empty(8, np.float64)
     nv = 0
     si[0] = 0
     sj[0] = L - 1
@@ -138,7 +154,7 @@ def _tree_sum(r, dt, gamma):
         j = sj[top]
         d = sd[top]
         n = j - i
-        if n > 4:
+        if n > 8:
             c = (i + j) // 2
             si[top] = c
             sj[top] = j
@@ -148,25 +164,27 @@ def _tree_sum(r, dt, gamma):
             sd[top + 1] = d + 1
             top += 2
             continue
-        x0 = _wr(r, i, dt, gamma)
-        x1 = _wr(r, i + 1, dt, gamma)
-        q0 = 1 * dt * (x0 + x1) / 2
+        xa = _wr(r, i, dt, gamma)
+        for k in range(n):
+            xb = _wr(r, i + k + 1, dt, gamma)
+            q[k] = 1 * dt * (xa + xb) / 2
+            xa = xb
         if n == 1:
-            v = q0
+            v = q[0]
+        elif n == 2:
+            v = _t2(q, 0)
+        elif n == 3:
+            v = _t3(q, 0)
+        elif n == 4:
+            v = _t4(q, 0)
+        elif n == 5:
+            v = _t2(q, 0) + _t3(q, 2)
+        elif n == 6:
+            v = _t3(q, 0) + _t3(q, 3)
+        elif n == 7:
+            v = _t3(q, 0) + _t4(q, 3)
         else:
-            x2 = _wr(r, i + 2, dt, gamma)
-            q1 = 1 * dt * (x1 + x2) / 2
-            if n == 2:
-                v = q0 + q1
-            else:
-                x3 = _wr(r, i + 3, dt, gamma)
-                q2 = 1 * dt * (x2 + x3) / 2
-                if n == 3:
-                    v = q0 + (q1 + q2)
-                else:
-                    x4 = _wr(r, i + 4, dt, gamma)
-                    q3 = 1 * dt * (x3 + x4) / 2
-                    v = (q0 + q1) + (q2 + q3)
+            v = _t4(q, 0) + _t4(q, 4)
         nv = _push_value(vs, vd, nv, v, d)
     return vs[0]
 
