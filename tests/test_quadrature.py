@@ -52,6 +52,18 @@ def test_adaptive_matches_reference_exactly(L):
                     assert res.n_points == len(pivots), ctx
 
 
+def test_a_small_case_by_hand_and_the_strict_test():
+    r = np.array([0.0, 0.0, 0.0, 0.0, 4.0])
+    # Q(0,4) = 4*(0+4)/2 = 8, Q(0,2) = 0, Q(2,4) = 2*(0+4)/2 = 4: |8 - 0 - 4| = 4, not > 4: accept.
+    fine, coarse = q.adaptive(r, 4.0), q.adaptive(r, 4.0, accept="coarse")
+    assert (fine.value, coarse.value) == (4.0, 8.0)
+    assert fine.pivots.tolist() == coarse.pivots.tolist() == [0, 2, 4]
+    # Just below: split; [0,2] accepts (0 vs 0), [2,4] has |4 - 0 - 2| = 2 > 3.9999/2: split again.
+    res = q.adaptive(r, 3.9999)
+    assert res.pivots.tolist() == [0, 1, 2, 3, 4] and res.value == q.full(r) == 2.0
+    assert q.uniform(r, 3).pivots.tolist() == [0, 3, 4] and q.uniform(r, 3).value == 3 * 0 + 1 * (0 + 4) / 2
+
+
 def test_tol0_matches_reference_exactly_for_every_small_length():
     # tol = 0 has its own kernel that unrolls blocks of up to 8 leaves: cover every block size.
     rng = np.random.default_rng(0)
