@@ -191,7 +191,7 @@ class TrajectorySet:
                 meta = json.load(f)
         except FileNotFoundError:
             raise DataError(f"{str(root)!r} is not a trajectory set (no meta.json)") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        except (json.JSONDecodeError, UnicodeDecodeError, OSError) as e:
             raise DataError(f"{str(root / 'meta.json')!r} is corrupt: {e}") from None
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
             raise DataError(f"{str(root)!r} is not a trajectory set (format {meta.get('format') if isinstance(meta, dict) else None!r})")
@@ -203,16 +203,20 @@ class TrajectorySet:
             f = root / f"{name}.npy"
             if not f.is_file():
                 raise DataError(f"{str(root)!r} is missing {name}.npy")
-            if verify and _sha256(f) != meta.get("sha256", {}).get(name):
+            sha = meta.get("sha256")
+            if verify and (not isinstance(sha, dict) or _sha256(f) != sha.get(name)):
                 raise DataError(f"checksum mismatch for {str(f)!r}: the file is corrupt or was modified")
             try:
                 arrays[name] = np.load(f, mmap_mode="r" if mmap else None, allow_pickle=False)
-            except (ValueError, OSError, EOFError) as e:
+            except Exception as e:  # a damaged header: numpy raises ValueError, SyntaxError, TokenError, ...
                 raise DataError(f"cannot read {str(f)!r}: {e}") from None
+        for name in ("offsets", "seeds"):
+            if arrays[name].dtype.kind not in "iu":  # never cast floats/complex to indices silently
+                raise DataError(f"{str(root / (name + '.npy'))!r} holds {arrays[name].dtype}, not integers")
         try:
             ts = cls(arrays["rewards"], np.asarray(arrays["offsets"]), np.asarray(arrays["seeds"]),
                      dt=meta.get("dt", 1.0), meta=meta)
-        except InvalidArgument as e:
+        except (InvalidArgument, TypeError, ValueError) as e:  # e.g. dt or an array of the wrong kind
             raise DataError(f"{str(root)!r} is inconsistent: {e}") from None
         return ts
 
