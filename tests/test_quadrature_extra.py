@@ -209,7 +209,7 @@ def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid"):
         return 0.0, piv
     p, C, period = (4, 180.0, 2) if simpson else (2, 12.0, 1)
     T = (L - 1) * dt
-    step, s = 1, 0.0
+    step, hf, ramp, s = 1, 1.0, True, 0.0
     while piv[-1] < L - 1:
         nxt = min(piv[-1] + step, L - 1)
         y = wr(r, nxt, dt, gamma)
@@ -219,11 +219,12 @@ def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid"):
         k = len(piv) - 1
         if k >= p and k % period == 0:
             D = abs(divided(piv[-p - 1:], ys[-p - 1:], dt))
-            if D == 0.0:
-                grown = step * 4.0
-            else:
-                grown = min(max(0.9 * (C * tol / (T * D)) ** (1.0 / p) / dt, step * 0.25), step * 4.0)
-            step = max(1, math.floor(grown))
+            grow = 4.0 if ramp else 1.1
+            want = hf * grow if D == 0.0 else 0.9 * (C * tol / (T * D)) ** (1.0 / p) / dt
+            if D != 0.0 and want <= hf * grow:
+                ramp = False
+            hf = max(min(max(want, hf * 0.9), hf * grow), 1.0)
+            step = math.floor(hf)
     if simpson:
         s = composite_simpson(r, piv, dt, gamma)
     return s, piv

@@ -14,14 +14,24 @@ over the last ``p + 1`` observations (p = the rule's order):
   so each Simpson pair has equal halves (except where L-1 cuts the last one).
 
 The step is chosen so that the error per unit time equals ``tol / T``, with
-``T = (L-1) dt`` (the horizon, taken as known in advance): trapezoid
-``H = (12 tol / (T |D|))^(1/2)``, Simpson ``H = (180 tol / (T |D|))^(1/4)``;
-then ``n = floor(0.9 H / dt)`` (0.9: safety factor), limited to
-``[n_prev / 4, 4 n_prev]`` (as ODE solvers do, so one odd estimate cannot
-derail the step) and to ``>= 1``.  ``D == 0`` grows the step by the full factor 4.
-The first p steps have n = 1 (p + 1 observations are needed for D), which is
-how an unknown signal is approached.  Steps are never rejected: a live system
-cannot go back, so a too-large step is corrected only from the next one on.
+``T = (L-1) dt`` (the horizon, taken as known in advance), which minimises the
+summed absolute local errors for a given number of steps: trapezoid
+``H = (12 tol / (T |D|))^(1/2)``, Simpson ``H = (180 tol / (T |D|))^(1/4)``,
+times a safety factor 0.9.  The step is kept as a real number of samples ``h``
+(the observation step is ``floor(h) >= 1``) and limited, as ODE solvers do, so one
+odd estimate cannot derail it:
+
+- start-up: the first p steps are 1 (p + 1 observations are needed for D); then
+  ``h`` may grow by up to 4x per update until the first update that does not ask
+  for more than that (``D == 0`` asks for the maximum), so that an unknown
+  signal is approached in ~log4(h) steps;
+- afterwards ``h`` changes by a factor in ``[0.9, 1.1]`` per update.  Measured on
+  smooth signals (benchmarks/quadrature_extra.py), smoothly varying steps keep
+  much of the cancellation of local errors that makes the uniform trapezoid hard
+  to beat; factors of 4 (a common ODE setting) gave errors 5-20x larger.
+
+Steps are never rejected: a live system cannot go back, so a too-large step
+is corrected only from the next one on.
 
 The value is the rule over the observed pivots: the trapezoid, or the
 composite Simpson of :mod:`.simpson` (exact where the pivots are consecutive
@@ -43,8 +53,9 @@ from .validate import validate
 _jit = numba.njit(cache=True, nogil=True)
 
 SAFETY = 0.9
-GROW = 4.0
-SHRINK = 0.25
+RAMP = 4.0
+GROW = 1.1
+SHRINK = 0.9
 RULE_CODES = {"trapezoid": 0, "simpson": 1}
 
 
@@ -88,6 +99,8 @@ def _causal_core(r, tol, dt, gamma, simpson, piv):
     k = 0  # index of the latest observation
     t = 0
     s = 0.0
+    ramp = True
+    hf = 1.0  # the step as a real number of samples: growth limits act on it, not on its floor
     step = 1
     while t < last:
         nxt = min(t + step, last)
@@ -101,12 +114,12 @@ def _causal_core(r, tol, dt, gamma, simpson, piv):
         t = nxt
         if k >= p and k % period == 0:
             D = abs(_divided(ts, ys, k, p, dt))
-            if D == 0.0:
-                grown = step * GROW
-            else:
-                grown = SAFETY * (C * tol / (T * D)) ** (1.0 / p) / dt
-                grown = min(max(grown, step * SHRINK), step * GROW)
-            step = max(1, int(math.floor(grown)))
+            grow = RAMP if ramp else GROW
+            want = hf * grow if D == 0.0 else SAFETY * (C * tol / (T * D)) ** (1.0 / p) / dt
+            if D != 0.0 and want <= hf * grow:
+                ramp = False
+            hf = max(min(max(want, hf * SHRINK), hf * grow), 1.0)
+            step = int(math.floor(hf))
     n = k + 1
     if simpson:
         s = _composite(r, piv, n, dt, gamma)

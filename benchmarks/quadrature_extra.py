@@ -1,0 +1,104 @@
+"""Error against points per trajectory for every quadrature method, on smooth synthetic rewards.
+
+    python benchmarks/quadrature_extra.py [--starts 50] [--length 50000] [--seed 0]
+
+Signals: S trajectories of L samples, a level plus six random slow sinusoids
+(MuJoCo-like smooth reward rates, float32), dt = 1 (fine steps).  Each method
+is run over a grid of its parameter (h, tol or max_points); for each budget n
+the table shows the method's best mean |estimate - G| over the parameter
+values whose mean point count is <= n (the oracle-best parameter at that
+budget), as a ratio to the best uniform trapezoid's.  Last column: time per
+trajectory of the batch kernel at its ~128-point setting (serial).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from mcquad import TrajectorySet
+from mcquad import quadrature as q
+
+BUDGETS = (16, 32, 64, 128, 256, 512, 1024)
+
+
+def smooth_rewards(rng, S, L):
+    t = np.arange(L) / L
+    k = 6
+    amp = rng.normal(size=(S, k)) / np.arange(1, k + 1)
+    freq = rng.uniform(1, 40, size=(S, k))
+    phase = rng.uniform(0, 2 * np.pi, size=(S, k))
+    out = np.ones((S, L), dtype=np.float32)
+    for m in range(k):
+        out += (amp[:, m:m + 1] * np.sin(2 * np.pi * freq[:, m:m + 1] * t + phase[:, m:m + 1])).astype(np.float32)
+    return out
+
+
+def methods(L):
+    hs = np.unique(np.geomspace(1, (L - 1) / 8, 60).astype(int))
+    tols = np.geomspace(1e-7, 1e4, 60)
+    mps = np.unique(np.geomspace(5, 2048, 60).astype(int))
+    return {
+        "uniform trapezoid": (hs, lambda ts, h: q.uniform_many(ts, int(h))),
+        "uniform simpson": (hs, lambda ts, h: q.uniform_many(ts, int(h), rule="simpson")),
+        "adaptive trapezoid (fine)": (tols, lambda ts, t: q.adaptive_many(ts, t)),
+        "adaptive simpson (fine)": (tols, lambda ts, t: q.adaptive_many(ts, t, rule="simpson")),
+        "adaptive simpson (richardson)": (tols, lambda ts, t: q.adaptive_many(ts, t, rule="simpson",
+                                                                             accept="richardson")),
+        "global trapezoid": (mps, lambda ts, m: q.global_adaptive_many(ts, max_points=int(m))),
+        "global simpson": (mps, lambda ts, m: q.global_adaptive_many(ts, max_points=int(m), rule="simpson")),
+        "causal trapezoid": (tols, lambda ts, t: q.causal_many(ts, t)),
+        "causal simpson": (tols, lambda ts, t: q.causal_many(ts, t, rule="simpson")),
+    }
+
+
+def best_time(fn, repeat=5):
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--starts", type=int, default=50)
+    ap.add_argument("--length", type=int, default=50_000)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    S, L = args.starts, args.length
+    ts = TrajectorySet.from_list(list(smooth_rewards(np.random.default_rng(args.seed), S, L)), dtype=np.float32)
+    G = q.full_many(ts)
+    rows = {}
+    for name, (grid, run) in methods(L).items():
+        pts, errs = [], []
+        for p in grid:
+            v, n = run(ts, p)
+            pts.append(n.mean())
+            errs.append(np.abs(v - G).mean())
+        pts, errs = np.array(pts), np.array(errs)
+        k = int(np.argmin(np.abs(np.log(pts / 128))))
+        t = best_time(lambda: run(ts, grid[k])) / S
+        rows[name] = (pts, errs, t)
+
+    def best(name, n):
+        pts, errs, _ = rows[name]
+        ok = pts <= n
+        return errs[ok].min() if ok.any() else np.nan
+
+    base = {n: best("uniform trapezoid", n) for n in BUDGETS}
+    print(f"{S} trajectories x {L:,} samples (float32, dt = 1); mean |G| = {np.abs(G).mean():.4g}")
+    print("mean |error| of the best parameter with mean points <= n, as a ratio to uniform trapezoid")
+    head = "".join(f"{n:>9d}" for n in BUDGETS)
+    print(f"{'method':31s}{head}   us/traj")
+    print(f"{'uniform trapezoid (abs error)':31s}" + "".join(f"{base[n]:9.2g}" for n in BUDGETS))
+    for name in rows:
+        cells = "".join(f"{best(name, n) / base[n]:9.3g}" for n in BUDGETS)
+        print(f"{name:31s}{cells}   {rows[name][2] * 1e6:7.1f}")
+
+
+if __name__ == "__main__":
+    main()
