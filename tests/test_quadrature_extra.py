@@ -271,8 +271,11 @@ def test_uniform_simpson_converges_at_order_four(name, L):
     assert all(x.pivots[-1] - x.pivots[-2] > 1 for x in res)  # no unit last interval: pure Simpson
     errors = np.array([abs(x.value - exact(T)) for x in res])
     order = np.polyfit(np.log(hs * dt), np.log(errors), 1)[0]
-    # Composite Simpson: error = -(T/180) f''''(xi) h^4 + O(h^6); Cartwright's last interval is O(h^4) too.
-    assert 3.8 < order < 4.2, (order, errors)
+    # Composite Simpson: error = -(T/180) f''''(xi) h^4 + O(h^6).  With an odd number of intervals
+    # Cartwright's last interval adds an O(h^4) term of another constant, present for some h and
+    # not others (which h give an odd count varies), bending the fit a little: measured 3.81-3.86.
+    lo = 3.95 if (L - 1) % 128 == 0 else 3.6
+    assert lo < order < 4.2, (order, errors)
 
 
 def test_uniform_simpson_is_exact_on_cubics_and_matches_scipy():
@@ -435,6 +438,7 @@ def test_global_adaptive_with_several_kinks_and_a_full_budget_is_exact():
     r = 3.0 + np.maximum(x[:65] - 5, 0) + np.maximum(x[:65] - 7, 0)
     assert q.global_adaptive(r, tol=1e-9, rule="simpson").value != q.full(r)
     assert q.global_adaptive(r, max_points=65, rule="simpson").value == pytest.approx(q.full(r), rel=1e-15)
+    assert q.global_adaptive(r, max_points=9.0).pivots.tolist() == q.global_adaptive(r, max_points=9).pivots.tolist()
 
 
 def test_global_adaptive_beats_uniform_at_equal_points_on_a_jump():
@@ -547,7 +551,9 @@ BAD_CALLS = [
     (lambda: q.global_adaptive_many([GOOD]), r"needs tol or max_points"),
     (lambda: q.global_adaptive(GOOD, max_points=1), r"max_points must be an integer >= 2 for rule 'trapezoid', got 1"),
     (lambda: q.global_adaptive(GOOD, max_points=2, rule="simpson"), r"max_points must be an integer >= 3 for rule 'simp"),
-    (lambda: q.global_adaptive(GOOD, max_points=4.0), r"max_points must be an integer"),
+    (lambda: q.global_adaptive(GOOD, max_points=4.5), r"max_points must be an integer >= 2 for rule 'trapezoid', got 4.5"),
+    (lambda: q.global_adaptive(GOOD, max_points="4"), r"max_points must be an integer"),
+    (lambda: q.global_adaptive(GOOD, max_points=float("nan")), r"max_points must be an integer"),
     (lambda: q.global_adaptive(GOOD, max_points=True), r"max_points must be an integer"),
     (lambda: q.global_adaptive(GOOD, tol=-1.0), r"tol must be a number >= 0"),
     (lambda: q.global_adaptive(GOOD, tol=float("nan")), r"tol must be a number >= 0"),

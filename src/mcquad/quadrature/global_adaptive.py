@@ -36,6 +36,7 @@ The value is the sum of the leaves' values, left to right.
 
 from __future__ import annotations
 
+import math
 import numbers
 
 import numba
@@ -285,6 +286,9 @@ def _check(tol, max_points, rule):
     tol = 0.0 if tol is None else validate(tol=tol).tol
     if max_points is not None:
         lo = MIN_POINTS[name]
+        if isinstance(max_points, numbers.Real) and not isinstance(max_points, numbers.Integral) \
+                and math.isfinite(max_points) and float(max_points).is_integer():
+            max_points = int(max_points)  # 40.0 is accepted as 40, as h is; 40.5 is not
         bad = isinstance(max_points, (bool, np.bool_)) or not isinstance(max_points, numbers.Integral)
         if bad or max_points < lo:
             raise InvalidArgument(f"max_points must be an integer >= {lo} for rule {name!r}, got {max_points!r}")
