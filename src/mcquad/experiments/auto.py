@@ -83,8 +83,10 @@ def _probe_noise(ts, starts, probes: int, generator) -> tuple[float, int]:
         cost += len(np.unique(np.concatenate([i, i + 1])))
     if not diffs:
         return 0.0, cost
+    # The median, not the mean: a probe that lands on a genuine jump (a fall at the end)
+    # must not read as noise everywhere.  MAD/0.6745 is the std of a Gaussian.
     d = np.concatenate(diffs)
-    return float(np.sqrt(np.mean(d * d) / 2)), cost
+    return float(np.median(np.abs(d)) / 0.6745 / np.sqrt(2)), cost
 
 
 def _surrogates(ts, starts, pivots, noise: float, generator) -> list[np.ndarray]:
@@ -93,26 +95,42 @@ def _surrogates(ts, starts, pivots, noise: float, generator) -> list[np.ndarray]
         r = np.asarray(ts[int(s)], np.float64)
         x = np.arange(len(r))
         y = PchipInterpolator(p, r[p])(x) if len(p) >= 2 else np.full(len(r), r[p[0]])
-        if noise > 0:
+        if noise > 0:  # fresh noise everywhere, the pivots included: their noise is unknown too
             y = y + noise * generator.standard_normal(len(r))
-            y[p] = r[p]  # the observed samples stay what they were
         out.append(y)
     return out
 
 
-def choose(surrogates, n_pilot: int, remaining: int, sigma2: float, *, dt: float, gamma: float):
-    """The candidate with the smallest estimated MSE: ``(family, param, table of estimates)``."""
+def _error_stats(family, param, surrogates, ref, *, dt, gamma):
+    """On the surrogates: ``(mean error, its standard error, error variance, mean points)``."""
+    v, n = run_candidate(family, param, surrogates, dt=dt, gamma=gamma)
+    e = v - ref
+    var = float(np.var(e, ddof=1)) if len(e) > 1 else 0.0
+    return float(np.mean(e)), float(np.sqrt(var / len(e))), var, float(np.mean(n))
+
+
+def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: float, gamma: float):
+    """The candidate with the smallest estimated MSE: ``(family, param, keep_pilot, rows)``.
+
+    The bias enters as an upper confidence bound ``|mean error| + its standard error``,
+    so that a candidate whose few pilot errors happen to cancel does not win by luck.
+    The pilot's own returns (global adaptive within ``pilot_points``) count among the M
+    trajectories of a candidate unless their expected squared error is larger than the
+    candidate's (noisy rewards, where global adaptive chases the noise).
+    Rows are ``(family, param, bias, bias_se, error_var, points, M, keep_pilot, mse)``.
+    """
     ref = quad.full_many(surrogates, dt=dt, gamma=gamma)
+    n_pilot = len(surrogates)
     mean_len = float(np.mean([len(r) for r in surrogates]))
+    pb, _, pvar, _ = _error_stats("global", pilot_points, surrogates, ref, dt=dt, gamma=gamma)
     rows = []
 
     def score(family, param):
-        v, n = run_candidate(family, param, surrogates, dt=dt, gamma=gamma)
-        e = v - ref
-        nbar = float(np.mean(n))
-        m = n_pilot + (remaining // nbar if remaining >= nbar else 0)
-        spread = sigma2 + (float(np.var(e, ddof=1)) if len(e) > 1 else 0.0)
-        rows.append((family, param, float(np.mean(e)), nbar, m, float(np.mean(e)) ** 2 + spread / m))
+        b, se, var, nbar = _error_stats(family, param, surrogates, ref, dt=dt, gamma=gamma)
+        keep = pb * pb + pvar <= b * b + var
+        m = (n_pilot if keep else 0) + (remaining // nbar if remaining >= nbar else 0)
+        mse = (abs(b) + se) ** 2 + (sigma2 + var) / m if m else np.inf
+        rows.append((family, param, b, se, var, nbar, m, keep, mse))
 
     for family, param in candidates(mean_len, float(np.mean(np.abs(ref)))):
         score(family, param)
@@ -124,14 +142,16 @@ def choose(surrogates, n_pilot: int, remaining: int, sigma2: float, *, dt: float
         h_star = int(np.clip(round(h_star), 1, max(1, mean_len - 1)))
         score("uniform", h_star)
     best = min(rows, key=lambda r: r[-1])
-    return best[0], best[1], rows
+    return best[0], best[1], best[7], rows
 
 
-def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, probes=4):
+def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, probes=4, max_pilot_points=257):
     """Budget-aware ``auto`` trials (see the module docstring).
 
     pilot_fraction : share of B the pilot's adaptive observations may use (0 < f < 1).
-    pilot : pilot start states per trial (>= 2, for a variance).  probes : noise-probe pairs each.
+    pilot : least pilot start states per trial (>= 2, for a variance); each is observed within
+    ``min(pilot_fraction * B / pilot, max_pilot_points)`` points, and the pilot's share of the
+    budget buys more of them when that cap binds.  probes : noise-probe pairs each.
     Returns ``(Trials, {"choice": [str per trial], "mean_points": ..., "h_hat": nan})``.
     """
     f = float(pilot_fraction)
@@ -141,9 +161,11 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, p
     T = len(generators)
     est, m_used, pts = np.full(T, np.nan), np.zeros(T, np.int64), np.zeros(T, np.int64)
     choices, points, cache = [], [], {}
+    # A larger budget buys more pilot trajectories rather than ever finer ones.
+    per = int(np.clip(f * budget // pilot, 3, max_pilot_points))
+    n_pilot = max(pilot, int(f * budget // per))
     for t, g in enumerate(generators):
-        per = max(3, int(f * budget) // pilot)
-        starts, pvals, pivs, cost = _pilot(ts, g, pilot, per, dt=dt, gamma=gamma, rule="trapezoid")
+        starts, pvals, pivs, cost = _pilot(ts, g, n_pilot, per, dt=dt, gamma=gamma, rule="trapezoid")
         noise, probe_cost = _probe_noise(ts, starts, int(probes), g)
         cost += probe_cost
         if cost > budget:
@@ -151,14 +173,18 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, p
             continue
         sur = _surrogates(ts, starts, pivs, noise, g)
         sigma2 = float(np.var(pvals, ddof=1))
-        family, param, _ = choose(sur, pilot, budget - cost, sigma2, dt=dt, gamma=gamma)
+        family, param, keep, _ = choose(sur, per, budget - cost, sigma2, dt=dt, gamma=gamma)
         key = (family, param)
         if key not in cache:
             cache[key] = run_candidate(family, param, ts, dt=dt, gamma=gamma)
         vals, costs = cache[key]
         total, m, used = _spend(vals, costs, budget - cost, g)
-        est[t] = (pvals.sum() + total) / (pilot + m)
-        m_used[t], pts[t] = pilot + m, cost + used
+        k = n_pilot if keep else 0
+        if k + m == 0:
+            choices.append("infeasible")
+            continue
+        est[t] = ((pvals.sum() if keep else 0.0) + total) / (k + m)
+        m_used[t], pts[t] = k + m, cost + used
         choices.append(_label(family, param))
         points.append(float(np.mean(costs)))
     extra = {"choice": choices, "mean_points": float(np.mean(points)) if points else np.nan,

@@ -64,6 +64,8 @@ def render(out, *, n_boot: int = 2000) -> dict:
     summary.to_csv(out / "summary.csv", index=False)
     envs = list(manifest["envs"])
     name = manifest["name"]
+    if name.startswith("compare"):
+        return render_compare(out, df, manifest, summary)
     stem = "figure2" if name.startswith("figure2") else "figure1" if name.startswith("figure1") else name
     fig = plotting.figure2(summary, envs) if stem == "figure2" else plotting.figure1(summary, envs)
     paths = plotting.save(fig, out, stem)
@@ -89,5 +91,61 @@ def render(out, *, n_boot: int = 2000) -> dict:
                 md += [f"True value: ours {report.fmt(manifest['envs'][env]['true_value'])}, paper's policy {pv:,}.", ""]
         md += ["### Mean absolute error [95% bootstrap interval] over trials", "",
                report.cell_table(summary, env), ""]
+    (out / "report.md").write_text("\n".join(md))
+    return {"figure": [str(p) for p in paths], "report": str(out / "report.md"), "summary": str(out / "summary.csv")}
+
+
+# -- the compare sweep (issue 5) -------------------------------------------------------------------
+
+def compare_figure(rows: pd.DataFrame, envs: list[str]):
+    """Per env: each method's error at its oracle-best parameter against the budget (log-log)."""
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(envs), figsize=(5.2 * len(envs), 4.2), squeeze=False)
+    for ax, env in zip(axes[0], envs):
+        r = rows[rows["env"] == env]
+        for m in dict.fromkeys(r["method"]):
+            g = r[r["method"] == m].sort_values("budget")
+            ls = "-" if m in report.PAPER_METHODS else "-." if m in report.SELF_TUNED else "--"
+            ax.plot(g["budget"], g["mean_abs_error"], ls, marker=".", lw=2.2 if m == "auto" else 1.2, label=m)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("budget B (observations)")
+        ax.set_ylabel("mean |V̂ − v| at the best parameter")
+        ax.set_title(env)
+    axes[0, 0].legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    return fig
+
+
+def render_compare(out: Path, df: pd.DataFrame, manifest: dict, summary: pd.DataFrame) -> dict:
+    """``compare.png``/``.pdf`` and ``report.md`` for a compare sweep: best-vs-best tables and the targets."""
+    envs = list(manifest["envs"])
+    rows = report.compare_rows(summary)
+    rows.to_csv(out / "compare.csv", index=False)
+    paths = plotting.save(compare_figure(rows, envs), out, "compare")
+    n_inf = int((~df["feasible"]).sum())
+    md = [f"# {manifest.get('title') or manifest['name']}", "",
+          f"Sweep `{manifest['name']}`{' (quick)' if manifest.get('quick') else ''}: {len(df):,} trials, "
+          f"{n_inf:,} infeasible (counted, not averaged). mcquad {manifest['versions'].get('mcquad')}, "
+          f"git {manifest.get('git_revision') or 'n/a'}, data {manifest['seconds']['data']:.1f} s, "
+          f"sweep {manifest['seconds']['sweep']:.1f} s.", "",
+          "Each method at its **oracle-best parameter** per budget (the parameter with the smallest mean "
+          "absolute error over the trials, chosen knowing the true value); `auto` has no such choice: it tunes "
+          "itself from a pilot charged to the budget and never sees the true value. Cells: mean |V̂ − v| "
+          "[95% bootstrap interval] ×ratio to the best uniform trapezoid (parameter, points per trajectory "
+          "after any pilot). Paper methods: " + ", ".join(report.PAPER_METHODS) + ".", "",
+          "![compare](compare.png)", "", "## Environments", "",
+          "Time is in fine steps (dt = 1) for CartPole and in seconds for LinearQuadratic (its set's dt); "
+          "`exact` truth is the closed-form value, so the error includes the fine grid's own bias and the "
+          "finite pool of start states.", "", _env_section(manifest), ""]
+    for env in envs:
+        smooth = "noisy" not in env and manifest["envs"][env].get("truth") != "exact"
+        md += [f"## {env}", "", "### Targets", "", *report.compare_targets(rows, env, smooth=smooth), "",
+               "### Best parameter of each method", "", report.compare_table(rows, env), "",
+               "### What auto chose", "", report.auto_choices(df, env), ""]
+    md += ["## Every cell", ""]
+    for env in envs:
+        md += [f"### {env}", "", report.cell_table(summary, env), ""]
     (out / "report.md").write_text("\n".join(md))
     return {"figure": [str(p) for p in paths], "report": str(out / "report.md"), "summary": str(out / "summary.csv")}

@@ -134,3 +134,84 @@ def paper_claim_figure1(summary: pd.DataFrame, env: str) -> tuple[bool, str]:
     ok = bool(worst_ad < best_un)
     return ok, (f"worst adaptive (tol > 0) mean abs error {fmt(worst_ad)} vs best uniform (h > 1) "
                 f"{fmt(best_un)}: {'holds' if ok else 'does not hold'}")
+
+
+# -- the compare sweep (issue 5) -------------------------------------------------------------------
+
+PAPER_METHODS = ("uniform", "adaptive", "adaptive-coarse")  # trapezoid, as in the paper; the rest are new
+SELF_TUNED = ("auto",)  # no oracle: never a candidate for the oracle-best
+
+
+def compare_rows(summary: pd.DataFrame) -> pd.DataFrame:
+    """Per (env, budget, method): the error at the oracle-best parameter and its ratios.
+
+    Columns: the :func:`winners` columns plus ``mean_points``, ``ratio_uniform`` (error /
+    best uniform's), ``ratio_adaptive`` (error / best paper adaptive trapezoid's) and
+    ``ratio_oracle`` (error / the best of all methods but the self-tuned ones).
+    """
+    w = winners(summary)
+    pts = summary.set_index(["env", "budget", "method", "param"])["mean_points"]
+    w["mean_points"] = [pts.get((r.env, r.budget, r.method, r.param), np.nan) for r in w.itertuples()]
+    out = []
+    for (env, b), g in w.groupby(["env", "budget"], sort=True):
+        err = g.set_index("method")["mean_abs_error"]
+        uni = err.get("uniform", np.nan)
+        ada = min((err[m] for m in ("adaptive", "adaptive-coarse") if m in err), default=np.nan)
+        oracle = err.drop([m for m in SELF_TUNED if m in err]).min()
+        g = g.assign(ratio_uniform=g["mean_abs_error"] / uni, ratio_adaptive=g["mean_abs_error"] / ada,
+                     ratio_oracle=g["mean_abs_error"] / oracle)
+        out.append(g)
+    return pd.concat(out, ignore_index=True) if out else w
+
+
+def compare_table(rows: pd.DataFrame, env: str) -> str:
+    """Markdown: methods x budgets, 'error [95% CI] ×ratio-to-best-uniform (param, points/traj)'."""
+    r = rows[rows["env"] == env]
+    budgets = sorted(r["budget"].unique())
+    lines = ["| method | " + " | ".join(f"B = {b:,}" for b in budgets) + " |", "|" + "---|" * (1 + len(budgets))]
+    for m in dict.fromkeys(r["method"]):
+        by_b = r[r["method"] == m].set_index("budget")
+        cells = []
+        for b in budgets:
+            if b not in by_b.index:
+                cells.append("infeasible")
+                continue
+            x = by_b.loc[b]
+            cells.append(f"{fmt(x['mean_abs_error'])} [{fmt(x['ci_low'])}, {fmt(x['ci_high'])}] "
+                         f"×{x['ratio_uniform']:.2f} ({x['param_name']}={_param(x['param'])}, "
+                         f"{fmt(x['mean_points'])} pts)")
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def auto_choices(df: pd.DataFrame, env: str) -> str:
+    """Markdown: per budget, what ``auto`` chose over its trials (most frequent first)."""
+    a = df[(df["env"] == env) & (df["method"] == "auto")]
+    lines = ["| budget | auto's choices (trials) |", "|---|---|"]
+    for b, g in a.groupby("budget", sort=True):
+        counts = g["choice"].value_counts()
+        lines.append(f"| {b:,} | " + ", ".join(f"{c} ({n})" for c, n in counts.items()) + " |")
+    return "\n".join(lines)
+
+
+def compare_targets(rows: pd.DataFrame, env: str, *, smooth: bool) -> list[str]:
+    """The issue's targets for one env, measured: one Markdown bullet per target."""
+    r = rows[rows["env"] == env]
+    out = []
+    if smooth:
+        new = r[~r["method"].isin(PAPER_METHODS)]
+        best = new.loc[new.groupby("budget")["mean_abs_error"].idxmin()]
+        worst = best["ratio_adaptive"].max()
+        cells = ", ".join(f"B={b:,}: {m} ×{x:.2f}" for b, m, x in zip(best["budget"], best["method"],
+                                                                      best["ratio_adaptive"]))
+        out.append(f"- Best new method ≤ 0.5× the best adaptive trapezoid at every budget: "
+                   f"{'**met**' if worst <= 0.5 else f'**missed** (worst ×{worst:.2f}, {worst / 0.5:.2f}× the target)'}"
+                   f" — {cells}.")
+    a = r[r["method"] == "auto"].set_index("budget")["ratio_oracle"]
+    all_b = sorted(r["budget"].unique())
+    worst = a.reindex(all_b).max() if len(a) else np.nan
+    cells = ", ".join(f"B={b:,}: ×{a[b]:.2f}" if b in a.index else f"B={b:,}: infeasible" for b in all_b)
+    met = len(a) == len(all_b) and worst <= 1.5
+    out.append(f"- auto within 1.5× of the oracle-best at every budget: "
+               f"{'**met**' if met else f'**missed** (worst ×{worst:.2f}, {worst / 1.5:.2f}× the target)'} — {cells}.")
+    return out

@@ -1,0 +1,118 @@
+"""Sweep methods beyond the paper: global, causal, shared schedule, auto; reward-noise sets."""
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from mcquad import quadrature as q
+from mcquad.errors import InvalidArgument
+from mcquad.estimator import trial_generators
+from mcquad.experiments import auto
+from mcquad.experiments.methods import get_method
+from mcquad.experiments.methods_extra import schedule_from_pilots, shared_trials
+from mcquad.experiments.runner import _job, env_data, true_value
+from mcquad.experiments.spec import EnvSpec
+from mcquad.trajectories import TrajectorySet
+
+
+@pytest.fixture(scope="module")
+def ts():
+    """30 smooth trajectories of different lengths with a sharp fall at the end (like CartPole's)."""
+    rng = np.random.default_rng(0)
+    out = []
+    for s in range(30):
+        L = int(rng.integers(400, 460))
+        t = np.arange(L)
+        out.append(1 + 0.1 * np.sin(t / 60 + rng.uniform(0, 3)) - np.sqrt(np.maximum(0, t - (L - 40)) / 40))
+    return TrajectorySet.from_list(out)
+
+
+def test_per_start_methods_are_the_quadrature_functions(ts):
+    v, n = get_method("global").per_start(ts, 17, dt=1.0, gamma=0.99, rule="simpson")
+    ev, en = q.global_adaptive_many(ts, max_points=17, dt=1.0, gamma=0.99, rule="simpson")
+    assert np.array_equal(v, ev) and np.array_equal(n, en) and n.max() <= 17
+    v, n = get_method("causal").per_start(ts, 0.01, dt=0.5, gamma=1.0)
+    ev, en = q.causal_many(ts, 0.01, dt=0.5)
+    assert np.array_equal(v, ev) and np.array_equal(n, en)
+
+
+def test_schedule_from_pilots():
+    s = schedule_from_pilots([np.array([0, 5, 6, 7, 100]), np.array([0, 6, 50, 90])], 4)
+    assert list(s) == sorted(set(s)) and len(s) <= 4 and s[0] == 0 and s[-1] == 100
+    assert list(schedule_from_pilots([np.array([0, 3, 9])], 10)) == [0, 3, 9]
+
+
+@pytest.mark.parametrize("budget", [40, 200, 1000, 5000])
+@pytest.mark.parametrize("name, value", [("shared", 9), ("shared", 33), ("auto", 0.2), ("auto", 0.5)])
+def test_budget_never_exceeded(ts, name, value, budget):
+    tr, extra = get_method(name).trials(ts, value, budget, trial_generators(6, 1, name, budget), dt=1.0, gamma=1.0)
+    assert np.all(tr.points_used <= budget)
+    assert np.all(tr.feasible == np.isfinite(tr.estimate))
+    assert np.all(tr.points_used[tr.feasible] > 0)
+
+
+def test_shared_charges_its_pilot(ts):
+    n, pilot = 9, 4
+    gens = trial_generators(5, 2)
+    # each pilot trajectory costs 2n points (global adaptive within 2n), so 4 pilots cost 72
+    pilot_cost = pilot * 2 * n
+    tr, extra = shared_trials(ts, n, pilot_cost, gens, dt=1.0, gamma=1.0, pilot=pilot)
+    assert extra["pilot_points"] == pilot_cost
+    assert np.all(tr.n_trajectories == pilot) and np.all(tr.points_used == pilot_cost)  # nothing left
+    tr, _ = shared_trials(ts, n, pilot_cost - 1, trial_generators(5, 2), dt=1.0, gamma=1.0, pilot=pilot)
+    assert not tr.feasible.any() and np.all(tr.points_used == 0)  # the pilot alone does not fit
+    tr, extra = shared_trials(ts, n, 1000, trial_generators(5, 2), dt=1.0, gamma=1.0, pilot=pilot)
+    later = (tr.points_used - pilot_cost) / (tr.n_trajectories - pilot)
+    assert np.all(later <= n + 1) and 1000 - tr.points_used.max() < n + 2  # the rest is spent
+    assert extra["mean_points"] <= n + 1
+
+
+def test_shared_rejects_bad_options(ts):
+    with pytest.raises(InvalidArgument, match="shared"):
+        shared_trials(ts, 1, 100, trial_generators(1, 0), dt=1.0, gamma=1.0)
+
+
+def test_auto_reports_its_choice_and_beats_a_poor_fixed_choice(ts):
+    tr, extra = auto.auto_trials(ts, 0.2, 3000, trial_generators(8, 3), dt=1.0, gamma=1.0)
+    assert len(extra["choice"]) == 8 and all(isinstance(c, str) and c for c in extra["choice"])
+    v = q.full_many(ts).mean()
+    auto_err = np.abs(tr.estimate - v).mean()
+    # uniform h = 200 on these trajectories misses the fall at the end: a large bias
+    vals, costs = q.uniform_many(ts, 200)
+    assert auto_err < abs(vals.mean() - v) / 3
+
+
+def _item(tmp_path, data, truth, tag):
+    return dict(env="E", env_id="x", data=str(data), method="auto", method_name="auto", options={},
+                value=0.2, gamma=1.0, budgets=[500, 3000], multipliers=[1, 6], trials=5, seed=0,
+                true_value=truth, part=str(tmp_path / f"{tag}.parquet"))
+
+
+def test_auto_never_reads_the_true_value(ts, tmp_path):
+    ts.save(tmp_path / "set")
+    right = pd.read_parquet(_job(_item(tmp_path, tmp_path / "set", float(q.full_many(ts).mean()), "a")))
+    wrong = pd.read_parquet(_job(_item(tmp_path, tmp_path / "set", -123.0, "b")))
+    for col in ("estimate", "choice", "n_trajectories", "points_used", "mean_points"):
+        assert right[col].tolist() == wrong[col].tolist()
+    assert not np.allclose(right["abs_error"], wrong["abs_error"])
+    assert right["choice"].str.len().min() > 0
+
+
+def test_auto_rejects_bad_fraction(ts):
+    with pytest.raises(InvalidArgument, match="pilot_fraction"):
+        auto.auto_trials(ts, 1.5, 100, trial_generators(1, 0), dt=1.0, gamma=1.0)
+
+
+def test_reward_noise_set(tmp_path):
+    env = EnvSpec(id="mcquad/LinearQuadratic-v0", label="LQ", policy="linear/zero", n_starts=20,
+                  budget_base=100, env_kwargs={"T": 0.5, "dt": 0.01}, reward_noise=0.3)
+    path = env_data(env, tmp_path, progress=False)
+    noisy = TrajectorySet.load(path)
+    clean = TrajectorySet.load(noisy.meta["reward_noise"]["source"])
+    assert noisy.meta["reward_noise"]["std"] == 0.3 and noisy.dt == clean.dt
+    d = np.asarray(noisy.rewards) - np.asarray(clean.rewards)
+    assert abs(d.std() - 0.3) < 0.03 and abs(d.mean()) < 0.03
+    assert env_data(env, tmp_path, progress=False) == path  # reused, same noise
+    assert np.array_equal(TrajectorySet.load(path).rewards, noisy.rewards)
+    # the value is the noise-free one
+    assert true_value(env, noisy, 1.0) == float(np.mean(q.full_many(clean, dt=clean.dt)))
