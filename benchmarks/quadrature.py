@@ -8,7 +8,8 @@
 3. ``uniform_many`` at the step giving ~500 points vs the reference, and ``full_many`` vs numpy.
 
 Numba compilation is excluded (every kernel is called once before timing).
-Each timing is the best of several repeats (the machine is shared).
+Each timing is the best of several rounds, all functions timed in every round
+(the machine is shared: interleaving keeps the ratios comparable).
 """
 
 from __future__ import annotations
@@ -28,14 +29,20 @@ from mcquad import TrajectorySet  # noqa: E402
 from mcquad import quadrature as q  # noqa: E402
 
 
-def best(fn, repeat=7, number=1):
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        times.append((time.perf_counter() - t0) / number)
-    return min(times)
+def timings(fns: dict, rounds: int = 7) -> dict:
+    """Best time per call of each ``name: (fn, calls_per_round)``, measured interleaved.
+
+    Every round times each function once, so on a shared machine a burst of
+    load hits all of them alike and the printed ratios stay comparable.
+    """
+    out = {name: np.inf for name in fns}
+    for _ in range(rounds):
+        for name, (fn, number) in fns.items():
+            t0 = time.perf_counter()
+            for _ in range(number):
+                fn()
+            out[name] = min(out[name], (time.perf_counter() - t0) / number)
+    return out
 
 
 def smooth_rewards(rng, S, L):
@@ -74,9 +81,9 @@ def main(argv=None):
     # 1. single trajectory at tol = 0 vs numpy.trapezoid
     r = rng.normal(size=L)
     assert abs(q.adaptive(r, 0.0).value - np.trapezoid(r)) < 1e-9 * np.abs(r).sum()
-    t_np = best(lambda: np.trapezoid(r), repeat=9, number=50)
-    t_ad0 = best(lambda: q.adaptive(r, 0.0), repeat=9, number=50)
-    t_full = best(lambda: q.full(r), repeat=9, number=50)
+    t = timings({"np": (lambda: np.trapezoid(r), 20), "ad0": (lambda: q.adaptive(r, 0.0), 20),
+                 "full": (lambda: q.full(r), 20)}, rounds=15)
+    t_np, t_ad0, t_full = t["np"], t["ad0"], t["full"]
     print(f"[1] L={L:,} float64, tol=0")
     print(f"    numpy.trapezoid       {t_np * 1e6:9.1f} us")
     print(f"    quadrature.adaptive   {t_ad0 * 1e6:9.1f} us   ratio {t_ad0 / t_np:5.2f}x numpy (target <= 3x)")
@@ -96,19 +103,29 @@ def main(argv=None):
         assert np.array_equal(v, q.adaptive_many(ts, tol)[0])
         for s in range(nref):  # the fast path and the reference agree bitwise
             assert ref.adaptive(ts[s], tol)[0] == v[s]
-        t_ref = best(lambda: [ref.adaptive(ts[s], tol) for s in range(nref)], repeat=3) / nref
-        t_one = best(lambda: [q.adaptive(ts[s], tol) for s in range(S)], repeat=3) / S
-        t_scan = best(lambda: q.validate.validate(trajectories=ts)) / S
-        t_mem = best(lambda: q.adaptive_many(ts, tol)) / S
-        t_ser = best(lambda: q.adaptive_many(loaded, tol)) / S
-        t_par = best(lambda: q.adaptive_many(loaded, tol, parallel=True), repeat=15) / S
-
         _, nu = q.uniform_many(loaded, h)
-        t_uref = best(lambda: [ref.uniform(ts[s], h) for s in range(nref)], repeat=3) / nref
-        t_user = best(lambda: q.uniform_many(loaded, h)) / S
-        t_upar = best(lambda: q.uniform_many(loaded, h, parallel=True), repeat=15) / S
-        t_fnp = best(lambda: np.trapezoid(X, axis=1), repeat=5) / S
-        t_fm = best(lambda: q.full_many(loaded), repeat=5) / S
+        # Grouped so that a group's functions share the cache state they run in:
+        # the 40 MB scans and numpy passes would evict what the kernels touch.
+        t = timings({
+            "ref": (lambda: [ref.adaptive(ts[s], tol) for s in range(nref)], 1),
+            "ser": (lambda: q.adaptive_many(loaded, tol), 3),
+            "par": (lambda: q.adaptive_many(loaded, tol, parallel=True), 3),
+        })
+        t.update(timings({
+            "uref": (lambda: [ref.uniform(ts[s], h) for s in range(nref)], 1),
+            "user": (lambda: q.uniform_many(loaded, h), 3),
+            "upar": (lambda: q.uniform_many(loaded, h, parallel=True), 3),
+        }))
+        t.update(timings({
+            "one": (lambda: [q.adaptive(ts[s], tol) for s in range(S)], 1),
+            "scan": (lambda: q.validate.validate(trajectories=ts), 1),
+            "mem": (lambda: q.adaptive_many(ts, tol), 1),
+            "fnp": (lambda: np.trapezoid(X, axis=1), 1),
+            "fm": (lambda: q.full_many(loaded), 1),
+        }, rounds=5))
+        t_ref, t_uref = t["ref"] / nref, t["uref"] / nref
+        t_one, t_scan, t_mem, t_ser, t_par, t_user, t_upar, t_fnp, t_fm = (
+            t[k] / S for k in ("one", "scan", "mem", "ser", "par", "user", "upar", "fnp", "fm"))
         del loaded
 
     print(f"[2] adaptive_many, {S} x {L:,} float32, tol={tol:.4g}, mean points {n.mean():.0f}")
