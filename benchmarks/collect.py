@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import subprocess
 import sys
@@ -54,6 +55,17 @@ def mlp_policy(obs_dim: int, act_dim: int, width: int = 256, seed: int = 0):
     return policy
 
 
+class _Clock:
+    """Wall and process CPU time since creation."""
+
+    def __init__(self):
+        self.wall, self.cpu = time.perf_counter(), time.process_time()
+
+    def rates(self, n_steps):
+        """(steps per wall second, steps per CPU second of all threads)."""
+        return n_steps / (time.perf_counter() - self.wall), n_steps / (time.process_time() - self.cpu)
+
+
 def start_states(env, seeds, spec):
     out = np.empty((len(seeds), mujoco.mj_stateSize(env.model, spec)))
     for i, s in enumerate(seeds):
@@ -71,30 +83,36 @@ def physics_rollout(env, seeds, steps, nthread):
     sensordata = np.empty((len(seeds), steps, env.model.nsensordata))
     with mujoco.rollout.Rollout(nthread=nthread) as pool:
         datas = [mujoco.MjData(env.model) for _ in range(max(nthread, 1))]
-        t0 = time.perf_counter()
+        clock = _Clock()
         pool.rollout([env.model] * len(seeds), datas, x0, control, state=state, sensordata=sensordata,
                      nstep=steps, skip_checks=True)
-        dt = time.perf_counter() - t0
-    return len(seeds) * steps / dt
+    return clock.rates(len(seeds) * steps)
 
 
 def physics_batch(env, seeds, steps, nthread):
     """Steps/s of the per-fine-step Batch loop, constant controls, no policy."""
     b = mujoco.batch.Batch(env.model, nsim=len(seeds), nthread=nthread)
     b.state[:] = start_states(env, seeds, int(mujoco.mjtState.mjSTATE_INTEGRATION))
-    t0 = time.perf_counter()
+    clock = _Clock()
     for _ in range(steps):
         b.step()
-    return len(seeds) * steps / (time.perf_counter() - t0)
+    return clock.rates(len(seeds) * steps)
 
 
 def collection(cls, seeds, steps, kwargs, nthread):
     env = cls(**kwargs)
     policy = mlp_policy(env.observation_space.shape[0], env.action_space.shape[0])
-    t0 = time.perf_counter()
+    clock = _Clock()
     out = cls.rollout_batch(seeds, policy, horizon=steps, nthread=nthread, **kwargs)
-    dt = time.perf_counter() - t0
-    return sum(len(r) for r in out) / dt
+    return clock.rates(sum(len(r) for r in out))
+
+
+def _rss_mb(field: str) -> float:
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith(field + ":"):
+                return int(line.split()[1]) / 1024
+    raise KeyError(field)
 
 
 def rss_child(name, starts, steps):
@@ -106,10 +124,16 @@ def rss_child(name, starts, steps):
     kwargs = NO_TERMINATION.get(name, {})
     env = cls(**kwargs)
     policy = mlp_policy(env.observation_space.shape[0], env.action_space.shape[0])
-    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    before = _rss_mb("VmRSS")
+    try:  # reset the high-water mark, so that the import's transient peak does not hide the collection's
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+        field = "VmHWM"
+    except OSError:
+        field = None
     ts = collect(f"mcquad/{name}-v0", policy, starts, horizon=steps, env_kwargs=kwargs, engine="serial",
                  progress=False)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    peak = _rss_mb(field) if field else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(json.dumps({"before_mb": before, "peak_mb": peak, "n_rewards": int(len(ts.rewards))}))
 
 
@@ -122,7 +146,7 @@ def main(argv=None):
     p.add_argument("--threads", type=int, default=None, help="default: usable cores")
     p.add_argument("--rss-env", default="Ant", help="env of the peak-RSS measurement ('' to skip)")
     p.add_argument("--rss-starts", type=int, default=1000)
-    p.add_argument("--rss-steps", type=int, nargs=2, default=[500, 1500])
+    p.add_argument("--rss-steps", type=int, nargs=2, default=[300, 1200])
     p.add_argument("--rss-child", nargs=3, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.rss_child:
@@ -134,21 +158,25 @@ def main(argv=None):
     nthread = args.threads or default_jobs()
     seeds = np.arange(args.starts)
     print(f"{args.starts} starts x {args.steps} fine steps, {nthread} threads, median of {args.repeat} rounds; "
-          f"steps/s; ratio = collect / rollout; 1000x50k = estimated time of 1,000 starts x the env's horizon")
-    print(f"{'env':<24}{'rollout':>10}{'batch':>10}{'collect':>10}{'ratio':>8}{'1000x50k':>10}")
+          f"steps/s (wall); ratio = collect / rollout, wall; cpu = the same ratio per CPU-second;\n"
+          f"1000x50k = estimated wall time of 1,000 starts x the env's horizon; load = 1-min load average")
+    print(f"{'env':<24}{'rollout':>10}{'batch':>10}{'collect':>10}{'ratio':>8}{'cpu':>8}{'1000x50k':>12}{'load':>7}")
     for name in args.envs:
         cls = env_class(f"mcquad/{name}-v0")
         kwargs = NO_TERMINATION.get(name, {})
         env = cls(**kwargs)
         # The machine is shared: measure in back-to-back rounds and take medians,
-        # the ratio per round, so that load changes hit both sides alike.
+        # the ratios per round, so that load changes hit both sides alike.
+        # CPU rates (steps per CPU-second) are insensitive to other processes' load.
         rounds = np.array([(physics_rollout(env, seeds, args.steps, nthread),
                             physics_batch(env, seeds, args.steps, nthread),
                             collection(cls, seeds, args.steps, kwargs, nthread)) for _ in range(args.repeat)])
-        phys, batch, coll = np.median(rounds, axis=0)
-        ratio = np.median(rounds[:, 2] / rounds[:, 0])
+        phys, batch, coll = np.median(rounds[:, :, 0], axis=0)
+        ratio = np.median(rounds[:, 2, 0] / rounds[:, 0, 0])
+        cpu_ratio = np.median(rounds[:, 2, 1] / rounds[:, 0, 1])
         full = 1000 * cls.horizon / coll / 60
-        print(f"{name:<24}{phys:>10.0f}{batch:>10.0f}{coll:>10.0f}{ratio:>8.2f}{full:>8.0f} min", flush=True)
+        print(f"{name:<24}{phys:>10.0f}{batch:>10.0f}{coll:>10.0f}{ratio:>8.2f}{cpu_ratio:>8.2f}{full:>8.0f} min"
+              f"{os.getloadavg()[0]:>7.1f}", flush=True)
     if args.rss_env:
         peaks = []
         for steps in args.rss_steps:

@@ -84,6 +84,19 @@ def test_terminations_do_occur_and_compaction_keeps_rows_apart():
         np.testing.assert_array_equal(r, HopperEnv.rollout_batch([s], policy, horizon=600)[0])
 
 
+@pytest.mark.parametrize("name", ["Hopper", "Ant"])
+def test_two_lanes_equal_small_batches(name):
+    # 70 starts run as two pipelined lanes; 10 at a time as one lane each
+    cls = env_class(f"mcquad/{name}-v0")
+    seeds = np.arange(70)
+    policy = linear_tanh(*_policy_for(cls))
+    both = cls.rollout_batch(seeds, policy, horizon=400)
+    small = [r for i in range(0, 70, 10) for r in cls.rollout_batch(seeds[i:i + 10], policy, horizon=400)]
+    assert len(set(len(r) for r in both)) > 1  # rows finish at different steps
+    for a, b in zip(both, small, strict=True):
+        np.testing.assert_array_equal(a, b)
+
+
 @pytest.mark.parametrize("name", ["InvertedDoublePendulum", "HalfCheetah", "Ant"])
 def test_batched_equals_one_at_a_time(name):
     cls = env_class(f"mcquad/{name}-v0")
@@ -164,8 +177,8 @@ def test_bad_arguments():
         HopperEnv(frame_skip=4)
     with pytest.raises(InvalidArgument, match="horizon"):
         HopperEnv.rollout_batch([0], lambda o, t: o[:, :3] * 0, horizon=0)
-    with pytest.raises(ValueError):
-        HopperEnv.rollout_batch([0], lambda o, t: np.zeros((1, 2)), horizon=3)  # wrong action size
+    with pytest.raises(InvalidArgument, match="expected \\(1, 3\\)"):
+        HopperEnv.rollout_batch([0], lambda o, t: np.zeros((1, 2)), horizon=3)
     assert HopperEnv.rollout_batch([], lambda o, t: o) == []
 
 

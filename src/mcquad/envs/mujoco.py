@@ -13,14 +13,16 @@ usable cores) and evaluates the policy on the whole batch at every fine step.
 ``Batch`` is MuJoCo's closed-loop sibling of ``mujoco.rollout``: like it, it
 loads a state row into a per-thread ``MjData``, steps and saves the row back,
 but its rows are the full ``mjSTATE_INTEGRATION`` state (including
-``qacc_warmstart``, which ``mujoco.rollout`` can neither return nor keep across
-calls) and it copies out the derived fields the v5 envs read after ``mj_step``
+``qacc_warmstart``, which ``mujoco.rollout`` takes but does not return, so it
+would restart every fine step from zero) and it copies out the derived fields the v5 envs read after ``mj_step``
 (``site_xpos``, ``qfrc_constraint``, ``xpos``: for RK4 models these belong to
 the last Runge-Kutta stage, not to any state, so they cannot be rebuilt from
 states).  Hence the trajectories are bit-identical to Gymnasium's ``env.step``
 loop and rewards, observations and terminations follow from the v5 formulas,
 vectorised in NumPy over the batch.  Finished rows are dropped from the calls
-(no physics is spent on them) and only rewards are kept.
+(no physics is spent on them) and only rewards are kept.  Batches of 64 or
+more run as two lanes: while one lane steps (``Batch.step`` releases the GIL)
+the policy runs on the other, so the policy's time overlaps the physics.
 
 Ant's contact cost needs ``cfrc_ext``, which Gymnasium computes by
 ``mj_rnePostConstraint`` on the ``MjData`` left by ``mj_step``, i.e. from the
@@ -40,6 +42,7 @@ absolute, 1.5e-13 relative; tested at 1e-11 relative.  The cost is one extra
 from __future__ import annotations
 
 import contextlib
+from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
 import mujoco.batch
@@ -69,6 +72,71 @@ def _one_blas_thread():
     except ImportError:  # optional: without it BLAS keeps its own threads
         return contextlib.nullcontext()
     return threadpool_limits(1, user_api="blas")
+
+
+_MIN_LANE = 32  # fewest simulations worth a lane of their own
+
+
+class _Lane:
+    """A batch of simulations stepped together: obs -> policy -> ctrl, step, rewards."""
+
+    def __init__(self, cls, env, model, seeds, horizon, nthread):
+        self.cls, self.env = cls, env
+        n = len(seeds)
+        self.batch = batch = mujoco.batch.Batch(model, nsim=n, nthread=nthread)
+        for i, s in enumerate(seeds):
+            env.reset(seed=int(s))
+            mujoco.mj_getState(env.model, env.data, batch.state[i], _STATE)
+        # Bound before the forward: a derived field bound later reads zero until the next call.
+        self.f = {name: batch.bind(name) for name in cls._bind}
+        self.time, self.ctrl = batch.bind("time"), batch.bind("ctrl")
+        batch.forward()  # derived fields at the start state, as reset's mj_forward
+        self.ctx = cls._start(env, batch, self.f)
+        self.rewards = np.empty((n, horizon))  # pages of unused steps are never touched
+        self.lengths = np.full(n, horizon, dtype=np.int64)
+        self.act_dim = env.action_space.shape[0]
+        self.active = np.arange(n)
+        self.ids = None  # None = every simulation, cheaper than an index array
+
+    @property
+    def alive(self) -> bool:
+        return len(self.active) > 0
+
+    def _view(self):
+        return {name: a if self.ids is None else a[self.ids] for name, a in self.f.items()}
+
+    def act(self, policy):
+        cls, ids, n = self.cls, self.ids, len(self.active)
+        view = self._view()
+        obs = cls._obs(self.env, view, self.ctx, ids)
+        act = np.asarray(policy(obs, self.time.copy() if ids is None else self.time[ids]), dtype=np.float64)
+        if act.size != n * self.act_dim:
+            raise InvalidArgument(f"policy returned actions of shape {act.shape} for {n} "
+                                  f"observations; expected ({n}, {self.act_dim})")
+        self.last_act = act.reshape(n, self.act_dim)
+        if ids is None:
+            self.ctrl[:] = self.last_act
+        else:
+            self.ctrl[ids] = self.last_act
+        self.before = cls._before(self.env, view, self.ctx, ids)
+
+    def step(self):
+        self.batch.step(self.ids)
+
+    def finish(self, k) -> bool:
+        """Record the rewards of fine step k, drop finished rows; False once none is left."""
+        r, term = self.cls._reward(self.env, self._view(), self.last_act, self.before, self.ctx, self.batch,
+                                   self.ids, self.active)
+        self.rewards[self.active, k] = r
+        if term.any():
+            self.lengths[self.active[term]] = k + 1
+            self.active = self.active[~term]
+            self.cls._drop(self.ctx, ~term)
+            self.ids = self.active
+        return self.alive
+
+    def result(self):
+        return [self.rewards[i, :self.lengths[i]] for i in range(len(self.lengths))]
 
 
 class _FineMujoco:
@@ -143,43 +211,33 @@ class _FineMujoco:
 
     @classmethod
     def _rollout(cls, env, seeds, policy, horizon, nthread):
-        n = len(seeds)
-        batch = mujoco.batch.Batch(cls._batch_model(env), nsim=n, nthread=nthread or default_jobs())
-        for i, s in enumerate(seeds):
-            env.reset(seed=int(s))
-            mujoco.mj_getState(env.model, env.data, batch.state[i], _STATE)
-        # Bound before the forward: a derived field bound later reads zero until the next call.
-        f = {name: batch.bind(name) for name in cls._bind}
-        time, ctrl = batch.bind("time"), batch.bind("ctrl")
-        batch.forward()  # derived fields at the start state, as reset's mj_forward
-        ctx = cls._start(env, batch, f)
-        rewards = np.empty((n, horizon))  # pages of unused steps are never touched
-        lengths = np.full(n, horizon, dtype=np.int64)
-        act_dim = env.action_space.shape[0]
-        active = np.arange(n)
-        ids = None  # None = every simulation, cheaper than an index array
-        for k in range(horizon):
-            view = {name: a if ids is None else a[ids] for name, a in f.items()}
-            obs = cls._obs(env, view, ctx, ids)
-            act = np.asarray(policy(obs, time if ids is None else time[ids]), dtype=np.float64)
-            act = act.reshape(len(active), act_dim)
-            if ids is None:
-                ctrl[:] = act
-            else:
-                ctrl[ids] = act
-            before = cls._before(env, view, ctx, ids)
-            batch.step(ids)
-            view = {name: a if ids is None else a[ids] for name, a in f.items()}
-            r, term = cls._reward(env, view, act, before, ctx, batch, ids, active)
-            rewards[active, k] = r
-            if term.any():
-                lengths[active[term]] = k + 1
-                active = active[~term]
-                if len(active) == 0:
+        nthread = nthread or default_jobs()
+        model = cls._batch_model(env)
+        # Two lanes, so that one lane's physics (which releases the GIL) runs
+        # while the policy is evaluated on the other; one lane for small batches.
+        parts = np.array_split(seeds, 2 if len(seeds) >= 2 * _MIN_LANE else 1)
+        lanes = [_Lane(cls, env, model, part, horizon, nthread) for part in parts]
+        if len(lanes) == 1:
+            lane = lanes[0]
+            for k in range(horizon):
+                lane.act(policy)
+                lane.step()
+                if not lane.finish(k):
                     break
-                cls._drop(ctx, ~term)
-                ids = active
-        return [rewards[i, :lengths[i]] for i in range(n)]
+        else:
+            with ThreadPoolExecutor(1) as pool:
+                pending = [None] * len(lanes)
+                for k in range(horizon + 1):
+                    for j, lane in enumerate(lanes):
+                        if pending[j] is not None:
+                            pending[j].result()
+                            pending[j] = None
+                            if not lane.finish(k - 1):
+                                continue
+                        if k < horizon and lane.alive:
+                            lane.act(policy)
+                            pending[j] = pool.submit(lane.step)
+        return [r for lane in lanes for r in lane.result()]
 
     @classmethod
     def _batch_model(cls, env):
