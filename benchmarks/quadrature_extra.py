@@ -1,9 +1,11 @@
 """Error against points per trajectory for every quadrature method, on smooth synthetic rewards.
 
-    python benchmarks/quadrature_extra.py [--starts 50] [--length 50000] [--seed 0]
+    python benchmarks/quadrature_extra.py [--starts 50] [--length 50000] [--seed 0] [--signal smooth]
 
 Signals: S trajectories of L samples, a level plus six random slow sinusoids
-(MuJoCo-like smooth reward rates, float32), dt = 1 (fine steps).  Each method
+(MuJoCo-like smooth reward rates, float32), dt = 1 (fine steps); ``--signal bump``
+adds a Gaussian bump of height 3 and width 300 samples at a random place
+(a localised feature), ``--signal jump`` a step of height 1 at a random place.  Each method
 is run over a grid of its parameter (h, tol or max_points); for each budget n
 the table shows the method's best mean |estimate - G| over the parameter
 values whose mean point count is <= n (the oracle-best parameter at that
@@ -38,7 +40,7 @@ def smooth_rewards(rng, S, L):
 
 def methods(L):
     hs = np.unique(np.geomspace(1, (L - 1) / 8, 60).astype(int))
-    tols = np.geomspace(1e-7, 1e4, 60)
+    tols = np.geomspace(1e-7, 1e7, 70)
     mps = np.unique(np.geomspace(5, 2048, 60).astype(int))
     return {
         "uniform trapezoid": (hs, lambda ts, h: q.uniform_many(ts, int(h))),
@@ -68,9 +70,17 @@ def main(argv=None):
     ap.add_argument("--starts", type=int, default=50)
     ap.add_argument("--length", type=int, default=50_000)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--signal", choices=("smooth", "bump", "jump"), default="smooth")
     args = ap.parse_args(argv)
     S, L = args.starts, args.length
-    ts = TrajectorySet.from_list(list(smooth_rewards(np.random.default_rng(args.seed), S, L)), dtype=np.float32)
+    rng = np.random.default_rng(args.seed)
+    X = smooth_rewards(rng, S, L)
+    where = rng.uniform(0.1, 0.9, size=(S, 1)) * L
+    if args.signal == "bump":
+        X += (3 * np.exp(-((np.arange(L) - where) / 300.0) ** 2)).astype(np.float32)
+    elif args.signal == "jump":
+        X += (np.arange(L) > where).astype(np.float32)
+    ts = TrajectorySet.from_list(list(X), dtype=np.float32)
     G = q.full_many(ts)
     rows = {}
     for name, (grid, run) in methods(L).items():
@@ -90,7 +100,7 @@ def main(argv=None):
         return errs[ok].min() if ok.any() else np.nan
 
     base = {n: best("uniform trapezoid", n) for n in BUDGETS}
-    print(f"{S} trajectories x {L:,} samples (float32, dt = 1); mean |G| = {np.abs(G).mean():.4g}")
+    print(f"{S} {args.signal} trajectories x {L:,} samples (float32, dt = 1); mean |G| = {np.abs(G).mean():.4g}")
     print("mean |error| of the best parameter with mean points <= n, as a ratio to uniform trapezoid")
     head = "".join(f"{n:>9d}" for n in BUDGETS)
     print(f"{'method':31s}{head}   us/traj")

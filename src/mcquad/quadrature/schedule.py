@@ -136,7 +136,10 @@ def fixed(rewards, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid"):
 
 
 def fixed_many(trajectories, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
-    """One schedule applied to S trajectories: ``(values (S,) float64, n_points (S,) int64)``, equal to :func:`fixed`."""
+    """One schedule applied to S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
+
+    Equal to :func:`fixed` one trajectory at a time.
+    """
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
     simpson = _simpson_flag(a.rule)
     p = check_pivots(pivots)
