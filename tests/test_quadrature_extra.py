@@ -200,7 +200,7 @@ def divided(ts, ys, dt):
     return f * d[p]
 
 
-def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid"):
+def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
     """Reads r only through observe(), which records the index: the pivots are what was read."""
     simpson = rule == "simpson"
     L = len(r)
@@ -209,7 +209,7 @@ def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid"):
         return 0.0, piv
     p, C, period = (4, 180.0, 2) if simpson else (2, 12.0, 1)
     T = (L - 1) * dt
-    step, hf, ramp, s = 1, 1.0, True, 0.0
+    step, hf, ramp, s = min_step, float(min_step), True, 0.0
     while piv[-1] < L - 1:
         nxt = min(piv[-1] + step, L - 1)
         y = wr(r, nxt, dt, gamma)
@@ -223,7 +223,7 @@ def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid"):
             want = hf * grow if D == 0.0 else 0.9 * (C * tol / (T * D)) ** (1.0 / p) / dt
             if D != 0.0 and want <= hf * grow:
                 ramp = False
-            hf = max(min(max(want, hf * 0.9), hf * grow), 1.0)
+            hf = max(min(max(want, hf * 0.9), hf * grow), float(min_step))
             step = math.floor(hf)
     if simpson:
         s = composite_simpson(r, piv, dt, gamma)
@@ -461,10 +461,11 @@ def test_causal_matches_reference_exactly(L):
     for name, r in signals(rng, L).items():
         for dt, gamma in SETTINGS:
             for rule in ("trapezoid", "simpson"):
-                for tol in (0.0, 1e-6, 1e-2, 1.0, 1e3, math.inf):
-                    res = q.causal(r, tol, dt=dt, gamma=gamma, rule=rule)
-                    value, pivots = causal_ref(r, tol, dt, gamma, rule)
-                    ctx = (name, dt, gamma, rule, tol)
+                for tol, ms in [(0.0, 1), (1e-6, 1), (1e-2, 1), (1.0, 1), (1e3, 1), (math.inf, 1), (0.0, 3),
+                                (1e-2, 7)]:
+                    res = q.causal(r, tol, dt=dt, gamma=gamma, rule=rule, min_step=ms)
+                    value, pivots = causal_ref(r, tol, dt, gamma, rule, ms)
+                    ctx = (name, dt, gamma, rule, tol, ms)
                     assert res.value == value, ctx
                     assert res.pivots.tolist() == pivots, ctx
                     _check_pivots(res, L)
@@ -492,6 +493,10 @@ def test_causal_zero_tol_is_the_ground_truth_and_smooth_signals_grow_the_step():
     assert res.n_points == 777 and res.value == q.full(r, dt=0.3, gamma=0.9)
     L = 50001
     smooth = np.sin(np.arange(L) / L * 6.0) + 1.0
+    noise = rng.normal(size=10_001)
+    assert q.causal(noise, 1e-3).n_points > 9000  # noise looks like curvature everywhere
+    for ms in (2, 10, 333):
+        assert q.causal(noise, 1e-3, min_step=ms).n_points <= math.ceil(10_000 / ms) + 1
     G = q.full(smooth)  # ~5e4
     for rule in ("trapezoid", "simpson"):
         n_prev = 0
@@ -567,6 +572,8 @@ BAD_CALLS = [
     (lambda: q.causal(GOOD, 1.0, gamma=2.0), r"gamma must be in \(0, 1\]"),
     (lambda: q.causal_many([GOOD, np.zeros(0)], 1.0), r"trajectories\[1\] is empty"),
     (lambda: q.causal(np.zeros((2, 2)), 1.0), r"rewards must be 1-D"),
+    (lambda: q.causal(GOOD, 1.0, min_step=0), r"min_step must be an integer >= 1, got 0"),
+    (lambda: q.causal_many([GOOD], 1.0, min_step=2.5), r"min_step must be an integer >= 1, got 2.5"),
     (lambda: q.fixed(GOOD, [3, 1]), r"pivots must be strictly increasing, got 3 then 1 at index 1"),
     (lambda: q.fixed(GOOD, [1, 1]), r"pivots must be strictly increasing"),
     (lambda: q.fixed(GOOD, [-1, 2]), r"pivots must be >= 0, got -1"),

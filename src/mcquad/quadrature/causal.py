@@ -21,7 +21,7 @@ times a safety factor 0.9.  The step is kept as a real number of samples ``h``
 (the observation step is ``floor(h) >= 1``) and limited, as ODE solvers do, so one
 odd estimate cannot derail it:
 
-- start-up: the first p steps are 1 (p + 1 observations are needed for D); then
+- start-up: the first p steps are ``min_step`` (default 1; p + 1 observations are needed for D); then
   ``h`` may grow by up to 4x per update until the first update that does not ask
   for more than that (``D == 0`` asks for the maximum), so that an unknown
   signal is approached in ~log4(h) steps;
@@ -42,6 +42,7 @@ samples).  ``tol = 0`` keeps n = 1: every sample is observed and the value is G
 from __future__ import annotations
 
 import math
+import numbers
 
 import numba
 import numpy as np
@@ -78,7 +79,7 @@ def _divided(ts, ys, k, p, dt):
 
 
 @_jit
-def _causal_core(r, tol, dt, gamma, simpson, piv):
+def _causal_core(r, tol, dt, gamma, simpson, min_step, piv):
     """Causal sampler on one trajectory: (value, n_points); all pivots into piv (size L).
 
     Only ``r[t]`` for the indices t it decides to observe is read, in increasing order.
@@ -100,8 +101,8 @@ def _causal_core(r, tol, dt, gamma, simpson, piv):
     t = 0
     s = 0.0
     ramp = True
-    hf = 1.0  # the step as a real number of samples: growth limits act on it, not on its floor
-    step = 1
+    hf = float(min_step)  # the step as a real number of samples: growth limits act on it, not on its floor
+    step = min_step
     while t < last:
         nxt = min(t + step, last)
         y = _wr(r, nxt, dt, gamma)
@@ -118,7 +119,7 @@ def _causal_core(r, tol, dt, gamma, simpson, piv):
             want = hf * grow if D == 0.0 else SAFETY * (C * tol / (T * D)) ** (1.0 / p) / dt
             if D != 0.0 and want <= hf * grow:
                 ramp = False
-            hf = max(min(max(want, hf * SHRINK), hf * grow), 1.0)
+            hf = max(min(max(want, hf * SHRINK), hf * grow), float(min_step))
             step = int(math.floor(hf))
     n = k + 1
     if simpson:
@@ -127,27 +128,33 @@ def _causal_core(r, tol, dt, gamma, simpson, piv):
 
 
 @_jit
-def _many_serial(rewards, offsets, tol, dt, gamma, simpson):
+def _many_serial(rewards, offsets, tol, dt, gamma, simpson, min_step):
     S = offsets.shape[0] - 1
     values = np.empty(S, np.float64)
     counts = np.empty(S, np.int64)
     for s in range(S):
         r = rewards[offsets[s]:offsets[s + 1]]
         piv = np.empty(r.shape[0], np.int64)
-        values[s], counts[s] = _causal_core(r, tol, dt, gamma, simpson, piv)
+        values[s], counts[s] = _causal_core(r, tol, dt, gamma, simpson, min_step, piv)
     return values, counts
 
 
 @numba.njit(cache=True, nogil=True, parallel=True)
-def _many_parallel(rewards, offsets, tol, dt, gamma, simpson):
+def _many_parallel(rewards, offsets, tol, dt, gamma, simpson, min_step):
     S = offsets.shape[0] - 1
     values = np.empty(S, np.float64)
     counts = np.empty(S, np.int64)
     for s in numba.prange(S):
         r = rewards[offsets[s]:offsets[s + 1]]
         piv = np.empty(r.shape[0], np.int64)
-        values[s], counts[s] = _causal_core(r, tol, dt, gamma, simpson, piv)
+        values[s], counts[s] = _causal_core(r, tol, dt, gamma, simpson, min_step, piv)
     return values, counts
+
+
+def _min_step(min_step) -> int:
+    if isinstance(min_step, (bool, np.bool_)) or not isinstance(min_step, numbers.Integral) or min_step < 1:
+        raise InvalidArgument(f"min_step must be an integer >= 1, got {min_step!r}")
+    return int(min_step)
 
 
 def _simpson_flag(rule) -> bool:
@@ -157,26 +164,28 @@ def _simpson_flag(rule) -> bool:
     return RULE_CODES[rule.name] == 1
 
 
-def causal(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid"):
+def causal(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
     """Causal step-size-controlled sampling of one trajectory (see the module docstring).
 
     rewards : (L,) reward rate at ``t_i = i*dt``; tol : >= 0 target total error in
-    value units (reward x time).  Returns a :class:`QuadResult`; pivot k+1 depends
-    only on the rewards at pivots 0..k.
+    value units (reward x time); min_step : int >= 1, the smallest step in samples,
+    which bounds the cost by ``ceil((L-1) / min_step) + 1`` points whatever the
+    signal (noisy rewards drive the step down to it).  Returns a
+    :class:`QuadResult`; pivot k+1 depends only on the rewards at pivots 0..k.
     """
     from .core import QuadResult
 
     a = validate(rewards=rewards, tol=tol, dt=dt, gamma=gamma, rule=rule)
     simpson = _simpson_flag(a.rule)
     piv = np.empty(a.rewards.shape[0], np.int64)
-    value, n = _causal_core(a.rewards, a.tol, a.dt, a.gamma, simpson, piv)
+    value, n = _causal_core(a.rewards, a.tol, a.dt, a.gamma, simpson, _min_step(min_step), piv)
     return QuadResult(float(value), int(n), piv[:n].copy())
 
 
-def causal_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
+def causal_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1, parallel=False):
     """Causal sampling of S trajectories: ``(values (S,) float64, n_points (S,) int64)``, equal to :func:`causal`."""
     a = validate(trajectories=trajectories, tol=tol, dt=dt, gamma=gamma, rule=rule)
     simpson = _simpson_flag(a.rule)
     rg = a.ragged
     kernel = _many_parallel if use_parallel(parallel) else _many_serial
-    return kernel(rg.rewards, rg.offsets, a.tol, a.dt, a.gamma, simpson)
+    return kernel(rg.rewards, rg.offsets, a.tol, a.dt, a.gamma, simpson, _min_step(min_step))

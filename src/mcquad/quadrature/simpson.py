@@ -38,6 +38,12 @@ last interval has length 1.  Pivots (cost) are those of the trapezoid's Uniform(
 
 ``tol = 0`` observes every point and equals G up to rounding.  Every index a
 test looks at is a pivot; halves reuse their parent's quarter points.
+
+What Simpson converges to: the integral of the underlying smooth rate, not G.
+G, the trapezoid over every sample, differs from that integral by about
+``(dt^2 / 12) (f'(T) - f'(0))`` (Euler-Maclaurin), so errors measured against G
+level off at that size once Simpson's own error is smaller (on 50,000-sample
+smooth signals, after ~1,000 points; see benchmarks/quadrature_extra.py).
 """
 
 from __future__ import annotations
