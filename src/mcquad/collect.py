@@ -48,6 +48,17 @@ def _chunk_job(job):
     return path
 
 
+def _chunk_part(res, key: str) -> np.ndarray:
+    """``key`` ("lengths" or "rewards") of a finished chunk: in memory, or its file in ``.partial``."""
+    if not isinstance(res, str):
+        return res[0] if key == "lengths" else res[1]
+    try:
+        with np.load(res, allow_pickle=False) as z:
+            return z[key]
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        raise DataError(f"partial chunk {res!r} is corrupt ({e}); delete it to recollect it") from None
+
+
 def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int | None = None,
              env_kwargs: dict | None = None, out=None, force: bool = False, chunk_size: int | None = None,
              engine: str | None = None, n_jobs: int | None = None, address: str | None = None,
@@ -109,19 +120,17 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
             for k, c in enumerate(chunks)]
     results = run_jobs(_chunk_job, jobs, engine=engine, n_jobs=n_jobs, address=address,
                        progress=progress, desc=f"collect {env_id}")
-    lengths, flats = [], []
-    for res in results:
-        if isinstance(res, str):
-            try:
-                with np.load(res, allow_pickle=False) as z:
-                    res = (z["lengths"], z["rewards"])
-            except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
-                raise DataError(f"partial chunk {res!r} is corrupt ({e}); delete it to recollect it") from None
-        lengths.append(res[0])
-        flats.append(res[1])
-    lengths = np.concatenate(lengths)
+    lengths = np.concatenate([_chunk_part(res, "lengths") for res in results])
     dtype = dtype or getattr(cls, "reward_dtype", np.float64)
-    rewards = np.concatenate(flats).astype(dtype, copy=False)
+    # Filled chunk by chunk in the storage dtype: the peak is the set plus one chunk,
+    # not the float64 chunks, their concatenation and a cast copy (20 bytes per reward).
+    rewards = np.empty(int(lengths.sum()), dtype=dtype)
+    pos = 0
+    for k, res in enumerate(results):
+        flat = _chunk_part(res, "rewards")
+        rewards[pos:pos + len(flat)] = flat
+        pos += len(flat)
+        results[k] = None
     offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
     meta = {**spec, "spec": spec, "fine_dt_seconds": fine_dt,
             "policy": spec["policy"]}
