@@ -218,10 +218,10 @@ def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
         ys.append(y)
         k = len(piv) - 1
         if k >= p and k % period == 0:
-            D = abs(divided(piv[-p - 1:], ys[-p - 1:], dt))
+            TD = T * abs(divided(piv[-p - 1:], ys[-p - 1:], dt))
             grow = 4.0 if ramp else 1.1
-            want = hf * grow if D == 0.0 else 0.9 * (C * tol / (T * D)) ** (1.0 / p) / dt
-            if D != 0.0 and want <= hf * grow:
+            want = hf * grow if TD == 0.0 else 0.9 * (C * tol / TD) ** (1.0 / p) / dt
+            if TD != 0.0 and want <= hf * grow:
                 ramp = False
             hf = max(min(max(want, hf * 0.9), hf * grow), float(min_step))
             step = math.floor(hf)

@@ -114,10 +114,10 @@ def _causal_core(r, tol, dt, gamma, simpson, min_step, piv):
         piv[k] = nxt
         t = nxt
         if k >= p and k % period == 0:
-            D = abs(_divided(ts, ys, k, p, dt))
+            TD = T * abs(_divided(ts, ys, k, p, dt))  # 0 also when the product underflows
             grow = RAMP if ramp else GROW
-            want = hf * grow if D == 0.0 else SAFETY * (C * tol / (T * D)) ** (1.0 / p) / dt
-            if D != 0.0 and want <= hf * grow:
+            want = hf * grow if TD == 0.0 else SAFETY * (C * tol / TD) ** (1.0 / p) / dt
+            if TD != 0.0 and want <= hf * grow:
                 ramp = False
             hf = max(min(max(want, hf * SHRINK), hf * grow), float(min_step))
             step = int(math.floor(hf))
