@@ -4,7 +4,8 @@ The data are collected once into a shared data directory first, so every
 timed run does the same work: load the sets, compute the true values and run
 every (env, method, parameter) job into a fresh output directory.  Runs of the
 engines alternate, ``--repeat`` times, and the median is reported with the
-ratio to the 1-worker serial run; results are checked to be identical.
+ratio to the 1-worker serial run; results are checked to be identical.  The
+first run is shown apart: it includes starting the workers.
 
     python benchmarks/sweep.py [figure1] [--quick] [--n-starts S] [--repeat 3] [--engines serial:1 joblib:2 dask:2 ray:2]
 """
@@ -59,12 +60,15 @@ def main(argv=None) -> int:
                 walls[(engine, n)].append(time.perf_counter() - t0)
                 jobs[(engine, n)].append(json.loads((out / "manifest.json").read_text())["seconds"]["sweep"])
                 pd.testing.assert_frame_equal(df, reference, check_exact=True)  # identical on every engine
-    base = statistics.median(walls[engines[0]])
-    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; median of {args.repeat} runs")
-    print(f"{'engine':>8} {'workers':>7} {'wall s':>8} {'jobs s':>8} {'speed-up':>9}")
+    # The first run of a pool engine also starts its workers (imports, compiled kernels loaded);
+    # later runs reuse them (joblib keeps its pool; Dask/Ray start a cluster every run).
+    later = {e: statistics.median(w[1:]) if len(w) > 1 else w[0] for e, w in walls.items()}
+    base = later[engines[0]]
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; {args.repeat} runs each, alternating")
+    print(f"{'engine':>8} {'workers':>7} {'1st wall s':>10} {'later wall s':>12} {'jobs s':>7} {'speed-up':>9}")
     for e in engines:
-        w = statistics.median(walls[e])
-        print(f"{e[0]:>8} {e[1]:>7} {w:8.2f} {statistics.median(jobs[e]):8.2f} {base / w:8.2f}x")
+        print(f"{e[0]:>8} {e[1]:>7} {walls[e][0]:10.2f} {later[e]:12.2f} {statistics.median(jobs[e][1:] or jobs[e]):7.2f} "
+              f"{base / later[e]:8.2f}x")
     print("results identical across engines: yes")
     return 0
 
