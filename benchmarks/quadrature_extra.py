@@ -11,17 +11,27 @@ the table shows the method's best mean |estimate - G| over the parameter
 values whose mean point count is <= n (the oracle-best parameter at that
 budget), as a ratio to the best uniform trapezoid's.  Last column: time per
 trajectory of the batch kernel at its ~128-point setting (serial).
+
+Then the speed of the compiled kernels against the pure-Python references of
+tests/test_quadrature_extra.py on the same trajectories, as ratios measured
+side by side (Numba compilation excluded; best of several repeats).
 """
 
 from __future__ import annotations
 
 import argparse
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
-from mcquad import TrajectorySet
-from mcquad import quadrature as q
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+import test_quadrature_extra as ref  # noqa: E402  (the slow references)
+
+from mcquad import TrajectorySet  # noqa: E402
+from mcquad import quadrature as q  # noqa: E402
 
 BUDGETS = (16, 32, 64, 128, 256, 512, 1024)
 
@@ -108,6 +118,38 @@ def main(argv=None):
     for name in rows:
         cells = "".join(f"{best(name, n) / base[n]:9.3g}" for n in BUDGETS)
         print(f"{name:31s}{cells}   {rows[name][2] * 1e6:7.1f}")
+
+    nref = 3
+    rs = [np.asarray(ts[s]) for s in range(nref)]
+    tmp = tempfile.TemporaryDirectory()
+    # A loaded (memory-mapped) set, as sweeps see it: its finiteness scan is done once and
+    # remembered, so the calls time the kernels rather than the input check.
+    sub = TrajectorySet.load(TrajectorySet.from_list(rs, dtype=np.float32).save(Path(tmp.name) / "set"))
+    piv = q.uniform(rs[0], (L - 1) // 127).pivots
+    cases = {  # tolerances giving ~100-1000 points on these signals
+        "adaptive simpson, tol=10": (lambda r: ref.adaptive_simpson(r, 10.0),
+                                     lambda: q.adaptive_many(sub, 10.0, rule="simpson")),
+        "global trapezoid, 128 points": (lambda r: ref.global_ref(r, None, 128),
+                                         lambda: q.global_adaptive_many(sub, max_points=128)),
+        "global simpson, 128 points": (lambda r: ref.global_ref(r, None, 128, rule="simpson"),
+                                       lambda: q.global_adaptive_many(sub, max_points=128, rule="simpson")),
+        "causal trapezoid, tol=10": (lambda r: ref.causal_ref(r, 10.0), lambda: q.causal_many(sub, 10.0)),
+        "causal simpson, tol=10": (lambda r: ref.causal_ref(r, 10.0, rule="simpson"),
+                                   lambda: q.causal_many(sub, 10.0, rule="simpson")),
+        "fixed, 128 pivots": (lambda r: sum(ref.trap(r, a, b, 1.0, 1.0) for a, b in zip(piv[:-1], piv[1:])),
+                              lambda: q.fixed_many(sub, piv)),
+    }
+    print(f"speed per trajectory ({nref} trajectories): pure-Python reference vs the compiled batch form")
+    for name, (slow, fast) in cases.items():
+        values, counts = fast()  # compiles outside the timing
+        expected = [slow(r) for r in rs]
+        assert values.tolist() == [e[0] if isinstance(e, tuple) else e for e in expected]  # bitwise
+        t_slow = best_time(lambda: [slow(r) for r in rs], repeat=3) / nref
+        t_fast = best_time(fast, repeat=9) / nref
+        print(f"  {name:30s} points {counts.mean():6.0f}   reference {t_slow * 1e6:9.1f} us   "
+              f"compiled {t_fast * 1e6:7.1f} us   {t_slow / t_fast:6.0f}x faster")
+    del sub
+    tmp.cleanup()
 
 
 if __name__ == "__main__":

@@ -61,10 +61,11 @@ RULE_CODES = {"trapezoid": 0, "simpson": 1}
 
 
 @_jit
-def _divided(ts, ys, k, p, dt):
-    """p! times the p-th divided difference of the last p+1 entries (ring buffers of size 5), time in seconds."""
-    d = np.empty(5, np.float64)
-    tt = np.empty(5, np.float64)
+def _divided(ts, ys, k, p, dt, d, tt):
+    """p! times the p-th divided difference of the last p+1 entries (ring buffers of size 5), time in seconds.
+
+    ``d`` and ``tt`` are scratch arrays of 5 (allocated once per trajectory: this runs at every step).
+    """
     for q in range(p + 1):
         idx = (k - p + q) % 5
         d[q] = ys[idx]
@@ -95,6 +96,8 @@ def _causal_core(r, tol, dt, gamma, simpson, min_step, piv):
     period = 2 if simpson else 1
     ts = np.empty(5, np.int64)
     ys = np.empty(5, np.float64)
+    d = np.empty(5, np.float64)
+    tt = np.empty(5, np.float64)
     ts[0] = 0
     ys[0] = _wr(r, 0, dt, gamma)
     k = 0  # index of the latest observation
@@ -114,7 +117,7 @@ def _causal_core(r, tol, dt, gamma, simpson, min_step, piv):
         piv[k] = nxt
         t = nxt
         if k >= p and k % period == 0:
-            TD = T * abs(_divided(ts, ys, k, p, dt))  # 0 also when the product underflows
+            TD = T * abs(_divided(ts, ys, k, p, dt, d, tt))  # 0 also when the product underflows
             grow = RAMP if ramp else GROW
             want = hf * grow if TD == 0.0 else SAFETY * (C * tol / TD) ** (1.0 / p) / dt
             if TD != 0.0 and want <= hf * grow:
