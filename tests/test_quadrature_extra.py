@@ -507,6 +507,33 @@ def test_causal_zero_tol_is_the_ground_truth_and_smooth_signals_grow_the_step():
             n_prev = c.n_points
 
 
+@settings(max_examples=80, deadline=None)
+@given(hnp.arrays(np.float64, st.integers(1, 300), elements=st.floats(-1e3, 1e3)),
+       st.one_of(st.just(0.0), st.floats(0, 1e4)), st.integers(1, 400), st.integers(3, 400),
+       st.sampled_from([(1.0, 1.0), (0.01, 1.0), (2.5, 0.5)]))
+def test_prop_every_method_observes_valid_pivots_and_many_equals_single(r, tol, h, mp, setting):
+    dt, gamma = setting
+    L = len(r)
+    trajs = [r, r[: L // 2 + 1]]
+    for rule in ("trapezoid", "simpson"):
+        calls = [
+            (lambda x: q.uniform(x, h, dt=dt, gamma=gamma, rule=rule),
+             lambda: q.uniform_many(trajs, h, dt=dt, gamma=gamma, rule=rule)),
+            (lambda x: q.adaptive(x, tol, dt=dt, gamma=gamma, rule=rule),
+             lambda: q.adaptive_many(trajs, tol, dt=dt, gamma=gamma, rule=rule)),
+            (lambda x: q.global_adaptive(x, tol=tol, max_points=mp, dt=dt, gamma=gamma, rule=rule),
+             lambda: q.global_adaptive_many(trajs, tol=tol, max_points=mp, dt=dt, gamma=gamma, rule=rule)),
+            (lambda x: q.causal(x, tol, dt=dt, gamma=gamma, rule=rule),
+             lambda: q.causal_many(trajs, tol, dt=dt, gamma=gamma, rule=rule)),
+        ]
+        for single, many in calls:
+            res = [single(x) for x in trajs]
+            for x, one in zip(trajs, res):
+                _check_pivots(one, len(x))
+            v, n = many()
+            assert v.tolist() == [x.value for x in res] and n.tolist() == [x.n_points for x in res]
+
+
 # -- fixed schedules ----------------------------------------------------------------------------
 
 def test_fixed_clips_to_each_trajectory_and_matches_numpy():
