@@ -7,7 +7,8 @@ engines alternate, ``--repeat`` times, and the median is reported with the
 ratio to the 1-worker serial run; results are checked to be identical.  The
 first run is shown apart: it includes starting the workers.
 
-    python benchmarks/sweep.py [figure1] [--quick] [--n-starts S] [--repeat 3] [--engines serial:1 joblib:2 dask:2 ray:2]
+    python benchmarks/sweep.py [figure1] [--quick] [--n-starts S] [--repeat 3]
+                               [--engines serial:1 joblib:2 dask:2 ray:2]
 """
 
 from __future__ import annotations
@@ -67,8 +68,8 @@ def main(argv=None) -> int:
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; {args.repeat} runs each, alternating")
     print(f"{'engine':>8} {'workers':>7} {'1st wall s':>10} {'later wall s':>12} {'jobs s':>7} {'speed-up':>9}")
     for e in engines:
-        print(f"{e[0]:>8} {e[1]:>7} {walls[e][0]:10.2f} {later[e]:12.2f} {statistics.median(jobs[e][1:] or jobs[e]):7.2f} "
-              f"{base / later[e]:8.2f}x")
+        jobs_s = statistics.median(jobs[e][1:] or jobs[e])
+        print(f"{e[0]:>8} {e[1]:>7} {walls[e][0]:10.2f} {later[e]:12.2f} {jobs_s:7.2f} {base / later[e]:8.2f}x")
     print("results identical across engines: yes")
     return 0
 
