@@ -12,7 +12,7 @@ fit of that growth in the rewards of the whole set and in those of one chunk
 Ant runs with ``terminate_when_unhealthy=False`` and zero actions, so every
 trajectory runs the whole horizon (the worst case for memory).
 
-    python benchmarks/memory.py [--runs 500x400 1000x400 500x1200] [--env Ant]
+    python benchmarks/memory.py [--runs 200x300 400x300 200x900] [--chunk 100] [--env Ant]
 """
 
 from __future__ import annotations
