@@ -83,7 +83,7 @@ rewards_any = st.one_of(valid_rewards, junk_rewards)
 
 valid_h = st.one_of(st.integers(1, 200), st.integers(1, 10).map(float), st.just(np.int32(3)))
 h_any = st.one_of(valid_h, st.integers(-5, 0), any_float, st.booleans(), st.none(), st.text(max_size=3),
-                  st.integers(2**62, 2**63 - 1))  # larger: see test_h_beyond_int64
+                  st.integers(2**62, 2**70))
 valid_tol = st.one_of(st.floats(0, 1e300), st.just(math.inf), st.integers(0, 1000), special.map(abs))
 tol_any = st.one_of(valid_tol, any_float, st.booleans(), st.none(), st.text(max_size=3), st.just([0.5]))
 valid_dt = st.one_of(st.floats(1e-300, BOUND), special.filter(lambda x: x > 0), st.integers(1, 100))
@@ -116,26 +116,6 @@ def _bounded(x, dt) -> bool:
         return False
 
 
-def _beyond_int64(h) -> bool:
-    """h (or one of hs) is an integer-valued number >= 2**63: the known bug of test_h_beyond_int64."""
-    try:
-        vals = np.asarray(h, dtype=object).reshape(-1)
-    except (TypeError, ValueError):
-        return False
-    return any(isinstance(v, (int, float, np.number)) and not isinstance(v, (bool, np.bool_))
-               and math.isfinite(v) and abs(v) >= 2**63 for v in vals)
-
-
-def _call(fn, h):
-    """fn(), tolerating only the known int64 overflow of a huge h (so the fuzz can go on finding others)."""
-    try:
-        return fn()
-    except OverflowError:
-        if not _beyond_int64(h):
-            raise
-        raise InvalidArgument("known: h beyond int64") from None
-
-
 def _check_result(res, L):
     assert math.isfinite(res.value)
     p = res.pivots
@@ -152,7 +132,7 @@ def _single(r, h, tol, dt, gamma, accept, rule):
                  lambda: q.uniform(r, h, dt=dt, gamma=gamma, rule=rule),
                  lambda: q.adaptive(r, tol, dt=dt, gamma=gamma, accept=accept, rule=rule)):
         try:
-            res = _call(call, h)
+            res = call()
         except InvalidArgument:
             continue
         if isinstance(res, float):
@@ -213,7 +193,7 @@ def _many(t, hs, dt, gamma, accept, must_succeed=False):
         calls = [calls[0]] + ([calls[1], calls[3]] if _valid_h(hs) else []) + [calls[2], calls[4]]
     for call in calls:
         try:
-            out = _call(call, hs)
+            out = call()
         except InvalidArgument:
             assert not must_succeed, "valid input was refused"
             continue
@@ -239,8 +219,6 @@ def test_many_valid_input_is_finite(t, hs, dt, gamma, accept):
     _many(t, hs, dt, gamma, accept, must_succeed=True)
 
 
-@pytest.mark.xfail(strict=True, raises=OverflowError,
-                   reason="found by this fuzzing: quadrature passes h >= 2**63 to its int64 kernels")
 @pytest.mark.parametrize("h", [2**63, 2**70, 1e300])
 def test_h_beyond_int64(h):
     # any h >= L - 1 observes just the two ends, so a huge h is valid and exact

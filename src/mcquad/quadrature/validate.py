@@ -146,7 +146,8 @@ def _h(h, name: str = "h") -> int:
         raise InvalidArgument(msg)
     if h < 1:
         raise InvalidArgument(msg)
-    return h
+    # Any h >= L - 1 observes only the two ends; capping keeps huge h exact and inside int64 kernels.
+    return min(h, 2**62)
 
 
 def _tol(tol, name: str = "tol") -> float:
