@@ -218,7 +218,9 @@ def _global_core(r, tol, max_points, dt, gamma, simpson, record, piv):
         c = (i + j) // 2
         left = max_points - n
         full_split = _cost(c - i, simpson) + _cost(j - c, simpson) <= left
-        for a, b in ((i, c), (c, j)):
+        for side in range(2):
+            a = i if side == 0 else c
+            b = c if side == 0 else j
             k = _cost(b - a, simpson)
             if k <= max_points - n:
                 v, ec, exact = _evaluate(r, a, b, dt, gamma, simpson, record, piv, n)
