@@ -13,13 +13,19 @@ and the return in the paper's units (sum of per-1-ms-step v5 rewards).
 
 from __future__ import annotations
 
-import argparse
-import json
-import time
+import os
 
-from mcquad.policies import available, load
-from mcquad.policies.dau.evaluate import evaluate, table_row
-from mcquad.policies.mlp import load_npz
+# a batch of ~100 rows is far too small for threaded BLAS; threads only contend
+for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_v, "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import time  # noqa: E402
+
+from mcquad.policies import available, load  # noqa: E402
+from mcquad.policies.dau.evaluate import evaluate, table_row  # noqa: E402
+from mcquad.policies.mlp import load_npz  # noqa: E402
 
 
 def main(argv=None):

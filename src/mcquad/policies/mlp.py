@@ -40,8 +40,11 @@ class MLPPolicy:
         self.high = np.asarray(arrays["act_high"], np.float64)
         idx = sorted({int(k[5:7]) for k in arrays if k.startswith("layer")})
         # each index is a Linear (2-d weight) or a LayerNorm (1-d weight)
-        self.layers = [(np.asarray(arrays[f"layer{i:02d}_weight"], np.float32),
-                        np.asarray(arrays[f"layer{i:02d}_bias"], np.float32)) for i in idx]
+        self.layers = []
+        for i in idx:
+            w = np.asarray(arrays[f"layer{i:02d}_weight"], np.float32)
+            self.layers.append((np.ascontiguousarray(w.T) if w.ndim == 2 else w,
+                                np.asarray(arrays[f"layer{i:02d}_bias"], np.float32)))
 
     def __call__(self, obs, t=None):
         x = np.asarray(obs, np.float64)
@@ -49,8 +52,8 @@ class MLPPolicy:
             raise InvalidArgument(f"obs must have shape (batch, {self.obs_dim}), got {x.shape}")
         x = np.clip((x - self.mean) / self.std, -self.clip, self.clip).astype(np.float32)
         for w, b in self.layers:
-            if w.ndim == 2:
-                x = x @ w.T + b
+            if w.ndim == 2:  # stored transposed: (in, out)
+                x = x @ w + b
             else:  # LayerNorm then ReLU
                 mu = x.mean(1, keepdims=True)
                 var = ((x - mu) ** 2).mean(1, keepdims=True)

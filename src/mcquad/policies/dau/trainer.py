@@ -289,7 +289,10 @@ class Trainer:
         self.losses.append((loss_c.item(), loss_a.item()))
 
     def evaluate(self):
-        """Deterministic episodes from fixed seeds: (mean reward rate, mean seconds survived)."""
+        """Deterministic episodes from fixed seeds of one training horizon each.
+
+        Returns (return per second of the horizon, rewards after a termination
+        counting 0 so that it also rewards survival; mean seconds survived)."""
         c = self.cfg
         envs = make_batch(c.env, c.eval_episodes, 1_000_003, c.dt)
         obs, alive = envs.obs, np.ones(c.eval_episodes, bool)
@@ -301,7 +304,7 @@ class Trainer:
             alive &= ~(te | tr)
             if not alive.any():
                 break
-        return float((ret / length).mean()), float(length.mean())
+        return float(ret.mean() / (envs.max_steps * self.dt)), float(length.mean())
 
     # -- loop --------------------------------------------------------------------
     def run(self):
@@ -409,7 +412,7 @@ class Trainer:
               "agent": self.agent.state_dict(), "norm": self.norm.state(),
               "opt_actor": self.opt_actor.state_dict(), "opt_critic": self.opt_critic.state_dict(),
               "t": self.t, "updates": self.updates, "credit": self.credit,
-              "sim_seconds": self.sim_seconds, "best": self.best, "last_eval": list(self.last_eval),
+              "sim_seconds": self.sim_seconds, "best": self.best, "best_metric": "horizon_rate", "last_eval": list(self.last_eval),
               "done_returns": [float(x) for x in self.done_returns[-100:]],
               "done_lengths": [float(x) for x in self.done_lengths[-100:]],
               "n_done": len(self.done_returns), "losses": [list(x) for x in self.losses],
@@ -431,6 +434,8 @@ class Trainer:
         self.norm.load(ck["norm"])
         self.t, self.updates, self.credit = ck["t"], ck["updates"], ck["credit"]
         self.sim_seconds, self.best, self.last_eval = ck["sim_seconds"], ck["best"], tuple(ck["last_eval"])
+        if ck.get("best_metric") != "horizon_rate":  # older runs ranked by rate over survived time
+            self.best = -math.inf
         self.losses = [tuple(x) for x in ck.get("losses", [])]
         pad = ck["n_done"] - len(ck["done_returns"])
         self.done_returns = [math.nan] * pad + list(ck["done_returns"])
