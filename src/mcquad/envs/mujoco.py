@@ -253,6 +253,7 @@ class _FineMujoco:
 
     @classmethod
     def _before(cls, env, view, ctx, ids):
+        """What the reward needs from before the step: by default the x position."""
         return view["qpos"][:, 0].copy()
 
     @staticmethod
@@ -295,10 +296,6 @@ class SwimmerEnv(_FineMujoco, _SwimmerV5):
     def _obs(cls, env, v, ctx, ids):
         q = v["qpos"][:, 2:] if env._exclude_current_positions_from_observation else v["qpos"]
         return np.concatenate([q, v["qvel"]], axis=1)
-
-    @classmethod
-    def _before(cls, env, view, ctx, ids):
-        return view["qpos"][:, 0].copy()
 
     @classmethod
     def _reward(cls, env, v, act, before, ctx, batch, ids, active):
