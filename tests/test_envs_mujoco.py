@@ -192,14 +192,17 @@ def test_collect_stores_the_batched_rewards():
         np.testing.assert_array_equal(ts[i], r.astype(np.float32))
 
 
-def test_shipped_dau_policy_if_present():
+@pytest.mark.parametrize("name", NAMES)
+def test_shipped_dau_policy_if_present(name):
     from mcquad import policies
 
-    if "dau/Hopper" not in policies.available():
-        pytest.skip("dau/Hopper weights not shipped yet")
-    policy = policies.load("dau/Hopper")
-    out = HopperEnv.rollout_batch([0, 1], policy, horizon=200)
+    if f"dau/{name}" not in policies.available():
+        pytest.skip(f"dau/{name} weights not shipped yet")
+    policy = policies.load(f"dau/{name}")
+    cls = env_class(f"mcquad/{name}-v0")
+    out = cls.rollout_batch([0, 1], policy, horizon=300)
     for s, r in zip([0, 1], out):
-        ref, _, _, _ = gym_reference("Hopper", s, policy, 200)
+        ref, _, _, _ = gym_reference(name, s, policy, 300, **cls._defaults)
+        assert len(r) == len(ref)
         # a BLAS matmul may round a row differently in a batch than alone
-        np.testing.assert_allclose(r, ref[:len(r)], rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(r, ref, rtol=1e-6, atol=1e-9)
