@@ -60,6 +60,12 @@ def _reproduce(args) -> int:
     from ..experiments.spec import load_spec
 
     spec = load_spec(args.name, quick=args.quick)
+    if spec.name.startswith("compare"):  # envs whose policy is not shipped (DAU weights) are left out
+        from ..policies import available
+
+        dropped = [e.label for e in spec.envs if e.policy not in available()]
+        spec = dataclasses.replace(spec, envs=tuple(e for e in spec.envs if e.label not in dropped),
+                                   raw={**spec.raw, "envs_left_out": dropped})
     if args.n_starts is not None:
         if args.n_starts < 1:
             raise InvalidArgument(f"--n-starts must be >= 1, got {args.n_starts}")

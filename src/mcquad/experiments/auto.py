@@ -2,22 +2,29 @@
 
 Each trial, with its own generator:
 
-1. **Pilot** (charged to B).  ``pilot`` start states are drawn; each is observed by
-   global adaptive within ``pilot_fraction * B / pilot`` points, plus ``probes``
-   adjacent pairs of samples at random places (the noise probe).
+1. **Pilot** (charged to B).  At least ``pilot`` start states are drawn; each is
+   observed by global adaptive within ``min(pilot_fraction * B / pilot, max_pilot_points)``
+   points (a larger budget buys more pilot trajectories, not finer ones), plus
+   ``probes`` adjacent pairs of samples at random places (the noise probe).
 2. **Surrogates.**  From what the pilot observed only: a shape-preserving
-   interpolant (PCHIP) through its pivots on the fine grid, plus Gaussian noise
-   of the std measured by the probes (``var(r_{i+1} − r_i) / 2``), so that noisy
-   rewards look noisy to the candidates.
-3. **Estimated MSE per candidate** (uniform h over powers of two, Zhang et al.'s
-   ``h* = (σ² L̄ / (2 C_a B'))^(1/3)`` with ``C_a`` fitted from the uniform
-   candidates' bias², adaptive tolerances relative to the pilot's mean |return|,
-   global adaptive point budgets, uniform Simpson): run it on the
-   surrogates; its error there ``e`` gives ``bias = mean(e)`` and the
-   per-trajectory spread ``var(G) + var(e)``; with ``M = P + (B − pilot cost) / n̄``
-   trajectories, ``MSE = bias² + (var(G) + var(e)) / M``.
+   interpolant (PCHIP) through its pivots on the fine grid, plus fresh Gaussian
+   noise of the std the probes measured (``median |r_{i+1} − r_i| / (0.6745 √2)``,
+   robust to a probe that lands on a genuine jump), so that noisy rewards look
+   noisy to the candidates.
+3. **Estimated MSE per candidate**: uniform h over powers of two (trapezoid and
+   Simpson), Zhang et al.'s ``h* = (σ² L̄ / (2 C_a B'))^(1/3)`` with ``C_a`` fitted from
+   the uniform candidates' bias² / h², adaptive tolerances relative to the pilot's mean
+   |return|, global adaptive point budgets, and the two-level Monte Carlo of
+   :func:`.methods_extra.mlmc_trials` (coarse levels ``MLMC_COARSE``, its MSE from the
+   fine level's bias and the coarse and fine-minus-coarse variances on the surrogates).
+   Each runs on the surrogates; its
+   errors ``e`` there give the bias (as the upper bound ``|mean e| + z·se``, so that
+   a candidate does not win on errors that cancel by luck) and the spread
+   ``var(G) + var(e)``; with M trajectories affordable in the rest of the budget
+   (plus the pilot's own, unless their expected squared error is the larger),
+   ``MSE = bias² + (var(G) + var(e)) / M``.
 4. **Spend** the rest of the budget on the minimiser (draws with the same
-   generator), and average the pilot returns with the new ones.
+   generator), and average the kept pilot returns with the new ones.
 
 The true value is never an input: ``auto_trials`` sees only the trajectories,
 the budget and the generators.  The choice of each trial is returned in
@@ -35,7 +42,11 @@ from .. import quadrature as quad
 from ..errors import InvalidArgument
 from ..estimator import Trials
 from .methods import Method, register_method
-from .methods_extra import _pilot, _spend
+from .methods_extra import _pilot, _spend, mlmc_trials
+
+# The two-level candidate (see methods_extra.mlmc_trials): Simpson global adaptive at both levels.
+MLMC = {"fine_points": 49, "fine_fraction": 0.4, "rule": "simpson"}
+MLMC_COARSE = (3, 5, 9, 13, 17)
 
 
 def candidates(mean_length: float, scale: float) -> list[tuple[str, float]]:
@@ -63,6 +74,8 @@ def run_candidate(family: str, param: float, trajectories, *, dt: float, gamma: 
         return quad.adaptive_many(trajectories, float(param), dt=dt, gamma=gamma)
     if family == "global":
         return quad.global_adaptive_many(trajectories, max_points=int(param), dt=dt, gamma=gamma)
+    if family == "global-simpson":
+        return quad.global_adaptive_many(trajectories, max_points=int(param), dt=dt, gamma=gamma, rule="simpson")
     raise InvalidArgument(f"unknown auto candidate family {family!r}")
 
 
@@ -109,10 +122,11 @@ def _error_stats(family, param, surrogates, ref, *, dt, gamma):
     return float(np.mean(e)), float(np.sqrt(var / len(e))), var, float(np.mean(n))
 
 
-def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: float, gamma: float):
+def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: float, gamma: float,
+           z: float = 1.0):
     """The candidate with the smallest estimated MSE: ``(family, param, keep_pilot, rows)``.
 
-    The bias enters as an upper confidence bound ``|mean error| + its standard error``,
+    The bias enters as an upper confidence bound ``|mean error| + z * its standard error``,
     so that a candidate whose few pilot errors happen to cancel does not win by luck.
     The pilot's own returns (global adaptive within ``pilot_points``) count among the M
     trajectories of a candidate unless their expected squared error is larger than the
@@ -129,11 +143,23 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
         b, se, var, nbar = _error_stats(family, param, surrogates, ref, dt=dt, gamma=gamma)
         keep = pb * pb + pvar <= b * b + var
         m = (n_pilot if keep else 0) + (remaining // nbar if remaining >= nbar else 0)
-        mse = (abs(b) + se) ** 2 + (sigma2 + var) / m if m else np.inf
+        mse = (abs(b) + z * se) ** 2 + (sigma2 + var) / m if m else np.inf
         rows.append((family, param, b, se, var, nbar, m, keep, mse))
 
     for family, param in candidates(mean_len, float(np.mean(np.abs(ref)))):
         score(family, param)
+    for m in MLMC_COARSE:  # two levels: coarse returns for the variance, fine-minus-coarse for the bias
+        F, frac = MLMC["fine_points"], MLMC["fine_fraction"]
+        vc, nc = run_candidate("global-simpson", m, surrogates, dt=dt, gamma=gamma)
+        vf, nf = run_candidate("global-simpson", F, surrogates, dt=dt, gamma=gamma)
+        ef, d = vf - ref, vf - vc
+        n_c, n_f = (1 - frac) * remaining // float(np.mean(nc)), frac * remaining // float(np.mean(nf))
+        if n_c < 1 or n_f < 1 or len(d) < 2:
+            continue
+        b, se = float(np.mean(ef)), float(np.std(ef, ddof=1) / np.sqrt(len(ef)))
+        mse = (abs(b) + z * se) ** 2 + (sigma2 + float(np.var(vc - ref, ddof=1))) / n_c \
+            + float(np.var(d, ddof=1)) / n_f
+        rows.append(("mlmc", m, b, se, float(np.var(d, ddof=1)), float(np.mean(nc)), n_c + n_f, False, mse))
     # Zhang et al.: uniform MSE ≈ C_a h² + σ² n(h) / B', so h* = (σ² L̄ / (2 C_a B'))^(1/3)
     u = [(p, b) for f, p, b, *_ in rows if f == "uniform" and p > 1 and b != 0]
     if u and remaining > 0:
@@ -145,7 +171,8 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
     return best[0], best[1], best[7], rows
 
 
-def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, probes=4, max_pilot_points=257):
+def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, probes=4, max_pilot_points=257,
+                z=1.0):
     """Budget-aware ``auto`` trials (see the module docstring).
 
     pilot_fraction : share of B the pilot's adaptive observations may use (0 < f < 1).
@@ -160,7 +187,7 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, p
     pilot = int(pilot)
     T = len(generators)
     est, m_used, pts = np.full(T, np.nan), np.zeros(T, np.int64), np.zeros(T, np.int64)
-    choices, points, cache = [], [], {}
+    choices, points, cache, mlmc_memo = [], [], {}, {}
     # A larger budget buys more pilot trajectories rather than ever finer ones.
     per = int(np.clip(f * budget // pilot, 3, max_pilot_points))
     n_pilot = max(pilot, int(f * budget // per))
@@ -173,7 +200,16 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, p
             continue
         sur = _surrogates(ts, starts, pivs, noise, g)
         sigma2 = float(np.var(pvals, ddof=1))
-        family, param, keep, _ = choose(sur, per, budget - cost, sigma2, dt=dt, gamma=gamma)
+        family, param, keep, _ = choose(sur, per, budget - cost, sigma2, dt=dt, gamma=gamma, z=z)
+        if family == "mlmc":
+            tr, _ = mlmc_trials(ts, param, budget - cost, [g], dt=dt, gamma=gamma, _memo=mlmc_memo, **MLMC)
+            if not tr.feasible[0]:
+                choices.append("infeasible")
+                continue
+            est[t], m_used[t], pts[t] = tr.estimate[0], tr.n_trajectories[0], cost + tr.points_used[0]
+            choices.append(_label(family, param))
+            points.append(float(param))
+            continue
         key = (family, param)
         if key not in cache:
             cache[key] = run_candidate(family, param, ts, dt=dt, gamma=gamma)

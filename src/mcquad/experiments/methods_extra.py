@@ -14,6 +14,7 @@ Budget-aware methods (they spend part of each trial's budget on a pilot, so they
 run the trials themselves; see :func:`shared_trials` and :mod:`.auto`):
 
 - ``shared`` — param ``n``, the number of points of one schedule shared by all trajectories.
+- ``mlmc`` — param ``max_points`` of the coarse level of a two-level Monte Carlo (:func:`mlmc_trials`).
 - ``auto`` — param ``pilot_fraction``, the share of the budget its pilot may spend.
 """
 
@@ -118,7 +119,61 @@ def shared_trials(ts, n, budget, generators, *, dt, gamma, pilot=4, pilot_points
     return Trials(est, m_used, pts), extra
 
 
+# -- multilevel Monte Carlo ------------------------------------------------------------------------
+
+def mlmc_trials(ts, m, budget, generators, *, dt, gamma, fine_points=None, fine_fraction=0.25,
+                rule="trapezoid", _memo=None):
+    """Two-level Monte Carlo (Giles' MLMC) over global adaptive quadrature.
+
+    ``V̂ = mean_coarse(ĝ_m) + mean_fine(ĝ_F − ĝ_m)``: many cheap coarse returns ĝ_m
+    (global adaptive within ``m`` points) carry the variance of the returns, and a few
+    trajectories observed at both levels (``F = fine_points``, default ``4m + 1``)
+    correct the coarse level's bias, which is systematic and varies little between
+    trajectories.  Each trial first draws fine trajectories with its generator until
+    ``fine_fraction`` of the budget is spent (at least one; each is charged the union
+    of its fine and coarse pivots), then coarse ones with the rest.  Both means are
+    unbiased for their level, so V̂ has the fine level's bias.  Infeasible when one
+    fine trajectory does not fit.  ``_memo`` (a dict) may carry the per-start work
+    across calls on the same set and options.
+
+    Returns ``(Trials, {"mean_points": coarse points per trajectory, "fine_points": F})``.
+    """
+    m = int(m)
+    F = int(fine_points or 4 * m + 1)
+    if m < 2 or F <= m or not 0 < fine_fraction < 1:
+        raise InvalidArgument(f"mlmc needs 2 <= m < fine_points and 0 < fine_fraction < 1, got {m}, {F}, "
+                              f"{fine_fraction}")
+    memo = {} if _memo is None else _memo
+    if ("coarse", m) not in memo:
+        memo["coarse", m] = quad.global_adaptive_many(ts, max_points=m, dt=dt, gamma=gamma, rule=rule)
+    cvals, ccosts = memo["coarse", m]
+    T = len(generators)
+    est, m_used, pts = np.full(T, np.nan), np.zeros(T, np.int64), np.zeros(T, np.int64)
+    for t, g in enumerate(generators):
+        diffs, cost = [], 0
+        while cost < fine_fraction * budget or not diffs:
+            s = int(g.integers(0, len(ts)))
+            if (s, m, F) not in memo:  # fine minus coarse, and the points both levels observe
+                fv, fp = global_adaptive_one(ts[s], max_points=F, dt=dt, gamma=gamma, rule=rule)
+                cv, cp = global_adaptive_one(ts[s], max_points=m, dt=dt, gamma=gamma, rule=rule)
+                memo[s, m, F] = (fv - cv, len(np.union1d(fp, cp)))
+            d, c = memo[s, m, F]
+            if cost + c > budget:
+                break
+            diffs.append(d)
+            cost += c
+        if not diffs:
+            continue
+        total, k, used = _spend(cvals, ccosts, budget - cost, g)
+        if k == 0:
+            continue
+        est[t] = total / k + float(np.mean(diffs))
+        m_used[t], pts[t] = k + len(diffs), cost + used
+    return Trials(est, m_used, pts), {"mean_points": float(np.mean(ccosts)), "fine_points": F}
+
+
 register_method(Method("global", "max_points", per_start=_global))
+register_method(Method("mlmc", "max_points", trials=mlmc_trials))
 register_method(Method("causal", "tol", per_start=_causal))
 register_method(Method("shared", "n", trials=shared_trials))
 

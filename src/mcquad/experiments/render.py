@@ -135,12 +135,15 @@ def render_compare(out: Path, df: pd.DataFrame, manifest: dict, summary: pd.Data
           "itself from a pilot charged to the budget and never sees the true value. Cells: mean |V̂ − v| "
           "[95% bootstrap interval] ×ratio to the best uniform trapezoid (parameter, points per trajectory "
           "after any pilot). Paper methods: " + ", ".join(report.PAPER_METHODS) + ".", "",
+          *([f"Left out (policy not shipped): {', '.join(manifest['spec']['envs_left_out'])}.", ""]
+            if manifest["spec"].get("envs_left_out") else []),
           "![compare](compare.png)", "", "## Environments", "",
           "Time is in fine steps (dt = 1) for CartPole and in seconds for LinearQuadratic (its set's dt); "
           "`exact` truth is the closed-form value, so the error includes the fine grid's own bias and the "
           "finite pool of start states.", "", _env_section(manifest), ""]
     for env in envs:
-        smooth = "noisy" not in env and manifest["envs"][env].get("truth") != "exact"
+        # the 0.5x target is for smooth rewards: CartPole's smooth reward and smoothed MuJoCo
+        smooth = env.endswith("-smooth")
         md += [f"## {env}", "", "### Targets", "", *report.compare_targets(rows, env, smooth=smooth), "",
                "### Best parameter of each method", "", report.compare_table(rows, env), "",
                "### What auto chose", "", report.auto_choices(df, env), ""]
