@@ -9,7 +9,7 @@ from mcquad.errors import InvalidArgument
 from mcquad.estimator import trial_generators
 from mcquad.experiments import auto
 from mcquad.experiments.methods import get_method
-from mcquad.experiments.methods_extra import schedule_from_pilots, shared_trials
+from mcquad.experiments.methods_extra import mlmc_trials, schedule_from_pilots, shared_trials
 from mcquad.experiments.runner import _job, env_data, true_value
 from mcquad.experiments.spec import EnvSpec
 from mcquad.trajectories import TrajectorySet
@@ -43,7 +43,8 @@ def test_schedule_from_pilots():
 
 
 @pytest.mark.parametrize("budget", [40, 200, 1000, 5000])
-@pytest.mark.parametrize("name, value", [("shared", 9), ("shared", 33), ("auto", 0.2), ("auto", 0.5)])
+@pytest.mark.parametrize("name, value", [("shared", 9), ("shared", 33), ("mlmc", 3), ("mlmc", 9), ("auto", 0.2),
+                                         ("auto", 0.5)])
 def test_budget_never_exceeded(ts, name, value, budget):
     tr, extra = get_method(name).trials(ts, value, budget, trial_generators(6, 1, name, budget), dt=1.0, gamma=1.0)
     assert np.all(tr.points_used <= budget)
@@ -64,7 +65,23 @@ def test_shared_charges_its_pilot(ts):
     tr, extra = shared_trials(ts, n, 1000, trial_generators(5, 2), dt=1.0, gamma=1.0, pilot=pilot)
     later = (tr.points_used - pilot_cost) / (tr.n_trajectories - pilot)
     assert np.all(later <= n + 1) and 1000 - tr.points_used.max() < n + 2  # the rest is spent
-    assert extra["mean_points"] <= n + 1
+    assert extra["schedule_points"] <= n + 1
+    assert extra["mean_points"] == pytest.approx(np.mean(tr.points_used / tr.n_trajectories))  # pilot included
+
+
+def test_mlmc_has_the_fine_levels_bias(ts):
+    # fine level = every sample (max_points >= L), so mlmc is unbiased for the true value,
+    # while its coarse level alone (3 points) is far off
+    v = q.full_many(ts).mean()
+    T = 300
+    tr, extra = mlmc_trials(ts, 3, 3000, trial_generators(T, 4), dt=1.0, gamma=1.0, fine_points=1000,
+                            fine_fraction=0.4)
+    assert tr.feasible.all() and np.all(tr.points_used <= 3000)
+    se = tr.estimate.std(ddof=1) / np.sqrt(T)
+    assert abs(tr.estimate.mean() - v) < 4 * se
+    coarse, _ = q.global_adaptive_many(ts, max_points=3)
+    assert abs(coarse.mean() - v) > 20 * se
+    assert extra["coarse_points"] == 3 and extra["mean_points"] > 3  # fine trajectories cost more
 
 
 def test_shared_rejects_bad_options(ts):

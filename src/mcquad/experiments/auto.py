@@ -42,7 +42,7 @@ from .. import quadrature as quad
 from ..errors import InvalidArgument
 from ..estimator import Trials
 from .methods import Method, register_method
-from .methods_extra import _pilot, _spend, mlmc_trials
+from .methods_extra import _pilot, _spend, mlmc_trials, points_per_trajectory
 
 # The two-level candidate (see methods_extra.mlmc_trials): Simpson global adaptive at both levels.
 MLMC = {"fine_points": 49, "fine_fraction": 0.4, "rule": "simpson"}
@@ -179,7 +179,9 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, p
     pilot : least pilot start states per trial (>= 2, for a variance); each is observed within
     ``min(pilot_fraction * B / pilot, max_pilot_points)`` points, and the pilot's share of the
     budget buys more of them when that cap binds.  probes : noise-probe pairs each.
-    Returns ``(Trials, {"choice": [str per trial], "mean_points": ..., "h_hat": nan})``.
+    Returns ``(Trials, {"choice": [str per trial], "choice_counts": {str: trials},
+    "mean_points": all points charged per trajectory used, "chosen_points": the chosen
+    method's points per trajectory (mlmc: its coarse level)})``.
     """
     f = float(pilot_fraction)
     if not 0 < f < 1 or int(pilot) < 2:
@@ -223,9 +225,10 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, p
         m_used[t], pts[t] = k + m, cost + used
         choices.append(_label(family, param))
         points.append(float(np.mean(costs)))
-    extra = {"choice": choices, "mean_points": float(np.mean(points)) if points else np.nan,
-             "choice_counts": dict(Counter(choices))}
-    return Trials(est, m_used, pts), extra
+    tr = Trials(est, m_used, pts)
+    extra = {"choice": choices, "mean_points": points_per_trajectory(tr), "choice_counts": dict(Counter(choices)),
+             "chosen_points": float(np.mean(points)) if points else np.nan}
+    return tr, extra
 
 
 register_method(Method("auto", "pilot_fraction", trials=auto_trials))

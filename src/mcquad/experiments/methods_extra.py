@@ -1,4 +1,4 @@
-"""Sweep methods beyond the paper: global adaptive, causal, shared schedule, and ``auto``.
+"""Sweep methods beyond the paper: global adaptive, causal, shared schedule, two-level MC, ``auto``.
 
 Simpson needs no registration: a spec says ``name = "uniform"`` (or ``"adaptive"``)
 with ``rule = "simpson"``, and the rule option reaches the quadrature functions.
@@ -16,6 +16,10 @@ run the trials themselves; see :func:`shared_trials` and :mod:`.auto`):
 - ``shared`` — param ``n``, the number of points of one schedule shared by all trajectories.
 - ``mlmc`` — param ``max_points`` of the coarse level of a two-level Monte Carlo (:func:`mlmc_trials`).
 - ``auto`` — param ``pilot_fraction``, the share of the budget its pilot may spend.
+
+Their ``extra["mean_points"]`` is all the points a trial charged (pilot included) per
+trajectory it used, averaged over the feasible trials: the cost per trajectory that
+the budget actually paid.
 """
 
 from __future__ import annotations
@@ -72,6 +76,12 @@ def _pilot(ts, generator, n_pilot: int, points: int, *, dt, gamma, rule):
     return starts, np.array(vals), pivs, int(sum(len(p) for p in pivs))
 
 
+def points_per_trajectory(trials: Trials) -> float:
+    """Mean over feasible trials of points charged / trajectories used (NaN if none is feasible)."""
+    ok = trials.feasible
+    return float(np.mean(trials.points_used[ok] / trials.n_trajectories[ok])) if ok.any() else np.nan
+
+
 def _spend(values, costs, remaining: int, generator):
     """Budgeted draws from a per-start table with what is left: ``(sum of estimates, M, points)``."""
     if remaining < int(np.min(costs)):
@@ -91,10 +101,12 @@ def shared_trials(ts, n, budget, generators, *, dt, gamma, pilot=4, pilot_points
     (cost ``<= n + 1``: the end of each trajectory is always observed).  Later draws
     are made with the same generator until the rest of the budget is spent.  The
     estimate averages the pilot returns and the scheduled ones.  If the pilot does
-    not fit in the budget the trial is infeasible.  Only past trajectories choose
-    the schedule, so it can run on a system that cannot go back in time.
+    not fit in the budget the trial is infeasible.  The schedule is fixed before any
+    later trajectory starts, so those can be observed live, on a system that cannot
+    go back in time (the pilot itself is observed adaptively: recorded or simulated runs).
 
-    Returns ``(Trials, {"mean_points": schedule points per later trajectory, "pilot_points": ...})``.
+    Returns ``(Trials, {"mean_points": ..., "schedule_points": per later trajectory,
+    "pilot_points": pilot cost})``.
     """
     n = int(n)
     pilot, pp = int(pilot), int(pilot_points or 2 * n)
@@ -114,9 +126,10 @@ def shared_trials(ts, n, budget, generators, *, dt, gamma, pilot=4, pilot_points
         sched_points.append(float(np.mean(costs)))
         m_used[t], pts[t] = pilot + m, cost + used
         est[t] = (pvals.sum() + total) / (pilot + m)
-    extra = {"mean_points": float(np.mean(sched_points)) if sched_points else np.nan,
-             "pilot_points": float(np.mean(pilot_cost))}
-    return Trials(est, m_used, pts), extra
+    tr = Trials(est, m_used, pts)
+    extra = {"mean_points": points_per_trajectory(tr), "pilot_points": float(np.mean(pilot_cost)),
+             "schedule_points": float(np.mean(sched_points)) if sched_points else np.nan}
+    return tr, extra
 
 
 # -- multilevel Monte Carlo ------------------------------------------------------------------------
@@ -136,7 +149,7 @@ def mlmc_trials(ts, m, budget, generators, *, dt, gamma, fine_points=None, fine_
     fine trajectory does not fit.  ``_memo`` (a dict) may carry the per-start work
     across calls on the same set and options.
 
-    Returns ``(Trials, {"mean_points": coarse points per trajectory, "fine_points": F})``.
+    Returns ``(Trials, {"mean_points": ..., "coarse_points": per coarse trajectory, "fine_points": F})``.
     """
     m = int(m)
     F = int(fine_points or 4 * m + 1)
@@ -169,7 +182,9 @@ def mlmc_trials(ts, m, budget, generators, *, dt, gamma, fine_points=None, fine_
             continue
         est[t] = total / k + float(np.mean(diffs))
         m_used[t], pts[t] = k + len(diffs), cost + used
-    return Trials(est, m_used, pts), {"mean_points": float(np.mean(ccosts)), "fine_points": F}
+    tr = Trials(est, m_used, pts)
+    return tr, {"mean_points": points_per_trajectory(tr), "coarse_points": float(np.mean(ccosts)),
+                "fine_points": F}
 
 
 register_method(Method("global", "max_points", per_start=_global))
