@@ -20,16 +20,20 @@ import numpy as np
 from .engines import run_jobs
 from .envs import env_class
 from .errors import DataError, InvalidArgument, OutputExists
-from .policies import resolve
+from .policies import fingerprint, resolve
 from .trajectories import TrajectorySet
 
 
 def collection_spec(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int | None = None,
                     env_kwargs: dict | None = None) -> dict:
     """The keys that identify a collection: equal specs give identical sets."""
-    return {"env_id": env_id, "env_kwargs": dict(sorted((env_kwargs or {}).items())),
+    spec = {"env_id": env_id, "env_kwargs": dict(sorted((env_kwargs or {}).items())),
             "policy": policy if isinstance(policy, str) else getattr(policy, "name", repr(policy)),
             "n_starts": int(n_starts), "seed0": int(seed0), "horizon": horizon}
+    digest = fingerprint(policy) if isinstance(policy, str) else None
+    if digest:
+        spec["policy_weights_sha256"] = digest
+    return spec
 
 
 def _chunk_job(job):

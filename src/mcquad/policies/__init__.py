@@ -48,6 +48,20 @@ def load(name: str):
     raise InvalidArgument(f"unknown policy {name!r}; available: {', '.join(available())}")
 
 
+def fingerprint(name: str) -> str | None:
+    """A digest of the shipped weights behind ``name`` (None for code-only policies).
+
+    Collections are cached by spec; the digest makes a retrained policy a new spec.
+    """
+    if isinstance(name, str) and name.startswith("dau/"):
+        import hashlib
+
+        f = WEIGHTS_DIR / f"{name[4:]}.npz"
+        if f.is_file():
+            return hashlib.sha256(f.read_bytes()).hexdigest()[:16]
+    return None
+
+
 def resolve(policy):
     """A policy callable from a name or a callable."""
     return load(policy) if isinstance(policy, str) else policy

@@ -1,0 +1,80 @@
+"""Figure 2 end to end on tiny horizons: collect MuJoCo data with DAU policies, smooth, sweep, plot, report."""
+
+import json
+
+import pandas as pd
+import pytest
+
+from mcquad import policies
+from mcquad.cli import main
+from mcquad.experiments.spec import load_spec
+
+pytest.importorskip("mujoco")
+
+DAU = [f"dau/{e.label}" for e in load_spec("figure2").envs]
+
+
+def test_spec_has_the_paper_grids():
+    spec = load_spec("figure2")
+    hs, tols = (m.values for m in spec.methods)
+    assert len(hs) == 41 and hs[0] == 2 and hs[-1] == 3444
+    assert len(tols) == 31 and tols[0] == 0.125 and tols[-1] == 4096
+    assert {e.label: e.budget_base for e in spec.envs} == {
+        "InvertedDoublePendulum": 25000, "Swimmer": 20000, "Hopper": 8000, "HalfCheetah": 25000, "Ant": 25000}
+    assert {e.label: e.smoothing_degree for e in spec.envs} == {
+        "InvertedDoublePendulum": None, "Swimmer": 7, "Hopper": 7, "HalfCheetah": 5, "Ant": 5}
+    assert spec.trials == 10 and all(e.n_starts == 1000 for e in spec.envs)
+
+
+@pytest.mark.skipif(not set(DAU) <= set(policies.available()),
+                    reason=f"needs the shipped DAU policies {DAU}")
+def test_reproduce_figure2_quick(tmp_path):
+    out = tmp_path / "fig2"
+    assert main(["reproduce", "figure2", "--quick", "--out", str(out), "--quiet"]) == 0
+    for f in ("results.parquet", "figure2.png", "figure2.pdf", "report.md", "manifest.json"):
+        assert (out / f).is_file()
+    df = pd.read_parquet(out / "results.parquet")
+    assert set(df["env"]) == {"InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant"}
+    manifest = json.loads((out / "manifest.json").read_text())
+    assert "smooth5" in manifest["envs"]["Ant"]["data"] and "smooth" not in manifest["envs"]["InvertedDoublePendulum"]["data"]
+    report = (out / "report.md").read_text()
+    assert report.count("ĥ(ε) paper") == 5
+
+
+def test_small_mujoco_sweep_with_smoothing(tmp_path):
+    spec = tmp_path / "mini.toml"
+    spec.write_text("""
+name = "figure2-mini"
+trials = 3
+budget_multipliers = [1, 4]
+[[env]]
+id = "mcquad/InvertedDoublePendulum-v0"
+label = "IDP"
+policy = "dau/InvertedDoublePendulum"
+n_starts = 4
+horizon = 600
+budget_base = 2000
+[[env]]
+id = "mcquad/InvertedDoublePendulum-v0"
+label = "IDP-smooth"
+policy = "dau/InvertedDoublePendulum"
+n_starts = 4
+horizon = 600
+budget_base = 2000
+smoothing_degree = 7
+[[method]]
+name = "uniform"
+values = [2, 16, 128]
+[[method]]
+name = "adaptive"
+label = "adaptive"
+values = [0.125, 1, 16]
+""")
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--quiet", "--engine", "serial"]) == 0
+    df = pd.read_parquet(out / "results.parquet")
+    assert len(df) == 2 * 6 * 2 * 3 and (df["points_used"] <= df["budget"]).all()
+    report = (out / "report.md").read_text()
+    assert "## IDP-smooth" in report
+    smooth = json.loads((out / "manifest.json").read_text())["envs"]["IDP-smooth"]
+    assert smooth["data"].endswith("-smooth7")
