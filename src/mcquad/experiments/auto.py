@@ -3,18 +3,18 @@
 Each trial, with its own generator:
 
 1. **Pilot** (charged to B).  At least ``pilot`` start states are drawn; each is
-   observed by global adaptive within ``min(pilot_fraction * B / pilot, max_pilot_points)``
-   points (a larger budget buys more pilot trajectories, not finer ones), plus
-   ``probes`` adjacent pairs of samples at random places (the noise probe).
+   observed by global adaptive within ``min(pilot_fraction * B / pilot, max_pilot_points, L̄/8)``
+   points (a larger budget buys more pilot trajectories, up to ``max_pilots``, not finer ones), plus
+   ``probes`` triples of consecutive samples at random places (the noise probe).
 2. **Surrogates.**  From what the pilot observed only: a shape-preserving
    interpolant (PCHIP) through its pivots on the fine grid, plus fresh Gaussian
-   noise of the std the probes measured (``median |r_{i+1} − r_i| / (0.6745 √2)``,
-   robust to a probe that lands on a genuine jump), so that noisy rewards look
+   noise of the std the probes measured (:func:`_probe_noise`: one- against two-step
+   differences, robust, blind to random-walk roughness), so that noisy rewards look
    noisy to the candidates.
 3. **Estimated MSE per candidate**: uniform h over powers of two (trapezoid and
    Simpson), Zhang et al.'s ``h* = (σ² L̄ / (2 C_a B'))^(1/3)`` with ``C_a`` fitted from
    the uniform candidates' bias² / h², adaptive tolerances relative to the pilot's mean
-   |return|, global adaptive point budgets, and the two-level Monte Carlo of
+   |return| and global adaptive point budgets (each with both rules), and the two-level Monte Carlo of
    :func:`.methods_extra.mlmc_trials` (coarse levels ``MLMC_COARSE``, its MSE from the
    fine level's bias and the coarse and fine-minus-coarse variances on the surrogates).
    Each runs on the surrogates; its
@@ -59,8 +59,10 @@ def candidates(mean_length: float, scale: float) -> list[tuple[str, float]]:
     out = [("uniform", h) for h in hs]
     out += [("uniform-simpson", h) for h in hs if h >= 2]
     s = max(scale, 1e-300)
-    out += [("adaptive", s * 2.0 ** -k) for k in range(4, 26, 2)]
-    out += [("global", m) for m in (2 ** k + 1 for k in range(1, 13)) if m <= L]
+    for family in ("adaptive", "adaptive-simpson"):
+        out += [(family, s * 2.0 ** -k) for k in range(-4, 26, 2)]
+    for family in ("global", "global-simpson"):
+        out += [(family, m) for m in (2 ** k + 1 for k in range(1, 13)) if m <= L]
     return out
 
 
@@ -72,6 +74,8 @@ def run_candidate(family: str, param: float, trajectories, *, dt: float, gamma: 
         return quad.uniform_many(trajectories, int(param), dt=dt, gamma=gamma, rule="simpson")
     if family == "adaptive":
         return quad.adaptive_many(trajectories, float(param), dt=dt, gamma=gamma)
+    if family == "adaptive-simpson":
+        return quad.adaptive_many(trajectories, float(param), dt=dt, gamma=gamma, rule="simpson")
     if family == "global":
         return quad.global_adaptive_many(trajectories, max_points=int(param), dt=dt, gamma=gamma)
     if family == "global-simpson":
@@ -80,26 +84,33 @@ def run_candidate(family: str, param: float, trajectories, *, dt: float, gamma: 
 
 
 def _label(family: str, param: float) -> str:
-    return f"{family} {'h' if family.startswith('uniform') else 'tol' if family == 'adaptive' else 'max_points'}" \
-           f"={param:.4g}"
+    name = "h" if family.startswith("uniform") else "tol" if family.startswith("adaptive") else "max_points"
+    return f"{family} {name}={param:.4g}"
 
 
 def _probe_noise(ts, starts, probes: int, generator) -> tuple[float, int]:
-    """Noise std from ``probes`` adjacent pairs per pilot trajectory: ``(std, points charged)``."""
-    diffs, cost = [], 0
+    """Observation-noise std from ``probes`` triples of consecutive samples per pilot trajectory.
+
+    Returns ``(std, points charged)``.  With one- and two-step differences
+    ``d1 = r_{i+1} − r_i`` and ``d2 = r_{i+2} − r_i``, i.i.d. noise of variance σ² gives
+    ``var d1 = var d2 = 2σ²`` while a random-walk-like signal (Brownian roughness, which
+    integrates away and must not count as noise) gives ``var d2 = 2 var d1``; so
+    ``σ² = var d1 − var d2 / 2``.  Variances are robust (``(median |d| / 0.6745)²``): a
+    probe that lands on a genuine jump (a fall at the end) must not read as noise everywhere.
+    """
+    d1, d2, cost = [], [], 0
     for s in starts:
         r = np.asarray(ts[int(s)], np.float64)
         if len(r) < 3 or probes < 1:
             continue
-        i = generator.integers(0, len(r) - 1, size=probes)
-        diffs.append(r[i + 1] - r[i])
-        cost += len(np.unique(np.concatenate([i, i + 1])))
-    if not diffs:
+        i = generator.integers(0, len(r) - 2, size=probes)
+        d1.append(r[i + 1] - r[i])
+        d2.append(r[i + 2] - r[i])
+        cost += len(np.unique(np.concatenate([i, i + 1, i + 2])))
+    if not d1:
         return 0.0, cost
-    # The median, not the mean: a probe that lands on a genuine jump (a fall at the end)
-    # must not read as noise everywhere.  MAD/0.6745 is the std of a Gaussian.
-    d = np.concatenate(diffs)
-    return float(np.median(np.abs(d)) / 0.6745 / np.sqrt(2)), cost
+    v1, v2 = ((np.median(np.abs(np.concatenate(d))) / 0.6745) ** 2 for d in (d1, d2))
+    return float(np.sqrt(max(0.0, v1 - v2 / 2))), cost
 
 
 def _surrogates(ts, starts, pivots, noise: float, generator) -> list[np.ndarray]:
@@ -172,13 +183,13 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
 
 
 def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, probes=4, max_pilot_points=257,
-                z=1.0):
+                max_pilots=64, z=1.0):
     """Budget-aware ``auto`` trials (see the module docstring).
 
     pilot_fraction : share of B the pilot's adaptive observations may use (0 < f < 1).
     pilot : least pilot start states per trial (>= 2, for a variance); each is observed within
-    ``min(pilot_fraction * B / pilot, max_pilot_points)`` points, and the pilot's share of the
-    budget buys more of them when that cap binds.  probes : noise-probe pairs each.
+    ``min(pilot_fraction * B / pilot, max_pilot_points, L̄ / 8)`` points, and the pilot's share of the
+    budget buys more of them (up to ``max_pilots``) when that cap binds.  probes : noise-probe triples each.
     Returns ``(Trials, {"choice": [str per trial], "choice_counts": {str: trials},
     "mean_points": all points charged per trajectory used, "chosen_points": the chosen
     method's points per trajectory (mlmc: its coarse level)})``.
@@ -190,11 +201,15 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, p
     T = len(generators)
     est, m_used, pts = np.full(T, np.nan), np.zeros(T, np.int64), np.zeros(T, np.int64)
     choices, points, cache, mlmc_memo = [], [], {}, {}
-    # A larger budget buys more pilot trajectories rather than ever finer ones.
-    per = int(np.clip(f * budget // pilot, 3, max_pilot_points))
-    n_pilot = max(pilot, int(f * budget // per))
     for t, g in enumerate(generators):
-        starts, pvals, pivs, cost = _pilot(ts, g, n_pilot, per, dt=dt, gamma=gamma, rule="trapezoid")
+        # A larger budget buys more pilot trajectories rather than ever finer ones: each is
+        # observed within at most an eighth of its samples (the first starts' lengths tell).
+        first = g.integers(0, len(ts), size=pilot)
+        cap = min(max_pilot_points, max(3, int(np.mean(ts.lengths[first]) // 8)))
+        per = int(np.clip(f * budget // pilot, 3, cap))
+        n_pilot = int(np.clip(f * budget // per, pilot, max(pilot, max_pilots)))
+        starts = np.concatenate([first, g.integers(0, len(ts), size=n_pilot - pilot)])
+        starts, pvals, pivs, cost = _pilot(ts, starts, per, dt=dt, gamma=gamma, rule="trapezoid")
         noise, probe_cost = _probe_noise(ts, starts, int(probes), g)
         cost += probe_cost
         if cost > budget:

@@ -62,12 +62,11 @@ def schedule_from_pilots(pivot_sets, n: int) -> np.ndarray:
     return np.unique(merged[np.round(np.linspace(0, len(merged) - 1, n)).astype(np.int64)])
 
 
-def _pilot(ts, generator, n_pilot: int, points: int, *, dt, gamma, rule):
-    """Draw ``n_pilot`` starts with ``generator`` and observe each by global adaptive within ``points``.
+def _pilot(ts, starts, points: int, *, dt, gamma, rule):
+    """Observe the trajectories ``starts`` (P,) by global adaptive within ``points`` each.
 
     Returns ``(starts (P,), values (P,), pivots list, cost)``.
     """
-    starts = generator.integers(0, len(ts), size=n_pilot)
     vals, pivs = [], []
     for s in starts:
         v, p = global_adaptive_one(ts[int(s)], max_points=points, dt=dt, gamma=gamma, rule=rule)
@@ -116,7 +115,8 @@ def shared_trials(ts, n, budget, generators, *, dt, gamma, pilot=4, pilot_points
     est, m_used, pts = np.full(T, np.nan), np.zeros(T, np.int64), np.zeros(T, np.int64)
     sched_points, pilot_cost = [], []
     for t, g in enumerate(generators):
-        starts, pvals, pivs, cost = _pilot(ts, g, pilot, pp, dt=dt, gamma=gamma, rule=rule)
+        starts, pvals, pivs, cost = _pilot(ts, g.integers(0, len(ts), size=pilot), pp, dt=dt, gamma=gamma,
+                                           rule=rule)
         pilot_cost.append(cost)
         if cost > budget:
             continue

@@ -133,8 +133,9 @@ def render_compare(out: Path, df: pd.DataFrame, manifest: dict, summary: pd.Data
           "Each method at its **oracle-best parameter** per budget (the parameter with the smallest mean "
           "absolute error over the trials, chosen knowing the true value); `auto` has no such choice: it tunes "
           "itself from a pilot charged to the budget and never sees the true value. Cells: mean |V̂ − v| "
-          "[95% bootstrap interval] ×ratio to the best uniform trapezoid (parameter, points per trajectory "
-          "after any pilot). Paper methods: " + ", ".join(report.PAPER_METHODS) + ".", "",
+          "[95% bootstrap interval] ×ratio to the best uniform trapezoid (parameter, points per trajectory: "
+          "for shared, mlmc and auto every point charged, pilots included, per trajectory used). "
+          "Paper methods: " + ", ".join(report.PAPER_METHODS) + ".", "",
           *([f"Left out (policy not shipped): {', '.join(manifest['spec']['envs_left_out'])}.", ""]
             if manifest["spec"].get("envs_left_out") else []),
           "![compare](compare.png)", "", "## Environments", "",
