@@ -198,11 +198,16 @@ def test_shipped_dau_policy_if_present(name):
 
     if f"dau/{name}" not in policies.available():
         pytest.skip(f"dau/{name} weights not shipped yet")
-    policy = policies.load(f"dau/{name}")
+    mlp = policies.load(f"dau/{name}")
+
+    def policy(obs, t=None):
+        # A BLAS matmul may round a row differently in a batch than alone, and contact
+        # dynamics amplify that; row by row, batch and reference see identical actions.
+        return np.concatenate([mlp(obs[i:i + 1]) for i in range(len(obs))])
+
     cls = env_class(f"mcquad/{name}-v0")
     out = cls.rollout_batch([0, 1], policy, horizon=300)
     for s, r in zip([0, 1], out):
         ref, _, _, _ = gym_reference(name, s, policy, 300, **cls._defaults)
         assert len(r) == len(ref)
-        # a BLAS matmul may round a row differently in a batch than alone
-        np.testing.assert_allclose(r, ref, rtol=1e-6, atol=1e-9)
+        np.testing.assert_allclose(r, ref, rtol=1e-9, atol=1e-12)
