@@ -104,10 +104,11 @@ def compare_figure(rows: pd.DataFrame, envs: list[str]):
     fig, axes = plt.subplots(1, len(envs), figsize=(5.2 * len(envs), 4.2), squeeze=False)
     for ax, env in zip(axes[0], envs):
         r = rows[rows["env"] == env]
-        for m in dict.fromkeys(r["method"]):
+        for i, m in enumerate(sorted(set(rows["method"]))):  # same colour for a method in every panel
             g = r[r["method"] == m].sort_values("budget")
             ls = "-" if m in report.PAPER_METHODS else "-." if m in report.SELF_TUNED else "--"
-            ax.plot(g["budget"], g["mean_abs_error"], ls, marker=".", lw=2.2 if m == "auto" else 1.2, label=m)
+            ax.plot(g["budget"], g["mean_abs_error"], ls, marker=".", lw=2.2 if m == "auto" else 1.2, label=m,
+                    color=plt.get_cmap("tab20")(i % 20))
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel("budget B (observations)")
