@@ -36,7 +36,6 @@ from __future__ import annotations
 from collections import Counter
 
 import numpy as np
-from scipy.interpolate import PchipInterpolator
 
 from .. import quadrature as quad
 from ..errors import InvalidArgument
@@ -114,6 +113,8 @@ def _probe_noise(ts, starts, probes: int, generator) -> tuple[float, int]:
 
 
 def _surrogates(ts, starts, pivots, noise: float, generator) -> list[np.ndarray]:
+    from scipy.interpolate import PchipInterpolator  # imported here: at module level it costs every worker ~1 s
+
     out = []
     for s, p in zip(starts, pivots):
         r = np.asarray(ts[int(s)], np.float64)
