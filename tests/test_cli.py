@@ -41,6 +41,8 @@ BAD = [
     (["collect", "mcquad/CartPole-v0", "--policy", "nope/x", "--n-starts", "2", "--out", "{new}"], "policy"),
     (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "0", "--out", "{new}"], "n_starts"),
     (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--refine", "0", "--out", "{new}"], "refine"),
+    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--env-kwarg", "horizon=5",
+      "--out", "{new}"], "horizon"),
     (["sweep", "no-such-spec", "--out", "{new}"], "spec"),
     (["reproduce", "figure1", "--n-starts", "0", "--out", "{new}"], "n-starts"),
 ]

@@ -92,6 +92,8 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
     if horizon is not None and (not isinstance(horizon, (int, np.integer)) or horizon < 1):
         raise InvalidArgument(f"horizon must be a positive integer, got {horizon!r}")
     env_kwargs = dict(env_kwargs or {})
+    if "horizon" in env_kwargs:
+        raise InvalidArgument("horizon is collect()'s own argument (fine steps), not an env kwarg")
     cls = env_class(env_id)
     resolve(policy)  # fail early on an unknown policy name
     fine_dt = cls.fine_dt(**env_kwargs)  # ... and on bad env kwargs, before any work starts
