@@ -10,6 +10,8 @@ Used by tests/test_quadrature.py and benchmarks/quadrature.py.
 
 from __future__ import annotations
 
+import numpy as np
+
 
 def weight(i, dt, gamma):
     return gamma ** (i * dt)
@@ -63,3 +65,17 @@ def adaptive(r, tol, dt=1.0, gamma=1.0, accept="fine"):
         return qic + qcj if accept == "fine" else qij
 
     return rec(0, L - 1, tol), sorted(observed)
+
+
+def signals(rng, L):
+    """A few kinds of trajectory: noise, smooth, piecewise constant, a spike, float32 noise."""
+    t = np.arange(L, dtype=np.float64)
+    spike = np.zeros(L)
+    spike[rng.integers(L)] = 5.0
+    return {
+        "noise": rng.normal(size=L),
+        "smooth": np.sin(t / max(L, 1) * 7.0) + 0.1 * t / max(L, 1),
+        "steps": np.repeat(rng.integers(-3, 4, size=L // 7 + 1), 7)[:L].astype(np.float64),
+        "spike": spike,
+        "float32": rng.normal(size=L).astype(np.float32),
+    }

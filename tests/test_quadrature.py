@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
 import reference as ref
+from reference import signals
 from mcquad import TrajectorySet
 from mcquad import quadrature as q
 from mcquad.errors import InvalidArgument
@@ -19,20 +20,6 @@ from mcquad.errors import InvalidArgument
 EPS = np.finfo(np.float64).eps
 LENGTHS = (1, 2, 3, 4, 5, 17, 1000)
 TOLS = (0.0, 1e-9, 1e-4, 1e-2, 0.3, 1.0, 10.0, 1e3, math.inf)
-
-
-def signals(rng, L):
-    """A few kinds of trajectory: noise, smooth, piecewise constant, a spike, float32 noise."""
-    t = np.arange(L, dtype=np.float64)
-    spike = np.zeros(L)
-    spike[rng.integers(L)] = 5.0
-    return {
-        "noise": rng.normal(size=L),
-        "smooth": np.sin(t / max(L, 1) * 7.0) + 0.1 * t / max(L, 1),
-        "steps": np.repeat(rng.integers(-3, 4, size=L // 7 + 1), 7)[:L].astype(np.float64),
-        "spike": spike,
-        "float32": rng.normal(size=L).astype(np.float32),
-    }
 
 
 # -- against the reference ----------------------------------------------------------------------

@@ -17,6 +17,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from reference import signals
+
 from mcquad import TrajectorySet
 from mcquad import quadrature as q
 from mcquad.errors import InvalidArgument
@@ -228,19 +230,6 @@ def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
     if simpson:
         s = composite_simpson(r, piv, dt, gamma)
     return s, piv
-
-
-def signals(rng, L):
-    t = np.arange(L, dtype=np.float64)
-    spike = np.zeros(L)
-    spike[rng.integers(L)] = 5.0
-    return {
-        "noise": rng.normal(size=L),
-        "smooth": np.sin(t / max(L, 1) * 7.0) + 0.1 * t / max(L, 1),
-        "steps": np.repeat(rng.integers(-3, 4, size=L // 7 + 1), 7)[:L].astype(np.float64),
-        "spike": spike,
-        "float32": rng.normal(size=L).astype(np.float32),
-    }
 
 
 def _check_pivots(res, L):

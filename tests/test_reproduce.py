@@ -49,7 +49,7 @@ def test_report_mentions_every_env_and_the_claim(quick_run):
     assert "Figure-1 claim" in text
 
 
-def test_adaptive_wins_on_constant_rewards(quick_run):
+def test_adaptive_needs_three_points_on_constant_rewards(quick_run):
     # Constant rewards: adaptive needs 3 points for any tol > 0, so it affords far more trajectories.
     df = pd.read_parquet(quick_run / "results.parquet")
     ad = df[(df["method"] == "adaptive") & (df["param"] > 0)]

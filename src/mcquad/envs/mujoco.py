@@ -287,7 +287,17 @@ class InvertedDoublePendulumEnv(_FineMujoco, _IDPV5):
         return alive_bonus - dist_penalty - vel_penalty, terminated
 
 
-class SwimmerEnv(_FineMujoco, _SwimmerV5):
+class _RunsForward:
+    """v5 reward of Swimmer and HalfCheetah: forward velocity minus control cost; never terminates."""
+
+    @classmethod
+    def _reward(cls, env, v, act, before, ctx, batch, ids, active):
+        x_velocity = (v["qpos"][:, 0] - before) / env.dt
+        reward = env._forward_reward_weight * x_velocity - cls._ctrl_cost(env, act)
+        return reward, np.zeros(len(reward), dtype=bool)
+
+
+class SwimmerEnv(_RunsForward, _FineMujoco, _SwimmerV5):
     """Gymnasium Swimmer-v5 at dt = 0.001 s, horizon 40,000 fine steps."""
 
     horizon = 40_000
@@ -297,26 +307,14 @@ class SwimmerEnv(_FineMujoco, _SwimmerV5):
         q = v["qpos"][:, 2:] if env._exclude_current_positions_from_observation else v["qpos"]
         return np.concatenate([q, v["qvel"]], axis=1)
 
-    @classmethod
-    def _reward(cls, env, v, act, before, ctx, batch, ids, active):
-        x_velocity = (v["qpos"][:, 0] - before) / env.dt
-        reward = env._forward_reward_weight * x_velocity - cls._ctrl_cost(env, act)
-        return reward, np.zeros(len(reward), dtype=bool)
 
-
-class HalfCheetahEnv(_FineMujoco, _HalfCheetahV5):
+class HalfCheetahEnv(_RunsForward, _FineMujoco, _HalfCheetahV5):
     """Gymnasium HalfCheetah-v5 at dt = 0.001 s, horizon 50,000 fine steps."""
 
     @classmethod
     def _obs(cls, env, v, ctx, ids):
         q = v["qpos"][:, 1:] if env._exclude_current_positions_from_observation else v["qpos"]
         return np.concatenate([q, v["qvel"]], axis=1)
-
-    @classmethod
-    def _reward(cls, env, v, act, before, ctx, batch, ids, active):
-        x_velocity = (v["qpos"][:, 0] - before) / env.dt
-        reward = env._forward_reward_weight * x_velocity - cls._ctrl_cost(env, act)
-        return reward, np.zeros(len(reward), dtype=bool)
 
 
 class HopperEnv(_FineMujoco, _HopperV5):

@@ -34,7 +34,7 @@ from .. import quadrature as quad
 from ..collect import collect, collection_spec
 from ..engines import run_jobs
 from ..errors import DataError, OutputExists
-from ..estimator import trial_generators
+from ..estimator import budgeted_trials, trial_generators
 from ..trajectories import TrajectorySet, package_versions
 from .methods import get_method
 from .spec import EnvSpec, SweepSpec
@@ -169,8 +169,6 @@ def _job(item: dict) -> str:
     for k, budget in zip(item["multipliers"], item["budgets"]):
         gens = trial_generators(item["trials"], item["seed"], item["env"], item["method"], value, budget)
         if method.per_start is not None:
-            from ..estimator import budgeted_trials
-
             tr = budgeted_trials(vals, costs, budget, gens)
             hh, mp, choice = h_hat, mean_points, [""] * item["trials"]
         else:
