@@ -6,12 +6,14 @@ For each MuJoCo env, side by side in one run, over the same reset states:
   start with zero controls for all steps (``nthread`` = usable cores);
 - ``batch``: physics only through the ``mujoco.batch.Batch`` loop that
   collection uses, one call per fine step, constant controls, no policy;
-- ``collect``: ``Env.rollout_batch`` with a 2x256 float32 MLP (Linear,
-  LayerNorm, ReLU blocks and a tanh output, as the DAU actors) evaluated on the
-  batch every fine step, rewards computed, only rewards kept.
+- ``collect``: ``Env.rollout_batch`` with the shipped ``dau/ENV`` policy (a
+  2x128 float32 MLP of Linear, LayerNorm, ReLU blocks and a tanh output,
+  evaluated by :class:`mcquad.policies.mlp.MLPPolicy`) on the batch every fine
+  step, rewards computed, only rewards kept.  ``--width W`` uses a random
+  2xW MLP of the same form instead (e.g. 256, a heavier policy).
 
-Hopper and Ant run with ``terminate_when_unhealthy=False`` so that the random
-MLP's falls do not shrink the batch (a trained policy keeps it full).  Then the
+Hopper and Ant run with ``terminate_when_unhealthy=False`` so that falls do
+not shrink the batch and both sides step the same number of simulations.  Then the
 peak RSS of ``mcquad.collect.collect`` in fresh processes at two horizons,
 extrapolated linearly to 1,000 starts x 50,000 steps.
 
@@ -99,9 +101,18 @@ def physics_batch(env, seeds, steps, nthread):
     return clock.rates(len(seeds) * steps)
 
 
-def collection(cls, seeds, steps, kwargs, nthread):
+def make_policy(name, env, width=None):
+    """The shipped ``dau/<name>`` policy, or a random 2 x ``width`` MLP."""
+    if width is None:
+        from mcquad.policies import load
+
+        return load(f"dau/{name}")
+    return mlp_policy(env.observation_space.shape[0], env.action_space.shape[0], width=width)
+
+
+def collection(cls, name, seeds, steps, kwargs, nthread, width=None):
     env = cls(**kwargs)
-    policy = mlp_policy(env.observation_space.shape[0], env.action_space.shape[0])
+    policy = make_policy(name, env, width)
     clock = _Clock()
     out = cls.rollout_batch(seeds, policy, horizon=steps, nthread=nthread, **kwargs)
     return clock.rates(sum(len(r) for r in out))
@@ -123,7 +134,7 @@ def rss_child(name, starts, steps):
     cls = env_class(f"mcquad/{name}-v0")
     kwargs = NO_TERMINATION.get(name, {})
     env = cls(**kwargs)
-    policy = mlp_policy(env.observation_space.shape[0], env.action_space.shape[0])
+    policy = make_policy(name, env)
     before = _rss_mb("VmRSS")
     try:  # reset the high-water mark, so that the import's transient peak does not hide the collection's
         with open("/proc/self/clear_refs", "w") as f:
@@ -144,6 +155,8 @@ def main(argv=None):
     p.add_argument("--envs", nargs="+", default=NAMES, choices=NAMES)
     p.add_argument("--repeat", type=int, default=3, help="rounds per env (medians are printed)")
     p.add_argument("--threads", type=int, default=None, help="default: usable cores")
+    p.add_argument("--width", type=int, default=None,
+                   help="a random 2 x WIDTH MLP policy instead of the shipped dau/ENV one")
     p.add_argument("--rss-env", default="Ant", help="env of the peak-RSS measurement ('' to skip)")
     p.add_argument("--rss-starts", type=int, default=1000)
     p.add_argument("--rss-steps", type=int, nargs=2, default=[300, 1200])
@@ -157,7 +170,9 @@ def main(argv=None):
 
     nthread = args.threads or default_jobs()
     seeds = np.arange(args.starts)
-    print(f"{args.starts} starts x {args.steps} fine steps, {nthread} threads, median of {args.repeat} rounds; "
+    what = "the shipped dau/ENV policy" if args.width is None else f"a random 2x{args.width} MLP"
+    print(f"policy: {what}; {args.starts} starts x {args.steps} fine steps, {nthread} threads, "
+          f"median of {args.repeat} rounds; "
           f"steps/s (wall); ratio = collect / rollout, wall; cpu = the same ratio per CPU-second;\n"
           f"1000x50k = estimated wall time of 1,000 starts x the env's horizon; load = 1-min load average")
     print(f"{'env':<24}{'rollout':>10}{'batch':>10}{'collect':>10}{'ratio':>8}{'cpu':>8}{'1000x50k':>12}{'load':>7}")
@@ -170,7 +185,8 @@ def main(argv=None):
         # CPU rates (steps per CPU-second) are insensitive to other processes' load.
         rounds = np.array([(physics_rollout(env, seeds, args.steps, nthread),
                             physics_batch(env, seeds, args.steps, nthread),
-                            collection(cls, seeds, args.steps, kwargs, nthread)) for _ in range(args.repeat)])
+                            collection(cls, name, seeds, args.steps, kwargs, nthread, args.width))
+                           for _ in range(args.repeat)])
         phys, batch, coll = np.median(rounds[:, :, 0], axis=0)
         ratio = np.median(rounds[:, 2, 0] / rounds[:, 0, 0])
         cpu_ratio = np.median(rounds[:, 2, 1] / rounds[:, 0, 1])

@@ -84,6 +84,15 @@ def test_terminations_do_occur_and_compaction_keeps_rows_apart():
         np.testing.assert_array_equal(r, HopperEnv.rollout_batch([s], policy, horizon=600)[0])
 
 
+@pytest.mark.parametrize("n", [6, 70])  # one lane, two lanes
+def test_progress_adds_up_to_starts_times_horizon(n):
+    calls = []
+    out = HopperEnv.rollout_batch(np.arange(n), linear_tanh(*_policy_for(HopperEnv)), horizon=600,
+                                  on_steps=calls.append)
+    assert max(len(r) for r in out) < 600  # every row ended early: their remaining steps count as done
+    assert sum(calls) == n * 600 and min(calls) >= 0 and len(calls) > 1
+
+
 @pytest.mark.parametrize("name", ["Hopper", "Ant"])
 def test_two_lanes_equal_small_batches(name):
     # 70 starts run as two pipelined lanes; 10 at a time as one lane each
@@ -180,6 +189,18 @@ def test_bad_arguments():
     with pytest.raises(InvalidArgument, match="expected \\(1, 3\\)"):
         HopperEnv.rollout_batch([0], lambda o, t: np.zeros((1, 2)), horizon=3)
     assert HopperEnv.rollout_batch([], lambda o, t: o) == []
+
+
+def test_a_failing_lane_stops_both():
+    calls = []
+
+    def policy(obs, t):  # fails on its 11th call, in whichever lane that is
+        calls.append(len(obs))
+        return np.zeros((len(obs), 3 if len(calls) <= 10 else 2))
+
+    with pytest.raises(InvalidArgument, match="expected \\(35, 3\\)"):
+        HopperEnv.rollout_batch(np.arange(70), policy, horizon=1000)
+    assert calls[:2] == [35, 35] and len(calls) < 20
 
 
 def test_collect_stores_the_batched_rewards():

@@ -151,3 +151,29 @@ def test_collect_resume_skips_finished_chunks(tmp_path, monkeypatch):
     resumed = collect(**kw, out=out)
     assert calls == [[2, 3], [4, 5]]
     assert resumed.rewards.tobytes() == full.rewards.tobytes()
+
+
+def test_mujoco_collect_resumes_under_its_step_progress_bar(tmp_path, monkeypatch):
+    """The serial MuJoCo path (one bar in steps) skips chunks on disk and reports every step once."""
+    from mcquad.envs.mujoco import HopperEnv
+
+    kw = dict(env_id="mcquad/Hopper-v0", policy="dau/Hopper", n_starts=6, horizon=40, chunk_size=2,
+              engine="serial", progress=False)
+    full = collect(**kw)
+    out, real, calls = tmp_path / "set", HopperEnv.rollout_batch.__func__, []
+
+    def counting(cls, seeds, policy, *, on_steps=None, **k):
+        calls.append((list(seeds), on_steps is not None))
+        if len(calls) == 2 and not resumed:
+            raise KeyboardInterrupt
+        return real(cls, seeds, policy, on_steps=on_steps, **k)
+
+    monkeypatch.setattr(HopperEnv, "rollout_batch", classmethod(counting))
+    resumed = False
+    with pytest.raises(KeyboardInterrupt):
+        collect(**kw, out=out)
+    calls.clear()
+    resumed = True
+    again = collect(**kw, out=out)
+    assert calls == [([2, 3], True), ([4, 5], True)]
+    assert again.rewards.tobytes() == full.rewards.tobytes()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import fcntl
 import functools
+import inspect
 import json
 import shutil
 import zipfile
@@ -36,12 +37,13 @@ def collection_spec(env_id: str, policy, n_starts: int, *, seed0: int = 0, horiz
     return spec
 
 
-def _chunk_job(job):
+def _chunk_job(job, on_steps=None):
     env_id, policy, seeds, horizon, env_kwargs, path = job
     if path is not None and Path(path).is_file():
         return path
     cls = env_class(env_id)
-    rewards = cls.rollout_batch(np.asarray(seeds), resolve(policy), horizon=horizon, **env_kwargs)
+    kw = {} if on_steps is None else {"on_steps": on_steps}
+    rewards = cls.rollout_batch(np.asarray(seeds), resolve(policy), horizon=horizon, **kw, **env_kwargs)
     lengths = np.array([len(r) for r in rewards], dtype=np.int64)
     flat = np.concatenate(rewards) if rewards else np.zeros(0)
     if path is None:
@@ -50,6 +52,22 @@ def _chunk_job(job):
     np.savez(tmp, lengths=lengths, rewards=flat)
     tmp.replace(path)
     return path
+
+
+def _serial_with_steps(jobs, horizon: int, desc: str, progress: bool) -> list:
+    """Run the chunks in this process under one bar of (start, fine step) pairs, i.e. in steps/s."""
+    from tqdm.auto import tqdm
+
+    def on_disk(job):
+        return job[-1] is not None and Path(job[-1]).is_file()
+
+    out = []
+    with tqdm(total=horizon * sum(len(job[2]) for job in jobs), unit="step", unit_scale=True, desc=desc,
+              initial=horizon * sum(len(job[2]) for job in jobs if on_disk(job)),  # resumed: not in the rate
+              disable=not progress, leave=False, dynamic_ncols=True, smoothing=0.05) as bar:
+        for job in jobs:
+            out.append(_chunk_job(job) if on_disk(job) else _chunk_job(job, on_steps=bar.update))
+    return out
 
 
 def _chunk_part(res, key: str) -> np.ndarray:
@@ -124,8 +142,11 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
     jobs = [(env_id, policy, c.tolist(), horizon, env_kwargs,
              None if partial is None else str(partial / f"chunk-{k:05d}-{chunk_size}.npz"))
             for k, c in enumerate(chunks)]
-    results = run_jobs(_chunk_job, jobs, engine=engine, n_jobs=n_jobs, address=address,
-                       progress=progress, desc=f"collect {env_id}")
+    if engine == "serial" and "on_steps" in inspect.signature(cls.rollout_batch).parameters:
+        results = _serial_with_steps(jobs, horizon or cls.horizon, f"collect {env_id}", progress)
+    else:
+        results = run_jobs(_chunk_job, jobs, engine=engine, n_jobs=n_jobs, address=address,
+                           progress=progress, desc=f"collect {env_id}")
     lengths = np.concatenate([_chunk_part(res, "lengths") for res in results])
     dtype = dtype or getattr(cls, "reward_dtype", np.float64)
     # Filled chunk by chunk in the storage dtype: the peak is the set plus one chunk,

@@ -21,8 +21,10 @@ states).  Hence the trajectories are bit-identical to Gymnasium's ``env.step``
 loop and rewards, observations and terminations follow from the v5 formulas,
 vectorised in NumPy over the batch.  Finished rows are dropped from the calls
 (no physics is spent on them) and only rewards are kept.  Batches of 64 or
-more run as two lanes: while one lane steps (``Batch.step`` releases the GIL)
-the policy runs on the other, so the policy's time overlaps the physics.
+more run as two lanes, each stepped by its own thread with half the simulation
+threads: while one lane steps (``Batch.step`` releases the GIL) the policy
+runs on the other, so the policy's time overlaps the physics.  The policy is
+never called from two threads at once.
 
 Ant's contact cost needs ``cfrc_ext``, which Gymnasium computes by
 ``mj_rnePostConstraint`` on the ``MjData`` left by ``mj_step``, i.e. from the
@@ -42,6 +44,7 @@ absolute, 1.5e-13 relative; tested at 1e-11 relative.  The cost is one extra
 from __future__ import annotations
 
 import contextlib
+import threading
 from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
@@ -135,6 +138,27 @@ class _Lane:
             self.ids = self.active
         return self.alive
 
+    def run(self, policy, horizon, lock, on_steps, failed=None, every=250):
+        """Step until every row is finished; report progress every ``every`` fine steps."""
+        n, reported = len(self.lengths), 0
+        try:
+            for k in range(horizon):
+                with lock:
+                    self.act(policy)
+                self.step()
+                if not self.finish(k) or (failed is not None and failed.is_set()):
+                    break
+                if k % every == every - 1:
+                    with lock:
+                        on_steps(n * every)
+                    reported += n * every
+        except BaseException:
+            if failed is not None:
+                failed.set()  # stops the other lane too
+            raise
+        with lock:
+            on_steps(n * horizon - reported)
+
     def result(self):
         return [self.rewards[i, :self.lengths[i]] for i in range(len(self.lengths))]
 
@@ -177,7 +201,7 @@ class _FineMujoco:
 
     @classmethod
     def rollout_batch(cls, seeds, policy, *, horizon: int | None = None, nthread: int | None = None,
-                      **env_kwargs) -> list[np.ndarray]:
+                      on_steps=None, **env_kwargs) -> list[np.ndarray]:
         """Per-fine-step rewards of ``policy`` from each start ``env.reset(seed=s)``.
 
         BLAS is limited to one thread meanwhile (threadpoolctl), since its idle
@@ -191,6 +215,10 @@ class _FineMujoco:
             called once per fine step on every unfinished row.
         horizon : fine steps per trajectory (default ``cls.horizon``).
         nthread : simulation threads (default: the usable cores).
+        on_steps : optional ``on_steps(k)`` progress callback: ``k`` more
+            (start, fine step) pairs are done (a trajectory that ends early
+            counts its remaining steps as done), so the calls add up to
+            ``S * horizon``.
         env_kwargs : keyword arguments of the env (those of the v5 env).
 
         Returns
@@ -207,36 +235,27 @@ class _FineMujoco:
         if n == 0:
             return []
         with _one_blas_thread():
-            return cls._rollout(env, seeds, policy, horizon, nthread)
+            return cls._rollout(env, seeds, policy, horizon, nthread, on_steps or (lambda k: None))
 
     @classmethod
-    def _rollout(cls, env, seeds, policy, horizon, nthread):
+    def _rollout(cls, env, seeds, policy, horizon, nthread, on_steps):
         nthread = nthread or default_jobs()
         model = cls._batch_model(env)
-        # Two lanes, so that one lane's physics (which releases the GIL) runs
-        # while the policy is evaluated on the other; one lane for small batches.
+        # Two lanes, each stepped by a thread of its own with half the simulation
+        # threads: while one lane's physics runs (Batch.step releases the GIL) the
+        # other lane evaluates its policy and rewards, and no simulation thread
+        # waits at a barrier for a core the policy took.  One lane for small batches.
+        # The split depends on the seeds only, so results do not depend on threads.
         parts = np.array_split(seeds, 2 if len(seeds) >= 2 * _MIN_LANE else 1)
-        lanes = [_Lane(cls, env, model, part, horizon, nthread) for part in parts]
+        lanes = [_Lane(cls, env, model, part, horizon, max(1, nthread // len(parts))) for part in parts]
         if len(lanes) == 1:
-            lane = lanes[0]
-            for k in range(horizon):
-                lane.act(policy)
-                lane.step()
-                if not lane.finish(k):
-                    break
+            lanes[0].run(policy, horizon, contextlib.nullcontext(), on_steps)
         else:
-            with ThreadPoolExecutor(1) as pool:
-                pending = [None] * len(lanes)
-                for k in range(horizon + 1):
-                    for j, lane in enumerate(lanes):
-                        if pending[j] is not None:
-                            pending[j].result()
-                            pending[j] = None
-                            if not lane.finish(k - 1):
-                                continue
-                        if k < horizon and lane.alive:
-                            lane.act(policy)
-                            pending[j] = pool.submit(lane.step)
+            lock, failed = threading.Lock(), threading.Event()  # the policy and progress calls take turns
+            with ThreadPoolExecutor(len(lanes)) as pool:
+                futures = [pool.submit(lane.run, policy, horizon, lock, on_steps, failed) for lane in lanes]
+                for f in futures:
+                    f.result()
         return [r for lane in lanes for r in lane.result()]
 
     @classmethod

@@ -51,13 +51,20 @@ class MLPPolicy:
         if x.ndim != 2 or x.shape[1] != self.obs_dim:
             raise InvalidArgument(f"obs must have shape (batch, {self.obs_dim}), got {x.shape}")
         x = np.clip((x - self.mean) / self.std, -self.clip, self.clip).astype(np.float32)
+        # In place, in the order of the formulas: (x - mu) / sqrt(var + eps) * w + b, then ReLU.
+        # This runs every fine step of a collection, on the whole batch.
         for w, b in self.layers:
             if w.ndim == 2:  # stored transposed: (in, out)
-                x = x @ w + b
+                x = x @ w
+                x += b
             else:  # LayerNorm then ReLU
-                mu = x.mean(1, keepdims=True)
-                var = ((x - mu) ** 2).mean(1, keepdims=True)
-                x = np.maximum((x - mu) / np.sqrt(var + _LN_EPS) * w + b, 0.0)
+                x -= x.mean(1, keepdims=True)
+                var = np.square(x).mean(1, keepdims=True)
+                var += _LN_EPS
+                x /= np.sqrt(var)
+                x *= w
+                x += b
+                np.maximum(x, 0.0, out=x)
         u = np.tanh(x.astype(np.float64))
         return self.low + (u + 1.0) * 0.5 * (self.high - self.low)
 
