@@ -12,7 +12,7 @@ fit of that growth in the rewards of the whole set and in those of one chunk
 Ant runs with ``terminate_when_unhealthy=False`` and zero actions, so every
 trajectory runs the whole horizon (the worst case for memory).
 
-    python benchmarks/memory.py [--runs 200x300 400x300 200x900] [--chunk 100] [--env Ant]
+    python benchmarks/memory.py [--runs 200x3000 400x3000 200x9000] [--chunk 100] [--env Ant]
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ def child(env: str, starts: int, steps: int, chunk: int) -> None:
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--env", default="Ant")
-    p.add_argument("--runs", nargs="+", default=["200x300", "400x300", "200x900"],
+    p.add_argument("--runs", nargs="+", default=["200x3000", "400x3000", "200x9000"],
                    help="STARTSxSTEPS sizes; at least three, varying both (default 200x300 400x300 200x900)")
     p.add_argument("--chunk", type=int, default=100, help="chunk size of the measured runs (more chunks, cheaply); "
                    "the extrapolation uses the env's own")

@@ -83,3 +83,20 @@ def test_wrong_version(tmp_path):
 def test_bad_construction(kwargs, match):
     with pytest.raises(InvalidArgument, match=match):
         TrajectorySet(**kwargs)
+
+
+def test_streamed_write_equals_save_byte_for_byte(tmp_path):
+    from mcquad.trajectories import write_set
+
+    rng = np.random.default_rng(3)
+    parts = [rng.normal(size=n) for n in (5, 0, 17, 8)]
+    ts = TrajectorySet.from_list(parts[:1] + parts[2:], dt=0.5, meta={"env_id": "x"}, dtype=np.float32)
+    ts.save(tmp_path / "saved")
+    write_set(tmp_path / "streamed", parts, ts.offsets, ts.seeds, dt=0.5, meta={"env_id": "x"}, dtype=np.float32)
+    for name in ("rewards", "offsets", "seeds"):
+        assert (tmp_path / "saved" / f"{name}.npy").read_bytes() == (tmp_path / "streamed" / f"{name}.npy").read_bytes()
+    back = TrajectorySet.load(tmp_path / "streamed")
+    assert back.rewards.dtype == np.float32 and np.array_equal(back.rewards, ts.rewards)
+    with pytest.raises(InvalidArgument, match="pieces hold 5 rewards; offsets say 30"):
+        write_set(tmp_path / "short", parts[:1], ts.offsets, ts.seeds, dt=0.5, meta={}, dtype=np.float32)
+    assert not (tmp_path / "short").exists() and not list(tmp_path.glob(".short*"))

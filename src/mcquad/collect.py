@@ -22,7 +22,7 @@ from .engines import run_jobs
 from .envs import env_class
 from .errors import DataError, InvalidArgument, OutputExists
 from .policies import fingerprint, resolve
-from .trajectories import TrajectorySet
+from .trajectories import TrajectorySet, write_set
 
 
 def collection_spec(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int | None = None,
@@ -148,25 +148,21 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
         results = run_jobs(_chunk_job, jobs, engine=engine, n_jobs=n_jobs, address=address,
                            progress=progress, desc=f"collect {env_id}")
     lengths = np.concatenate([_chunk_part(res, "lengths") for res in results])
-    dtype = dtype or getattr(cls, "reward_dtype", np.float64)
-    # Filled chunk by chunk in the storage dtype: the peak is the set plus one chunk,
-    # not the float64 chunks, their concatenation and a cast copy (20 bytes per reward).
-    rewards = np.empty(int(lengths.sum()), dtype=dtype)
-    pos = 0
-    for k, res in enumerate(results):
-        flat = _chunk_part(res, "rewards")
-        rewards[pos:pos + len(flat)] = flat
-        pos += len(flat)
-        results[k] = None
     offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
-    meta = {**spec, "spec": spec, "fine_dt_seconds": fine_dt,
-            "policy": spec["policy"]}
-    ts = TrajectorySet(rewards, offsets, seeds, dt=getattr(cls, "trajectory_dt", lambda **kw: 1.0)(**env_kwargs),
-                       meta=meta)
+    dtype = dtype or getattr(cls, "reward_dtype", np.float64)
+    dt = getattr(cls, "trajectory_dt", lambda **kw: 1.0)(**env_kwargs)
+    meta = {**spec, "spec": spec, "fine_dt_seconds": fine_dt, "policy": spec["policy"]}
     if out is not None:
-        ts.save(out, overwrite=True)
+        # Streamed from the chunk files to rewards.npy: the peak is one chunk, not the set.
+        write_set(out, (_chunk_part(res, "rewards") for res in results), offsets, seeds, dt=dt, meta=meta,
+                  dtype=dtype, overwrite=True)
         shutil.rmtree(partial, ignore_errors=True)
-    return ts
+        return TrajectorySet.load(out)
+    rewards = np.empty(int(offsets[-1]), dtype=dtype)  # filled chunk by chunk, each freed once copied
+    for k, res in enumerate(results):
+        rewards[offsets[k * chunk_size]:offsets[min((k + 1) * chunk_size, n_starts)]] = _chunk_part(res, "rewards")
+        results[k] = None
+    return TrajectorySet(rewards, offsets, seeds, dt=dt, meta=meta)
 
 
 @functools.wraps(_collect)

@@ -35,11 +35,8 @@ _ARRAYS = ("rewards", "offsets", "seeds")
 
 
 def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
     with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 22), b""):
-            h.update(block)
-    return h.hexdigest()
+        return hashlib.file_digest(f, "sha256").hexdigest()  # through one fixed 256 KB buffer
 
 
 def package_versions() -> dict[str, str]:
@@ -89,14 +86,7 @@ class TrajectorySet:
         seeds = np.asarray(seeds, dtype=np.int64)
         if rewards.ndim != 1 or rewards.dtype.kind != "f":
             raise InvalidArgument("rewards must be a 1-D float array")
-        if offsets.ndim != 1 or len(offsets) < 1 or offsets[0] != 0 or offsets[-1] != len(rewards):
-            raise InvalidArgument("offsets must start at 0 and end at len(rewards)")
-        if np.any(np.diff(offsets) < 1):
-            raise InvalidArgument("offsets: every trajectory needs at least one reward")
-        if seeds.shape != (len(offsets) - 1,):
-            raise InvalidArgument(f"seeds must have shape ({len(offsets) - 1},), got {seeds.shape}")
-        if not (np.isfinite(dt) and dt > 0):
-            raise InvalidArgument(f"dt must be a positive finite number, got {dt!r}")
+        _check_layout(len(rewards), offsets, seeds, dt)
         self.rewards = rewards
         self.offsets = offsets
         self.seeds = seeds
@@ -147,34 +137,9 @@ class TrajectorySet:
 
         Raises :class:`OutputExists` if ``path`` exists and ``overwrite`` is false.
         """
-        final = Path(path)
-        if final.exists() and not overwrite:
-            raise OutputExists(f"output {str(final)!r} already exists (use overwrite/--force to replace it)")
-        final.parent.mkdir(parents=True, exist_ok=True)
-        tmp = final.with_name(f".{final.name}.tmp-{uuid.uuid4().hex[:8]}")
-        tmp.mkdir()
-        try:
-            meta = dict(self.meta)
-            meta.update(format=FORMAT, format_version=FORMAT_VERSION, dt=self.dt,
-                        n_trajectories=len(self), dtype=str(self.rewards.dtype))
-            meta.setdefault("created_at", _dt.datetime.now(_dt.timezone.utc).isoformat())
-            meta.setdefault("versions", package_versions())
-            sha = {}
-            for name in _ARRAYS:
-                f = tmp / f"{name}.npy"
-                np.save(f, np.ascontiguousarray(getattr(self, name)), allow_pickle=False)
-                sha[name] = _sha256(f)
-            meta["sha256"] = sha
-            with open(tmp / "meta.json", "w") as f:
-                json.dump(meta, f, indent=2, sort_keys=True, default=_json_default)
-                f.flush()
-                os.fsync(f.fileno())
-            atomic_replace_dir(tmp, final)
-        except BaseException:
-            shutil.rmtree(tmp, ignore_errors=True)
-            raise
-        self.meta = meta
-        return final
+        self.meta = write_set(path, [self.rewards], self.offsets, self.seeds, dt=self.dt, meta=self.meta,
+                              dtype=self.rewards.dtype, overwrite=overwrite)
+        return Path(path)
 
     @classmethod
     def load(cls, path, *, verify: bool = True, mmap: bool = True) -> "TrajectorySet":
@@ -232,6 +197,71 @@ class TrajectorySet:
         meta = {k: v for k, v in self.meta.items() if k not in ("sha256", "created_at")}
         meta.update(meta_update or {})
         return TrajectorySet(new, self.offsets, self.seeds, dt=self.dt, meta=meta)
+
+
+def _check_layout(n_rewards: int, offsets: np.ndarray, seeds: np.ndarray, dt) -> None:
+    """Raise InvalidArgument unless offsets (S + 1,) split n_rewards into S non-empty runs, one seed each."""
+    if offsets.ndim != 1 or len(offsets) < 1 or offsets[0] != 0 or offsets[-1] != n_rewards:
+        raise InvalidArgument("offsets must start at 0 and end at len(rewards)")
+    if np.any(np.diff(offsets) < 1):
+        raise InvalidArgument("offsets: every trajectory needs at least one reward")
+    if seeds.shape != (len(offsets) - 1,):
+        raise InvalidArgument(f"seeds must have shape ({len(offsets) - 1},), got {seeds.shape}")
+    if not (np.isfinite(dt) and dt > 0):
+        raise InvalidArgument(f"dt must be a positive finite number, got {dt!r}")
+
+
+def write_set(path, reward_pieces, offsets, seeds, *, dt: float, meta: dict, dtype,
+              overwrite: bool = False) -> dict:
+    """Write a set whose rewards arrive in pieces, without holding them all in memory.
+
+    ``reward_pieces`` is an iterable of 1-D arrays whose concatenation (cast to
+    ``dtype``) is the set's ``rewards``; they are streamed to ``rewards.npy``
+    (the same bytes ``np.save`` writes) one at a time, so a collection of
+    10,000 starts never needs the whole set in memory.  ``offsets`` (S + 1,)
+    and ``seeds`` (S,) are validated as by :class:`TrajectorySet`.  The
+    directory appears atomically; returns the meta written to ``meta.json``.
+    """
+    offsets = np.asarray(offsets, dtype=np.int64)
+    seeds = np.asarray(seeds, dtype=np.int64)
+    dtype = np.dtype(dtype)
+    if dtype.kind != "f":
+        raise InvalidArgument(f"rewards must be floats, got dtype {dtype}")
+    _check_layout(int(offsets[-1]) if offsets.ndim == 1 and len(offsets) else -1, offsets, seeds, dt)
+    final = Path(path)
+    if final.exists() and not overwrite:
+        raise OutputExists(f"output {str(final)!r} already exists (use overwrite/--force to replace it)")
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(f".{final.name}.tmp-{uuid.uuid4().hex[:8]}")
+    tmp.mkdir()
+    try:
+        meta = dict(meta)
+        meta.update(format=FORMAT, format_version=FORMAT_VERSION, dt=float(dt), n_trajectories=len(seeds),
+                    dtype=str(dtype))
+        meta.setdefault("created_at", _dt.datetime.now(_dt.timezone.utc).isoformat())
+        meta.setdefault("versions", package_versions())
+        with open(tmp / "rewards.npy", "wb") as f:
+            np.lib.format.write_array_header_1_0(f, {"descr": np.lib.format.dtype_to_descr(dtype),
+                                                     "fortran_order": False, "shape": (int(offsets[-1]),)})
+            written = 0
+            for piece in reward_pieces:
+                piece = np.ascontiguousarray(piece, dtype=dtype).reshape(-1)
+                f.write(memoryview(piece).cast("B"))
+                written += len(piece)
+        if written != offsets[-1]:
+            raise InvalidArgument(f"the reward pieces hold {written} rewards; offsets say {int(offsets[-1])}")
+        np.save(tmp / "offsets.npy", offsets, allow_pickle=False)
+        np.save(tmp / "seeds.npy", seeds, allow_pickle=False)
+        meta["sha256"] = {name: _sha256(tmp / f"{name}.npy") for name in _ARRAYS}
+        with open(tmp / "meta.json", "w") as f:
+            json.dump(meta, f, indent=2, sort_keys=True, default=_json_default)
+            f.flush()
+            os.fsync(f.fileno())
+        atomic_replace_dir(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return meta
 
 
 def _json_default(o: Any):
