@@ -78,3 +78,21 @@ values = [0.125, 1, 16]
     assert "## IDP-smooth" in report
     smooth = json.loads((out / "manifest.json").read_text())["envs"]["IDP-smooth"]
     assert smooth["data"].endswith("-smooth7")
+
+
+def test_large_h_compares_only_cells_at_large_steps():
+    from mcquad.experiments.report import large_h
+
+    rows = [  # env, method, param_name, param, budget, h_hat, mean log10 error, infeasible
+        ("E", "uniform", "h", 100, 10, 100, 0.0, 0), ("E", "uniform", "h", 600, 10, 600, 2.0, 0),
+        ("E", "uniform", "h", 1000, 10, 1000, 3.0, 0), ("E", "adaptive", "tol", 1.0, 10, 200, 9.0, 0),
+        ("E", "adaptive", "tol", 8.0, 10, 700, 1.0, 0), ("E", "adaptive", "tol", 64.0, 10, 900, 9.0, 1),
+        ("E", "uniform", "h", 600, 20, 600, 1.0, 0), ("E", "adaptive", "tol", 8.0, 20, 800, 1.5, 0),
+        ("F", "adaptive", "tol", 8.0, 10, 800, -5.0, 0),
+    ]
+    s = pd.DataFrame(rows, columns=["env", "method", "param_name", "param", "budget", "h_hat",
+                                    "mean_log10_error", "n_infeasible"])
+    t = large_h(s, "E", h_min=500).set_index("budget")
+    assert t.loc[10, "uniform"] == 2.5 and t.loc[10, "adaptive"] == 1.0  # h=100, ĥ=200 and infeasible left out
+    assert (t.loc[10, "n_uniform"], t.loc[10, "n_adaptive"]) == (2, 1)
+    assert list(t["adaptive_lower"]) == [True, False]

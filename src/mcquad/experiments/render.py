@@ -85,7 +85,9 @@ def render(out, *, n_boot: int = 2000) -> dict:
             ok, text = report.paper_claim_figure1(summary, env)
             md += [f"Paper's Figure-1 claim at the smallest budget: {text}.", ""]
         if stem == "figure2":
-            md += ["### ĥ(ε), ours and the paper's", "", h_hat_table(summary, env), ""]
+            md += ["### ĥ(ε), ours and the paper's", "", h_hat_table(summary, env), "",
+                   "### Large h: mean log10 error over the cells at h ≥ 500 fine steps", "",
+                   report.large_h_table(summary, env), ""]
             pv = PAPER_TRUE_VALUE.get(env.split("-")[0])
             if pv:
                 md += [f"True value: ours {report.fmt(manifest['envs'][env]['true_value'])}, paper's policy {pv:,}.", ""]

@@ -124,6 +124,39 @@ def winners_table(summary: pd.DataFrame, env: str) -> str:
     return "\n".join(lines)
 
 
+def large_h(summary: pd.DataFrame, env: str, h_min: float = 500.0) -> pd.DataFrame:
+    """Per budget: mean log10 error of uniform over cells with h >= ``h_min`` and of
+    adaptive over cells with ĥ(ε) >= ``h_min`` (fully feasible cells only), the
+    paper's "adaptive beats uniform at large h" question in one number each.
+
+    Columns: ``budget``, ``uniform``, ``adaptive`` (NaN where no cell qualifies),
+    ``n_uniform``, ``n_adaptive`` (cells averaged) and ``adaptive_lower``.
+    """
+    s = summary[(summary["env"] == env) & (summary["n_infeasible"] == 0)]
+    x = s["param"].where(s["param_name"] == "h", s["h_hat"])
+    big = s[x >= h_min]
+    rows = []
+    for b in sorted(s["budget"].unique()):
+        g = big[big["budget"] == b]
+        u = g[g["method"].str.startswith("uniform")]["mean_log10_error"]
+        a = g[g["method"].str.startswith("adaptive")]["mean_log10_error"]
+        um, am = (float(v.mean()) if len(v) else np.nan for v in (u, a))
+        rows.append((int(b), um, am, len(u), len(a), bool(am < um)))
+    return pd.DataFrame(rows, columns=["budget", "uniform", "adaptive", "n_uniform", "n_adaptive",
+                                       "adaptive_lower"])
+
+
+def large_h_table(summary: pd.DataFrame, env: str, h_min: float = 500.0) -> str:
+    t = large_h(summary, env, h_min)
+    lines = [f"| budget | uniform, h ≥ {h_min:g} | adaptive, ĥ(ε) ≥ {h_min:g} | adaptive lower |", "|---|---|---|---|"]
+    for r in t.itertuples():
+        lines.append(f"| {r.budget:,} | {r.uniform:.3f} ({r.n_uniform} cells) | {r.adaptive:.3f} "
+                     f"({r.n_adaptive} cells) | {'yes' if r.adaptive_lower else 'no'} |")
+    n = int(t["adaptive_lower"].sum())
+    lines += ["", f"Adaptive's mean log10 error is lower at {n} of {len(t)} budgets."]
+    return "\n".join(lines)
+
+
 def paper_claim_figure1(summary: pd.DataFrame, env: str) -> tuple[bool, str]:
     """At the smallest budget: does every adaptive setting with tol > 0 beat every uniform h > 1?"""
     s = summary[(summary["env"] == env) & (summary["budget_multiplier"] == summary["budget_multiplier"].min())]
