@@ -88,11 +88,12 @@ def test_large_h_compares_only_cells_at_large_steps():
         ("E", "uniform", "h", 1000, 10, 1000, 3.0, 0), ("E", "adaptive", "tol", 1.0, 10, 200, 9.0, 0),
         ("E", "adaptive", "tol", 8.0, 10, 700, 1.0, 0), ("E", "adaptive", "tol", 64.0, 10, 900, 9.0, 1),
         ("E", "uniform", "h", 600, 20, 600, 1.0, 0), ("E", "adaptive", "tol", 8.0, 20, 800, 1.5, 0),
+        ("E", "adaptive", "tol", 512.0, 10, 5000, 9.0, 0),  # beyond the largest uniform h: not compared
         ("F", "adaptive", "tol", 8.0, 10, 800, -5.0, 0),
     ]
     s = pd.DataFrame(rows, columns=["env", "method", "param_name", "param", "budget", "h_hat",
                                     "mean_log10_error", "n_infeasible"])
     t = large_h(s, "E", h_min=500).set_index("budget")
-    assert t.loc[10, "uniform"] == 2.5 and t.loc[10, "adaptive"] == 1.0  # h=100, ĥ=200 and infeasible left out
+    assert t.loc[10, "uniform"] == 2.5 and t.loc[10, "adaptive"] == 1.0  # h=100, ĥ=200, ĥ=5000 and infeasible left out
     assert (t.loc[10, "n_uniform"], t.loc[10, "n_adaptive"]) == (2, 1)
     assert list(t["adaptive_lower"]) == [True, False]

@@ -86,7 +86,7 @@ def render(out, *, n_boot: int = 2000) -> dict:
             md += [f"Paper's Figure-1 claim at the smallest budget: {text}.", ""]
         if stem == "figure2":
             md += ["### ĥ(ε), ours and the paper's", "", h_hat_table(summary, env), "",
-                   "### Large h: mean log10 error over the cells at h ≥ 500 fine steps", "",
+                   "### Large h: mean log10 error over the cells from h = 500 fine steps to the largest uniform h", "",
                    report.large_h_table(summary, env), ""]
             pv = PAPER_TRUE_VALUE.get(env.split("-")[0])
             if pv:

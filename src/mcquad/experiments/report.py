@@ -125,30 +125,35 @@ def winners_table(summary: pd.DataFrame, env: str) -> str:
 
 
 def large_h(summary: pd.DataFrame, env: str, h_min: float = 500.0) -> pd.DataFrame:
-    """Per budget: mean log10 error of uniform over cells with h >= ``h_min`` and of
-    adaptive over cells with ĥ(ε) >= ``h_min`` (fully feasible cells only), the
-    paper's "adaptive beats uniform at large h" question in one number each.
+    """Per budget: mean log10 error of uniform over its cells with h in [h_min, h_max]
+    and of adaptive over its cells with ĥ(ε) in the same range, h_max being the
+    largest h of the uniform grid (fully feasible cells only): the paper's
+    "adaptive beats uniform at large h" question in one number each, over the
+    range where both curves exist.
 
     Columns: ``budget``, ``uniform``, ``adaptive`` (NaN where no cell qualifies),
-    ``n_uniform``, ``n_adaptive`` (cells averaged) and ``adaptive_lower``.
+    ``n_uniform``, ``n_adaptive`` (cells averaged), ``adaptive_lower`` and ``h_max``.
     """
     s = summary[(summary["env"] == env) & (summary["n_infeasible"] == 0)]
+    uni = s["method"].str.startswith("uniform")
+    h_max = float(s.loc[uni, "param"].max()) if uni.any() else np.nan
     x = s["param"].where(s["param_name"] == "h", s["h_hat"])
-    big = s[x >= h_min]
+    big = s[(x >= h_min) & (x <= h_max)]
     rows = []
     for b in sorted(s["budget"].unique()):
         g = big[big["budget"] == b]
         u = g[g["method"].str.startswith("uniform")]["mean_log10_error"]
         a = g[g["method"].str.startswith("adaptive")]["mean_log10_error"]
         um, am = (float(v.mean()) if len(v) else np.nan for v in (u, a))
-        rows.append((int(b), um, am, len(u), len(a), bool(am < um)))
+        rows.append((int(b), um, am, len(u), len(a), bool(am < um), h_max))
     return pd.DataFrame(rows, columns=["budget", "uniform", "adaptive", "n_uniform", "n_adaptive",
-                                       "adaptive_lower"])
+                                       "adaptive_lower", "h_max"])
 
 
 def large_h_table(summary: pd.DataFrame, env: str, h_min: float = 500.0) -> str:
     t = large_h(summary, env, h_min)
-    lines = [f"| budget | uniform, h ≥ {h_min:g} | adaptive, ĥ(ε) ≥ {h_min:g} | adaptive lower |", "|---|---|---|---|"]
+    span = f"{h_min:g} ≤ · ≤ {t['h_max'].iloc[0]:g}" if len(t) else f"≥ {h_min:g}"
+    lines = [f"| budget | uniform, h: {span} | adaptive, ĥ(ε): {span} | adaptive lower |", "|---|---|---|---|"]
     for r in t.itertuples():
         lines.append(f"| {r.budget:,} | {r.uniform:.3f} ({r.n_uniform} cells) | {r.adaptive:.3f} "
                      f"({r.n_adaptive} cells) | {'yes' if r.adaptive_lower else 'no'} |")
