@@ -85,3 +85,17 @@ def test_spec_grids():
 def test_cli_help_runs():
     out = subprocess.run([sys.executable, "-m", "mcquad", "--help"], capture_output=True, text=True)
     assert out.returncode == 0 and "reproduce" in out.stdout
+
+
+def test_git_revision_names_the_checkout_and_whether_it_is_dirty():
+    import re
+
+    from mcquad.experiments.render import _revisions
+    from mcquad.experiments.runner import git_revision
+
+    rev = git_revision()
+    if rev is not None:  # None outside a git checkout
+        assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?", rev)
+    assert _revisions({"git_revision": "b", "git_revision_at_start": "a"}) == "a (collection) / b (sweep)"
+    assert _revisions({"git_revision": "b", "git_revision_at_start": "b"}) == "b"
+    assert _revisions({"git_revision": "b"}) == "b" and _revisions({}) == "n/a"

@@ -23,6 +23,12 @@ PAPER_TOLS = (0.125, 1.0, 16.0, 256.0, 4096.0)
 PAPER_TRUE_VALUE = {"Swimmer": 14139, "Hopper": 59060, "Ant": 124009, "HalfCheetah": 269098}
 
 
+def _revisions(manifest: dict) -> str:
+    """The git revision of the run; both when the code changed between collection and sweep."""
+    end, start = manifest.get("git_revision"), manifest.get("git_revision_at_start", manifest.get("git_revision"))
+    return f"{start or 'n/a'} (collection) / {end or 'n/a'} (sweep)" if start != end else (end or "n/a")
+
+
 def load_run(out) -> tuple[pd.DataFrame, dict]:
     """The results table and manifest of a finished sweep directory."""
     out = Path(out)
@@ -73,7 +79,7 @@ def render(out, *, n_boot: int = 2000) -> dict:
     md = [f"# {manifest.get('title') or name}", "",
           f"Sweep `{name}`{' (quick)' if manifest.get('quick') else ''}: {len(df):,} trials, "
           f"{n_inf:,} infeasible (no trajectory affordable within the budget; counted, not averaged). "
-          f"mcquad {manifest['versions'].get('mcquad')}, git {manifest.get('git_revision') or 'n/a'}, "
+          f"mcquad {manifest['versions'].get('mcquad')}, git {_revisions(manifest)}, "
           f"data {manifest['seconds']['data']:.1f} s, sweep {manifest['seconds']['sweep']:.1f} s.", "",
           f"![{stem}]({stem}.png)", "", "## Environments", "",
           "Returns are in fine steps (dt = 1 per fine step) unless the env says otherwise.", "",
@@ -131,7 +137,7 @@ def render_compare(out: Path, df: pd.DataFrame, manifest: dict, summary: pd.Data
     md = [f"# {manifest.get('title') or manifest['name']}", "",
           f"Sweep `{manifest['name']}`{' (quick)' if manifest.get('quick') else ''}: {len(df):,} trials, "
           f"{n_inf:,} infeasible (counted, not averaged). mcquad {manifest['versions'].get('mcquad')}, "
-          f"git {manifest.get('git_revision') or 'n/a'}, data {manifest['seconds']['data']:.1f} s, "
+          f"git {_revisions(manifest)}, data {manifest['seconds']['data']:.1f} s, "
           f"sweep {manifest['seconds']['sweep']:.1f} s.", "",
           "Each method at its **oracle-best parameter** per budget (the parameter with the smallest mean "
           "absolute error over the trials, chosen knowing the true value); `auto` has no such choice: it tunes "

@@ -76,11 +76,17 @@ def locked(directory: Path):
 
 
 def git_revision() -> str | None:
-    """The git revision of the mcquad source tree, when it is a checkout."""
+    """The git revision of the mcquad source tree when it is a checkout, with
+    ``+dirty`` appended when tracked files differ from it; else None."""
+    here = Path(__file__).parent
     try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).parent, capture_output=True,
-                             text=True, timeout=5)
-        return out.stdout.strip() or None
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
+                             timeout=5).stdout.strip()
+        if not rev:
+            return None
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "."], cwd=here,
+                               capture_output=True, text=True, timeout=5).stdout.strip()
+        return rev + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return None
 
@@ -228,7 +234,7 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
         elif any(p.name != ".lock" for p in out.iterdir()) and not force:
             raise OutputExists(f"output {str(out)!r} is not empty and holds no mcquad run (use --force)")
         write_atomic(stamp, lambda p: p.write_text(json.dumps(run, indent=2, default=str)))
-        t0 = time.perf_counter()
+        t0, rev_at_start = time.perf_counter(), git_revision()  # the code that collects, not only the one that sweeps
         # Collected sets are cached by spec: MCQUAD_DATA_DIR shares them between output directories.
         data_dir = Path(data_dir or os.environ.get("MCQUAD_DATA_DIR") or out / "data")
         data, truths, stats = {}, {}, {}
@@ -251,7 +257,7 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
         write_atomic(out / "results.parquet", lambda p: df.to_parquet(p, index=False))
         manifest = {"name": spec.name, "title": spec.title, "quick": quick, "spec": spec.raw,
                     "envs": stats, "versions": package_versions(), "git_revision": git_revision(),
-                    "engine": engine, "n_jobs": n_jobs,
+                    "git_revision_at_start": rev_at_start, "engine": engine, "n_jobs": n_jobs,
                     "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(),
                     "seconds": {"data": t_data, "sweep": time.perf_counter() - t0 - t_data}}
         write_atomic(out / "manifest.json", lambda p: p.write_text(json.dumps(manifest, indent=2, default=str)))
