@@ -227,7 +227,8 @@ def write_set(path, reward_pieces, offsets, seeds, *, dt: float, meta: dict, dty
     dtype = np.dtype(dtype)
     if dtype.kind != "f":
         raise InvalidArgument(f"rewards must be floats, got dtype {dtype}")
-    _check_layout(int(offsets[-1]) if offsets.ndim == 1 and len(offsets) else -1, offsets, seeds, dt)
+    n_rewards = int(offsets[-1]) if offsets.ndim == 1 and len(offsets) else 0
+    _check_layout(n_rewards, offsets, seeds, dt)
     final = Path(path)
     if final.exists() and not overwrite:
         raise OutputExists(f"output {str(final)!r} already exists (use overwrite/--force to replace it)")
@@ -242,14 +243,14 @@ def write_set(path, reward_pieces, offsets, seeds, *, dt: float, meta: dict, dty
         meta.setdefault("versions", package_versions())
         with open(tmp / "rewards.npy", "wb") as f:
             np.lib.format.write_array_header_1_0(f, {"descr": np.lib.format.dtype_to_descr(dtype),
-                                                     "fortran_order": False, "shape": (int(offsets[-1]),)})
+                                                     "fortran_order": False, "shape": (n_rewards,)})
             written = 0
             for piece in reward_pieces:
                 piece = np.ascontiguousarray(piece, dtype=dtype).reshape(-1)
                 f.write(memoryview(piece).cast("B"))
                 written += len(piece)
-        if written != offsets[-1]:
-            raise InvalidArgument(f"the reward pieces hold {written} rewards; offsets say {int(offsets[-1])}")
+        if written != n_rewards:
+            raise InvalidArgument(f"the reward pieces hold {written} rewards; offsets say {n_rewards}")
         np.save(tmp / "offsets.npy", offsets, allow_pickle=False)
         np.save(tmp / "seeds.npy", seeds, allow_pickle=False)
         meta["sha256"] = {name: _sha256(tmp / f"{name}.npy") for name in _ARRAYS}

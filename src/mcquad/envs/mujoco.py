@@ -138,23 +138,23 @@ class _Lane:
             self.ids = self.active
         return self.alive
 
-    def run(self, policy, horizon, lock, on_steps, failed=None, every=250):
-        """Step until every row is finished; report progress every ``every`` fine steps."""
+    def run(self, policy, horizon, lock, on_steps, failed, every=250):
+        """Step until every row is finished or ``failed`` (an Event) is set; report
+        progress every ``every`` fine steps; set ``failed`` on an error."""
         n, reported = len(self.lengths), 0
         try:
             for k in range(horizon):
                 with lock:
                     self.act(policy)
                 self.step()
-                if not self.finish(k) or (failed is not None and failed.is_set()):
+                if not self.finish(k) or failed.is_set():
                     break
                 if k % every == every - 1:
                     with lock:
                         on_steps(n * every)
                     reported += n * every
         except BaseException:
-            if failed is not None:
-                failed.set()  # stops the other lane too
+            failed.set()  # stops the other lane too
             raise
         with lock:
             on_steps(n * horizon - reported)
@@ -248,10 +248,10 @@ class _FineMujoco:
         # The split depends on the seeds only, so results do not depend on threads.
         parts = np.array_split(seeds, 2 if len(seeds) >= 2 * _MIN_LANE else 1)
         lanes = [_Lane(cls, env, model, part, horizon, max(1, nthread // len(parts))) for part in parts]
+        lock, failed = threading.Lock(), threading.Event()  # the policy and progress calls take turns
         if len(lanes) == 1:
-            lanes[0].run(policy, horizon, contextlib.nullcontext(), on_steps)
+            lanes[0].run(policy, horizon, lock, on_steps, failed)
         else:
-            lock, failed = threading.Lock(), threading.Event()  # the policy and progress calls take turns
             with ThreadPoolExecutor(len(lanes)) as pool:
                 futures = [pool.submit(lane.run, policy, horizon, lock, on_steps, failed) for lane in lanes]
                 for f in futures:

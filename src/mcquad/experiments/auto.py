@@ -160,11 +160,12 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
 
     for family, param in candidates(mean_len, float(np.mean(np.abs(ref)))):
         score(family, param)
+    F, frac = MLMC["fine_points"], MLMC["fine_fraction"]
+    vf, nf = run_candidate("global-simpson", F, surrogates, dt=dt, gamma=gamma)  # one fine level for every m
+    ef = vf - ref
     for m in MLMC_COARSE:  # two levels: coarse returns for the variance, fine-minus-coarse for the bias
-        F, frac = MLMC["fine_points"], MLMC["fine_fraction"]
         vc, nc = run_candidate("global-simpson", m, surrogates, dt=dt, gamma=gamma)
-        vf, nf = run_candidate("global-simpson", F, surrogates, dt=dt, gamma=gamma)
-        ef, d = vf - ref, vf - vc
+        d = vf - vc
         n_c, n_f = (1 - frac) * remaining // float(np.mean(nc)), frac * remaining // float(np.mean(nf))
         if n_c < 1 or n_f < 1 or len(d) < 2:
             continue
