@@ -12,6 +12,7 @@ torch = pytest.importorskip("torch")
 from mcquad.policies.dau import trainer as T  # noqa: E402
 from mcquad.policies.dau.envs import make_gym_env  # noqa: E402
 from mcquad.policies.mlp import load_npz  # noqa: E402
+from mcquad.errors import DataError  # noqa: E402
 
 
 def tiny(dt, gamma=0.7):
@@ -178,3 +179,27 @@ def test_cli_train_and_export(tmp_path):
                  "--out", str(tmp_path / "L.npz")]) == 0
     assert load_npz(tmp_path / "L.npz").act_dim == 1
     assert main(["export-policy", str(out / "last.pt"), "--name", "Linear"]) == 2
+
+
+def test_resume_from_committed_checkpoint_refills_replay(tmp_path):
+    """A committed best.pt alone (no last.pt, no replay.pt) continues training: weights, optimiser
+    and normalisation carry over, and updates wait until the buffer holds ``warmup`` fresh
+    transitions collected by the policy itself."""
+    kw = dict(env="Linear", n_envs=2, warmup=60, batch=16, hidden=16, utd=0.5, log_every=100,
+              eval_every=100, eval_episodes=2, ckpt_every=200, buffer_size=5000)
+    T.train(T.Config(steps=300, **kw), tmp_path / "run", quiet=True)
+    shipped = tmp_path / "shipped"
+    shipped.mkdir()
+    (shipped / "best.pt").write_bytes((tmp_path / "run" / "best.pt").read_bytes())
+    ck = torch.load(shipped / "best.pt", weights_only=True)
+    tr = T.Trainer(T.Config(steps=ck["t"] + 200, **kw), shipped, resume=True, quiet=True)
+    assert (tr.t, tr.updates, tr.buffer.n, tr.fill) == (ck["t"], ck["updates"], 0, 60)
+    for k, v in ck["agent"].items():
+        assert torch.equal(v, tr.agent.state_dict()[k]), k
+    tr.run()
+    assert tr.t == ck["t"] + 200 and tr.buffer.n == 200
+    # none while refilling; from the step that brings the buffer to 60 (2 envs), 0.5 per transition
+    assert tr.updates == ck["updates"] + int(ck["credit"] + (200 - 60 + 2) * 0.5)
+    assert (shipped / "last.pt").is_file() and (shipped / "replay.pt").is_file()
+    with pytest.raises(DataError, match="no checkpoint"):
+        T.Trainer(T.Config(steps=10, **kw), tmp_path / "empty", resume=True)

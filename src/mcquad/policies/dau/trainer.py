@@ -215,6 +215,23 @@ def _rng_state(rng):
     return json.dumps(rng.bit_generator.state)
 
 
+def resume_point(out) -> tuple[Path, bool]:
+    """The checkpoint ``--resume`` continues from and whether its replay buffer is on disk.
+
+    ``out/last.pt`` with ``out/replay.pt`` (a killed run) continues exactly; a
+    checkpoint without its buffer (``last.pt`` alone, or ``best.pt`` alone as
+    committed under ``checkpoints/dau/<Env>/``) continues from its weights,
+    optimiser and normalisation and refills the buffer with the policy's own
+    exploring transitions before updating again."""
+    out = Path(out)
+    last, best = out / "last.pt", out / "best.pt"
+    if last.is_file():
+        return last, (out / "replay.pt").is_file()
+    if best.is_file():
+        return best, False
+    raise DataError(f"--resume: no checkpoint in {out} (looked for last.pt and best.pt)")
+
+
 class Trainer:
     """One DAU run writing into ``out``: ``log.csv``, ``last.pt`` (+ ``replay.pt``),
     ``best.pt`` (best evaluation so far) and ``curves.png``."""
@@ -224,10 +241,9 @@ class Trainer:
         self.out = Path(out)
         self.quiet = quiet
         last = self.out / "last.pt"
-        if resume and not last.is_file():
-            raise DataError(f"--resume: no checkpoint {last}")
         if resume:  # the run's own settings; only the number of steps may change
-            saved = torch.load(last, weights_only=True)["config"]
+            ckpt, with_replay = resume_point(self.out)
+            saved = torch.load(ckpt, weights_only=True)["config"]
             cfg = Config(**{**saved, "steps": cfg.steps})
         self.cfg = cfg = cfg.resolved()
         if not resume and last.exists():
@@ -252,8 +268,9 @@ class Trainer:
         self.losses = []
         self.best = -math.inf
         self.last_eval = (math.nan, math.nan)
+        self.fill = cfg.batch  # transitions in the buffer before updates start (after warm-up)
         if resume:
-            self._load(last)
+            self._load(ckpt, with_replay)
 
     # -- acting ----------------------------------------------------------------
     def act(self, obs):
@@ -331,7 +348,7 @@ class Trainer:
                 self.done_lengths.append(self.ep_len[i] * self.dt)
                 self.ep_ret[i], self.ep_len[i], self.noise[i] = 0.0, 0, 0.0
             obs = nxt
-            if self.t >= c.warmup and self.buffer.n >= c.batch:
+            if self.t >= c.warmup and self.buffer.n >= self.fill:
                 self.credit += n * c.utd
                 while self.credit >= 1:
                     self.update()
@@ -426,7 +443,7 @@ class Trainer:
             torch.save(self.buffer.state(), self.out / "replay.tmp")
             os.replace(self.out / "replay.tmp", self.out / "replay.pt")
 
-    def _load(self, path):
+    def _load(self, path, with_replay):
         ck = torch.load(path, weights_only=True)
         self.agent.load_state_dict(ck["agent"])
         self.opt_actor.load_state_dict(ck["opt_actor"])
@@ -445,7 +462,10 @@ class Trainer:
         self.rng.bit_generator.state = json.loads(ck["rng"])
         torch.set_rng_state(ck["torch_rng"])
         self.envs.set_state(_unjson(json.loads(ck["envs"])))
-        self.buffer.load(torch.load(self.out / "replay.pt", weights_only=True))
+        if with_replay:
+            self.buffer.load(torch.load(self.out / "replay.pt", weights_only=True))
+        else:  # refill with the policy's own exploring transitions before updating
+            self.fill = max(self.cfg.batch, self.cfg.warmup)
         log = self.out / "log.csv"
         if log.exists():  # drop rows written after the checkpoint (killed run)
             with open(log) as f:
