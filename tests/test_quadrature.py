@@ -391,7 +391,7 @@ BAD_CALLS = [
     (lambda: q.adaptive_many([GOOD, np.array([1.0, np.nan])], 1.0), r"rewards must be finite .* trajectory 1 at index 1"),
     (lambda: q.uniform_many([GOOD, np.zeros(0)], 2), r"trajectories\[1\] is empty"),
     (lambda: q.full_many([GOOD, np.zeros((2, 2))]), r"trajectories\[1\] must be 1-D"),
-    (lambda: q.full_many(3.0), r"trajectories must be a TrajectorySet or a sequence"),
+    (lambda: q.full_many(3.0), r"trajectories must be a TrajectorySet, a reward source or a sequence"),
 ]
 
 

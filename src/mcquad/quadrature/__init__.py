@@ -12,6 +12,9 @@ Pure functions over arrays: no I/O, environments or plots.
 - :func:`h_hat` — Eq. 16, the mean step implied by adaptive point counts.
 - :data:`RULES` / :func:`register_rule` — pluggable rules (``"trapezoid"`` built in).
 - :func:`mcquad.quadrature.validate.validate` — every argument check, in one function.
+- :class:`RewardSource`, :class:`ArraySource`, :class:`CallbackSource` — where the
+  ``*_many`` functions read rewards; against a lazy source they evaluate only
+  the points they charge (:mod:`.sources`, :mod:`.lazy`).
 
 Example::
 
@@ -30,7 +33,9 @@ from . import simpson as _simpson  # noqa: F401,E402  (registers the "simpson" r
 from .causal import causal, causal_many
 from .global_adaptive import global_adaptive, global_adaptive_many
 from .schedule import fixed, fixed_many
+from .sources import ArraySource, CallbackSource, RewardSource
 
 __all__ = ["QuadResult", "full", "uniform", "adaptive", "full_many", "uniform_many", "adaptive_many",
            "uniform_many_hs", "adaptive_many_tols", "h_hat", "RULES", "Rule", "register_rule", "get_rule",
-           "global_adaptive", "global_adaptive_many", "causal", "causal_many", "fixed", "fixed_many"]
+           "global_adaptive", "global_adaptive_many", "causal", "causal_many", "fixed", "fixed_many",
+           "RewardSource", "ArraySource", "CallbackSource"]

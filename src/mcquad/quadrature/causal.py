@@ -49,6 +49,7 @@ import numpy as np
 
 from ..errors import InvalidArgument
 from .simpson import _composite, _wr, use_parallel
+from . import lazy
 from .validate import validate
 
 _jit = numba.njit(cache=True, nogil=True)
@@ -80,6 +81,19 @@ def _divided(ts, ys, k, p, dt, d, tt):
 
 
 @_jit
+def _next_step(TD, hf, ramp, tol, simpson, dt, min_step):
+    """The step control after an update: ``(hf, ramp, step)`` from ``TD = T |D|`` and the previous ``hf``, ``ramp``."""
+    p = 4 if simpson else 2
+    C = 180.0 if simpson else 12.0
+    grow = RAMP if ramp else GROW
+    want = hf * grow if TD == 0.0 else SAFETY * (C * tol / TD) ** (1.0 / p) / dt
+    if TD != 0.0 and want <= hf * grow:
+        ramp = False
+    hf = max(min(max(want, hf * SHRINK), hf * grow), float(min_step))
+    return hf, ramp, int(math.floor(hf))
+
+
+@_jit
 def _causal_core(r, tol, dt, gamma, simpson, min_step, piv):
     """Causal sampler on one trajectory: (value, n_points); all pivots into piv (size L).
 
@@ -92,7 +106,6 @@ def _causal_core(r, tol, dt, gamma, simpson, min_step, piv):
     last = L - 1
     T = last * dt
     p = 4 if simpson else 2
-    C = 180.0 if simpson else 12.0
     period = 2 if simpson else 1
     ts = np.empty(5, np.int64)
     ys = np.empty(5, np.float64)
@@ -118,12 +131,7 @@ def _causal_core(r, tol, dt, gamma, simpson, min_step, piv):
         t = nxt
         if k >= p and k % period == 0:
             TD = T * abs(_divided(ts, ys, k, p, dt, d, tt))  # 0 also when the product underflows
-            grow = RAMP if ramp else GROW
-            want = hf * grow if TD == 0.0 else SAFETY * (C * tol / TD) ** (1.0 / p) / dt
-            if TD != 0.0 and want <= hf * grow:
-                ramp = False
-            hf = max(min(max(want, hf * SHRINK), hf * grow), float(min_step))
-            step = int(math.floor(hf))
+            hf, ramp, step = _next_step(TD, hf, ramp, tol, simpson, dt, min_step)
     n = k + 1
     if simpson:
         s = _composite(r, piv, n, dt, gamma)
@@ -189,6 +197,10 @@ def causal_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_s
     """Causal sampling of S trajectories: ``(values (S,) float64, n_points (S,) int64)``, equal to :func:`causal`."""
     a = validate(trajectories=trajectories, tol=tol, dt=dt, gamma=gamma, rule=rule)
     simpson = _simpson_flag(a.rule)
-    rg = a.ragged
+    ms = _min_step(min_step)
     kernel = _many_parallel if use_parallel(parallel) else _many_serial
-    return kernel(rg.rewards, rg.offsets, a.tol, a.dt, a.gamma, simpson, _min_step(min_step))
+    if a.source is not None:
+        return lazy.causal_many(lazy.Observed(a.source), a.tol, a.dt, a.gamma, simpson, ms, _wr, _divided,
+                                _next_step, lambda r, o: kernel(r, o, a.tol, a.dt, a.gamma, simpson, ms))
+    rg = a.ragged
+    return kernel(rg.rewards, rg.offsets, a.tol, a.dt, a.gamma, simpson, ms)

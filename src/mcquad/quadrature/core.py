@@ -15,6 +15,7 @@ import numpy as np
 
 from ..errors import InvalidArgument
 from ..trajectories import TrajectorySet
+from . import lazy
 from . import trapezoid as _trapezoid  # noqa: F401  (registers the "trapezoid" rule)
 from .validate import validate
 
@@ -93,8 +94,12 @@ def full_many(trajectories, *, dt=1.0, gamma=1.0, parallel=False) -> np.ndarray:
         identical either way.  Off by default: see ``_parallel``.
     """
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma)
+    par = _parallel(parallel)
+    if a.source is not None:
+        return lazy.full_many(lazy.Observed(a.source),
+                              lambda r, o: _trapezoid.uniform_many(r, o, 1, a.dt, a.gamma, par)[0])
     rg = a.ragged
-    values, _ = _trapezoid.uniform_many(rg.rewards, rg.offsets, 1, a.dt, a.gamma, _parallel(parallel))
+    values, _ = _trapezoid.uniform_many(rg.rewards, rg.offsets, 1, a.dt, a.gamma, par)
     return values
 
 
@@ -104,13 +109,24 @@ def uniform_many(trajectories, h, *, dt=1.0, gamma=1.0, rule="trapezoid", parall
     Bitwise equal to :func:`uniform` one trajectory at a time; no pivots are built.
     """
     a = validate(trajectories=trajectories, h=h, dt=dt, gamma=gamma, rule=rule)
+    if a.source is not None:
+        values, counts = _lazy_uniform(a, [a.h], parallel)
+        return values[0], counts[0]
     rg = a.ragged
     return a.rule.uniform_many(rg.rewards, rg.offsets, a.h, a.dt, a.gamma, _parallel(parallel))
+
+
+def _lazy_uniform(a, hs, parallel):
+    par = _parallel(parallel)
+    return lazy.uniform_many_hs(lazy.Observed(a.source), hs,
+                                lambda r, o, h: a.rule.uniform_many(r, o, h, a.dt, a.gamma, par))
 
 
 def uniform_many_hs(trajectories, hs, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
     """Uniform on S trajectories for each step in ``hs``: ``(values (n_h, S), n_points (n_h, S))``."""
     a = validate(trajectories=trajectories, hs=hs, dt=dt, gamma=gamma, rule=rule)
+    if a.source is not None:
+        return _lazy_uniform(a, a.hs, parallel)
     rg = a.ragged
     par = _parallel(parallel)
     S = len(rg.offsets) - 1
@@ -127,15 +143,28 @@ def adaptive_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", acc
     Bitwise equal to :func:`adaptive` one trajectory at a time; no pivots are built.
     """
     a = validate(trajectories=trajectories, tol=tol, dt=dt, gamma=gamma, rule=rule, accept=accept)
+    if a.source is not None:
+        values, counts = _lazy_adaptive(a, np.array([a.tol]), parallel)
+        return values[0], counts[0]
     rg = a.ragged
     values, counts = a.rule.adaptive_many(rg.rewards, rg.offsets, np.array([a.tol]), a.dt, a.gamma,
                                           a.accept, _parallel(parallel))
     return values[0], counts[0]
 
 
+def _lazy_adaptive(a, tols, parallel):
+    if a.rule.split is None or a.rule.points is None:
+        raise InvalidArgument(f"rule {a.rule.name!r} does not support lazy reward sources (no split/points)")
+    par = _parallel(parallel)
+    return lazy.adaptive_many(lazy.Observed(a.source), tols, a.dt, a.gamma, a.rule.split, a.rule.points,
+                              lambda r, o: a.rule.adaptive_many(r, o, tols, a.dt, a.gamma, a.accept, par))
+
+
 def adaptive_many_tols(trajectories, tols, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine", parallel=False):
     """Adaptive on S trajectories for each tolerance: ``(values (n_tol, S), n_points (n_tol, S))``."""
     a = validate(trajectories=trajectories, tols=tols, dt=dt, gamma=gamma, rule=rule, accept=accept)
+    if a.source is not None:
+        return _lazy_adaptive(a, a.tols, parallel)
     rg = a.ragged
     return a.rule.adaptive_many(rg.rewards, rg.offsets, a.tols, a.dt, a.gamma, a.accept, _parallel(parallel))
 

@@ -44,6 +44,7 @@ import numpy as np
 
 from ..errors import InvalidArgument
 from .simpson import _fine, _simp, _wr, use_parallel
+from . import lazy
 from .validate import validate
 
 _jit = numba.njit(cache=True, nogil=True)
@@ -325,7 +326,20 @@ def global_adaptive_many(trajectories, *, tol=None, max_points=None, dt=1.0, gam
     """
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
     tol, max_points, simpson = _check(tol, max_points, a.rule)
-    rg = a.ragged
     mp = np.iinfo(np.int64).max if max_points is None else max_points
     kernel = _many_parallel if use_parallel(parallel) else _many_serial
+    if a.source is not None:
+        return lazy.global_many(lazy.Observed(a.source), tol, mp, a.dt, a.gamma, simpson, _evaluate, _cost,
+                                _node_points, lambda r, o: kernel(r, o, tol, mp, a.dt, a.gamma, simpson))
+    rg = a.ragged
     return kernel(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, simpson)
+
+
+def _node_points(a, b, simpson):
+    """The indices that evaluating node [a, b] observes (``_cost`` of them; its ends and midpoint are known)."""
+    c = (a + b) // 2
+    if simpson:
+        if b - a <= 4:
+            return [k for k in range(a + 1, b) if k != c]
+        return [(a + c) // 2, (c + b) // 2]
+    return [c] if b - a > 1 else []

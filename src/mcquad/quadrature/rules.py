@@ -23,6 +23,16 @@ float64 array (``L >= 1``, finite), ``rewards``/``offsets`` the concatenated
 rule looked at (DESIGN.md "Pivots and cost"); the ``*_many`` kernels return
 ``n_points == len(pivots)`` and values bitwise equal to the single kernels,
 whether ``parallel`` or not.
+
+For a lazy reward source (:mod:`.sources`) the adaptive method runs breadth
+first in :mod:`.lazy`, and needs two more callables (the adaptive kernel's own
+decisions, one interval at a time):
+
+- ``points(i, j) -> list of int | None``: the indices evaluating ``[i, j]``
+  observes (its split test's points), or None when ``[i, j]`` is a leaf whose
+  value needs every sample in it (``j - i <= 1``: nothing new);
+- ``split(r, i, j, t, dt, gamma) -> bool``: whether the adaptive kernel splits
+  ``[i, j]`` at tolerance ``t``; it reads ``r`` only at ``i``, ``j`` and ``points(i, j)``.
 """
 
 from __future__ import annotations
@@ -44,6 +54,8 @@ class Rule:
     adaptive_many: Callable
     accept_modes: tuple[str, ...] = ("fine", "coarse")
     description: str = ""
+    split: Callable | None = None
+    points: Callable | None = None
 
 
 RULES: dict[str, Rule] = {}

@@ -16,6 +16,7 @@ import numpy as np
 
 from ..errors import InvalidArgument
 from .simpson import _composite, _wr, use_parallel
+from . import lazy
 from .validate import validate
 
 _jit = numba.njit(cache=True, nogil=True)
@@ -143,6 +144,8 @@ def fixed_many(trajectories, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid", par
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
     simpson = _simpson_flag(a.rule)
     p = check_pivots(pivots)
-    rg = a.ragged
     kernel = _many_parallel if use_parallel(parallel) else _many_serial
+    if a.source is not None:
+        return lazy.fixed_many(lazy.Observed(a.source), p, lambda r, o: kernel(r, o, p, a.dt, a.gamma, simpson))
+    rg = a.ragged
     return kernel(rg.rewards, rg.offsets, p, a.dt, a.gamma, simpson)

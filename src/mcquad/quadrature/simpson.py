@@ -252,6 +252,29 @@ def _adaptive_core(r, tol, dt, gamma, mode, record, piv):
 
 
 @_jit
+def _split(r, i, j, t, dt, gamma):
+    """The adaptive kernel's test on [i, j] (j - i > 4) at tolerance t, with its expressions."""
+    c = (i + j) // 2
+    c1 = (i + c) // 2
+    c2 = (c + j) // 2
+    xi = _wr(r, i, dt, gamma)
+    xc = _wr(r, c, dt, gamma)
+    xj = _wr(r, j, dt, gamma)
+    x1 = _wr(r, c1, dt, gamma)
+    x2 = _wr(r, c2, dt, gamma)
+    s1 = _simp(xi, xc, xj, c - i, j - c, dt)
+    s2 = _simp(xi, x1, xc, c1 - i, c - c1, dt) + _simp(xc, x2, xj, c2 - c, j - c2, dt)
+    return abs(s2 - s1) > 15.0 * t or t == 0.0
+
+
+def _points(i, j):
+    if j - i <= 4:
+        return None
+    c = (i + j) // 2
+    return [(i + c) // 2, c, (c + j) // 2]
+
+
+@_jit
 def _uniform_many_serial(rewards, offsets, h, dt, gamma):
     S = offsets.shape[0] - 1
     values = np.empty(S, np.float64)
@@ -334,5 +357,7 @@ SIMPSON = register_rule(Rule(
     adaptive=adaptive,
     adaptive_many=adaptive_many,
     accept_modes=ACCEPT_MODES,
+    split=_split,
+    points=_points,
     description="composite Simpson (Cartwright's last interval); adaptive bisection with |S2 - S1| > 15 tol",
 ))

@@ -281,6 +281,23 @@ def _adaptive_core(r, tol, dt, gamma, coarse, record, piv, wi, wf):
     return vs[0], n
 
 
+@_jit
+def _split(r, i, j, t, dt, gamma):
+    """The adaptive kernel's test on [i, j] (j - i >= 2) at tolerance t, with its expressions."""
+    c = (i + j) // 2
+    xi = _wr(r, i, dt, gamma)
+    xj = _wr(r, j, dt, gamma)
+    xc = _wr(r, c, dt, gamma)
+    qij = (j - i) * dt * (xi + xj) / 2
+    qic = (c - i) * dt * (xi + xc) / 2
+    qcj = (j - c) * dt * (xc + xj) / 2
+    return abs(qij - qic - qcj) > t or t == 0.0
+
+
+def _points(i, j):
+    return [(i + j) // 2] if j - i > 1 else None
+
+
 # The serial and parallel loops over trajectories are separate functions (not one
 # function jitted twice) so that each has its own on-disk cache entry.  Each
 # trajectory is computed by the same serial code either way: bitwise identical.
@@ -390,5 +407,7 @@ TRAPEZOID = register_rule(Rule(
     adaptive=adaptive,
     adaptive_many=adaptive_many,
     accept_modes=("fine", "coarse"),
+    split=_split,
+    points=_points,
     description="trapezoid rule; adaptive bisection with the strict |Q(i,j) - Q(i,c) - Q(c,j)| > tol test",
 ))

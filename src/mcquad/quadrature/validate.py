@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import InvalidArgument
 from ..trajectories import TrajectorySet
+from .sources import float_array, check_lengths, is_lazy, ragged
 
 _UNSET = object()
 
@@ -57,19 +58,6 @@ def _all_finite(x: np.ndarray) -> bool:
     return all(np.isfinite(x[a:a + _CHUNK]).all() for a in range(0, x.shape[0], _CHUNK))
 
 
-def _float_array(a, name: str) -> np.ndarray:
-    """``a`` as a C-contiguous float32/float64 array (float32 kept: MuJoCo sets store it)."""
-    try:
-        arr = np.asarray(a)
-    except (TypeError, ValueError) as e:
-        raise InvalidArgument(f"{name} must be an array of real numbers: {e}") from None
-    if arr.dtype not in (np.float32, np.float64):
-        if arr.dtype.kind not in "biuf":
-            raise InvalidArgument(f"{name} must be an array of real numbers, got dtype {arr.dtype}")
-        arr = arr.astype(np.float64)
-    return np.ascontiguousarray(arr)
-
-
 def _check_finite(arr: np.ndarray, name: str) -> None:
     if arr.size and not _all_finite(arr.reshape(-1)):
         bad = int(np.flatnonzero(~np.isfinite(arr.reshape(-1)))[0])
@@ -77,7 +65,7 @@ def _check_finite(arr: np.ndarray, name: str) -> None:
 
 
 def _rewards(rewards) -> np.ndarray:
-    arr = _float_array(rewards, "rewards")
+    arr = float_array(rewards, "rewards")
     if arr.ndim != 1:
         raise InvalidArgument(f"rewards must be 1-D (L,), got shape {arr.shape}")
     if arr.shape[0] == 0:
@@ -87,38 +75,7 @@ def _rewards(rewards) -> np.ndarray:
 
 
 def _trajectories(trajectories) -> Ragged:
-    if isinstance(trajectories, TrajectorySet):
-        # The set already guarantees 1-D, float, non-empty pieces; use its
-        # arrays as they are (np.asarray drops the memmap subclass, no copy).
-        rewards = np.asarray(trajectories.rewards)
-        if rewards.dtype not in (np.float32, np.float64) or not rewards.flags.c_contiguous:
-            rewards = _float_array(rewards, "trajectories")
-        offsets = np.ascontiguousarray(trajectories.offsets, dtype=np.int64)
-    elif isinstance(trajectories, np.ndarray) and trajectories.ndim == 2:
-        # (S, L): S trajectories of equal length, viewed without copying.
-        arr = _float_array(trajectories, "trajectories")
-        S, L = arr.shape
-        if S and L == 0:
-            raise InvalidArgument("trajectories[0] is empty: every trajectory needs at least one reward")
-        rewards = arr.reshape(-1)
-        offsets = np.arange(S + 1, dtype=np.int64) * L
-    else:
-        if isinstance(trajectories, (str, bytes)) or not hasattr(trajectories, "__len__"):
-            raise InvalidArgument("trajectories must be a TrajectorySet or a sequence of 1-D reward arrays, "
-                                  f"got {type(trajectories).__name__}")
-        pieces = []
-        for s, r in enumerate(trajectories):
-            a = _float_array(r, f"trajectories[{s}]")
-            if a.ndim != 1:
-                raise InvalidArgument(f"trajectories[{s}] must be 1-D, got shape {a.shape}")
-            if a.shape[0] == 0:
-                raise InvalidArgument(f"trajectories[{s}] is empty: every trajectory needs at least one reward")
-            pieces.append(a)
-        lengths = np.array([len(a) for a in pieces], dtype=np.int64)
-        offsets = np.zeros(len(pieces) + 1, dtype=np.int64)
-        np.cumsum(lengths, out=offsets[1:])
-        dtype = np.float32 if pieces and all(a.dtype == np.float32 for a in pieces) else np.float64
-        rewards = np.concatenate(pieces, dtype=dtype) if pieces else np.zeros(0, dtype)
+    rewards, offsets = ragged(trajectories)
     if not rewards.size:
         return Ragged(rewards, offsets)
     cacheable = isinstance(trajectories, TrajectorySet) and _read_only_map(trajectories.rewards)
@@ -182,6 +139,7 @@ def _gamma(gamma) -> float:
 class Checked(NamedTuple):
     rewards: np.ndarray | None
     ragged: Ragged | None
+    source: object | None  # a lazy reward source (then ragged is None)
     h: int | None
     hs: list | None
     tol: float | None
@@ -197,9 +155,10 @@ def validate(*, rewards=_UNSET, trajectories=_UNSET, h=_UNSET, hs=_UNSET, tol=_U
     """Check the arguments of a quadrature call; return them normalised.
 
     Only the arguments passed are checked.  ``rewards`` becomes a C-contiguous
-    float32/float64 (L,) array; ``trajectories`` (a TrajectorySet, a sequence of
-    1-D arrays, or an (S, L) array) a :class:`Ragged` (concatenated rewards and
-    offsets, checked for finiteness in one pass); ``rule`` the registered
+    float32/float64 (L,) array; ``trajectories`` (a TrajectorySet, an ArraySource,
+    a sequence of 1-D arrays, or an (S, L) array) a :class:`Ragged` (concatenated
+    rewards and offsets, checked for finiteness in one pass), or, for a lazy
+    reward source (:mod:`.sources`), ``source`` (its lengths checked); ``rule`` the registered
     :class:`~mcquad.quadrature.rules.Rule`; ``accept`` a mode that rule knows.
     """
     from .rules import get_rule  # late: rules imports nothing from here, but keep the graph obvious
@@ -207,7 +166,13 @@ def validate(*, rewards=_UNSET, trajectories=_UNSET, h=_UNSET, hs=_UNSET, tol=_U
     dt = _dt(dt)
     gamma = _gamma(gamma)
     r = _rewards(rewards) if rewards is not _UNSET else None
-    rg = _trajectories(trajectories) if trajectories is not _UNSET else None
+    rg = src = None
+    if trajectories is not _UNSET:
+        if is_lazy(trajectories):
+            check_lengths(trajectories.lengths, "source.lengths")
+            src = trajectories
+        else:
+            rg = _trajectories(trajectories)
     h_ = _h(h) if h is not _UNSET else None
     hs_ = _many(hs, _h, "hs") if hs is not _UNSET else None
     tol_ = _tol(tol) if tol is not _UNSET else None
@@ -221,4 +186,4 @@ def validate(*, rewards=_UNSET, trajectories=_UNSET, h=_UNSET, hs=_UNSET, tol=_U
             where = f" for rule {rule_.name!r}" if rule_ is not None else ""
             raise InvalidArgument(f"unknown accept mode {accept!r}{where} (valid: {valid})")
         acc = accept
-    return Checked(r, rg, h_, hs_, tol_, tols_, dt, gamma, rule_, acc)
+    return Checked(r, rg, src, h_, hs_, tol_, tols_, dt, gamma, rule_, acc)
