@@ -61,7 +61,8 @@ class Observed:
         idx = need - self.offsets[traj]
         v = np.asarray(self.source.values(traj, idx), dtype=np.float64)
         if v.shape != need.shape:
-            raise InvalidArgument(f"the reward source returned shape {v.shape} for {need.size} requested rewards")
+            raise InvalidArgument(f"the reward source returned shape {v.shape} for {need.size} "
+                                  "requested rewards")
         bad = np.flatnonzero(~np.isfinite(v))
         if bad.size:
             k = int(bad[0])
@@ -72,29 +73,21 @@ class Observed:
 
 
 def _drive(obs: Observed, tasks) -> list[int]:
-    """Run ``tasks`` (pairs (trajectory s, generator)) in lockstep; return each task's distinct point count."""
+    """Run ``tasks``, (trajectory s, generator) pairs, in lockstep; return the distinct points of each."""
     seen: list[list] = [[] for _ in tasks]
-    pending = []
-    for k, (s, g) in enumerate(tasks):
-        pending.append((k, s, g))
-    requests: dict[int, np.ndarray] = {}
     live = []
-    for k, s, g in pending:
-        try:
-            requests[k] = np.asarray(next(g), np.int64)
-            live.append((k, s, g))
-        except StopIteration:
-            pass
+    for k, (s, g) in enumerate(tasks):
+        req = next(g, None)
+        if req is not None:
+            live.append((k, s, g, np.asarray(req, np.int64)))
     while live:
-        flat = [obs.offsets[s] + requests[k] for k, s, _ in live]
-        for k, _, _ in live:
-            seen[k].append(requests[k])
-        obs.fetch(np.concatenate(flat))
+        for k, _, _, req in live:
+            seen[k].append(req)
+        obs.fetch(np.concatenate([obs.offsets[s] + req for _, s, _, req in live]))
         nxt = []
-        for k, s, g in live:
+        for k, s, g, _ in live:
             try:
-                requests[k] = np.asarray(g.send(None), np.int64)
-                nxt.append((k, s, g))
+                nxt.append((k, s, g, np.asarray(g.send(None), np.int64)))
             except StopIteration:
                 pass
         live = nxt

@@ -59,7 +59,8 @@ def float_array(a, name: str) -> np.ndarray:
 def _offsets(offsets, n_rewards: int) -> np.ndarray:
     o = np.asarray(offsets)
     if o.ndim != 1 or o.dtype.kind not in "iu" or len(o) < 1:
-        raise InvalidArgument(f"offsets must be a 1-D integer array (S + 1,), got shape {o.shape} dtype {o.dtype}")
+        raise InvalidArgument(f"offsets must be a 1-D integer array (S + 1,), got shape {o.shape} "
+                              f"dtype {o.dtype}")
     o = np.ascontiguousarray(o, dtype=np.int64)
     if o[0] != 0 or o[-1] != n_rewards:
         raise InvalidArgument(f"offsets must start at 0 and end at len(rewards) = {n_rewards}, "
@@ -71,7 +72,8 @@ def _offsets(offsets, n_rewards: int) -> np.ndarray:
 
 
 def ragged(trajectories, offsets=None) -> tuple[np.ndarray, np.ndarray]:
-    """S trajectories as ``(rewards (sum L_s,) float32|float64, offsets (S + 1,) int64)``, no copy if possible.
+    """S trajectories as ``(rewards (sum L_s,) float32|float64, offsets (S + 1,) int64)``, not copied if
+    possible.
 
     ``trajectories``: a flat array with ``offsets``; an object with ``.rewards``
     (flat) and ``.offsets`` (a TrajectorySet, an :class:`ArraySource`); an
@@ -88,7 +90,8 @@ def ragged(trajectories, offsets=None) -> tuple[np.ndarray, np.ndarray]:
         # A TrajectorySet already guarantees 1-D, float, non-empty pieces; np.asarray drops
         # the memmap subclass without copying.
         rewards = np.asarray(trajectories.rewards)
-        if rewards.dtype not in (np.float32, np.float64) or not rewards.flags.c_contiguous or rewards.ndim != 1:
+        if rewards.dtype not in (np.float32, np.float64) or not rewards.flags.c_contiguous \
+                or rewards.ndim != 1:
             rewards = float_array(rewards, "trajectories.rewards")
             if rewards.ndim != 1:
                 raise InvalidArgument(f"trajectories.rewards must be 1-D, got shape {rewards.shape}")
@@ -107,8 +110,8 @@ def ragged(trajectories, offsets=None) -> tuple[np.ndarray, np.ndarray]:
         raise InvalidArgument(f"trajectories must be a sequence of 1-D reward arrays, got one 1-D array of "
                               f"shape {trajectories.shape} (for a single trajectory pass [rewards])")
     if isinstance(trajectories, (str, bytes)) or not hasattr(trajectories, "__len__"):
-        raise InvalidArgument("trajectories must be a TrajectorySet, a reward source or a sequence of 1-D reward "
-                              f"arrays, got {type(trajectories).__name__}")
+        raise InvalidArgument("trajectories must be a TrajectorySet, a reward source or a sequence of 1-D "
+                              f"reward arrays, got {type(trajectories).__name__}")
     pieces = []
     for s, r in enumerate(trajectories):
         a = float_array(r, f"trajectories[{s}]")
@@ -142,7 +145,8 @@ def check_pairs(lengths: np.ndarray, traj, idx) -> tuple[np.ndarray, np.ndarray]
     """``(traj, idx)`` as equal-length int64 arrays of valid pairs; InvalidArgument otherwise."""
     t = np.asarray(traj)
     i = np.asarray(idx)
-    if t.ndim != 1 or i.shape != t.shape or (t.size and (t.dtype.kind not in "iu" or i.dtype.kind not in "iu")):
+    ints = t.dtype.kind in "iu" and i.dtype.kind in "iu"
+    if t.ndim != 1 or i.shape != t.shape or (t.size and not ints):
         raise InvalidArgument(f"traj and idx must be 1-D integer arrays of equal length, got shapes "
                               f"{t.shape} and {i.shape}")
     t = t.astype(np.int64, copy=False)
@@ -221,8 +225,8 @@ class CallbackSource:
 
     def values(self, traj, idx) -> np.ndarray:
         t, i = check_pairs(self.lengths, traj, idx)
-        known = np.array([self._known[s] is not None and self._known[s][k] for s, k in zip(t.tolist(), i.tolist())],
-                         dtype=bool)
+        pairs = list(zip(t.tolist(), i.tolist()))
+        known = np.array([self._known[s] is not None and self._known[s][k] for s, k in pairs], dtype=bool)
         new = np.flatnonzero(~known)
         if new.size:
             # Distinct new pairs, in request order.
@@ -230,8 +234,8 @@ class CallbackSource:
             _, first = np.unique(key, return_index=True)
             new = new[np.sort(first)]
             if self.max_evaluations is not None and self.n_evaluations + new.size > self.max_evaluations:
-                raise BudgetExhausted(f"the reward source may evaluate at most {self.max_evaluations} rewards; "
-                                      f"{self.n_evaluations} done and {new.size} more requested")
+                raise BudgetExhausted(f"the reward source may evaluate at most {self.max_evaluations} "
+                                      f"rewards; {self.n_evaluations} done and {new.size} more requested")
             tn, idn = t[new], i[new]
             out = self._fn(tn.copy(), idn.copy())
             self.n_calls += 1
@@ -240,8 +244,8 @@ class CallbackSource:
             except (TypeError, ValueError) as e:
                 raise InvalidArgument(f"the reward function must return numbers: {e}") from None
             if v.shape != (new.size,):
-                raise InvalidArgument(f"the reward function returned shape {v.shape} for {new.size} requested "
-                                      f"rewards; expected ({new.size},)")
+                raise InvalidArgument(f"the reward function returned shape {v.shape} for {new.size} "
+                                      f"requested rewards; expected ({new.size},)")
             for s in np.unique(tn).tolist():
                 if self._vals[s] is None:
                     self._vals[s] = np.zeros(int(self.lengths[s]), np.float64)
@@ -250,7 +254,7 @@ class CallbackSource:
                 self._vals[s][idn[sel]] = v[sel]
                 self._known[s][idn[sel]] = True
             self.n_evaluations += new.size
-        return np.array([self._vals[s][k] for s, k in zip(t.tolist(), i.tolist())], dtype=np.float64)
+        return np.array([self._vals[s][k] for s, k in pairs], dtype=np.float64)
 
     def __repr__(self) -> str:
         return f"CallbackSource(n={len(self)}, n_evaluations={self.n_evaluations}, n_calls={self.n_calls})"
