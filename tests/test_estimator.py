@@ -87,3 +87,31 @@ def test_bad_budget(budget, match):
 def test_bad_tables(values, costs, match):
     with pytest.raises(InvalidArgument, match=match):
         estimate(values, costs, 10, 2)
+
+
+@pytest.mark.parametrize("costs,match", [
+    ([1.5, 2.0], "costs must be integers"),         # was truncated to 1
+    ([1.0, np.nan], "costs must be integers"),
+    ([True, False], "costs must be integers"),
+    (["a", "b"], "costs must be integers"),
+])
+def test_costs_are_never_truncated(costs, match):
+    with pytest.raises(InvalidArgument, match=match):
+        estimate([1.0, 2.0], costs, 10)
+
+
+def test_integral_float_costs_are_accepted():
+    a = estimate([1.0, 2.0], [1.0, 2.0], 10, 3, seed=4)
+    b = estimate([1.0, 2.0], [1, 2], 10, 3, seed=4)
+    assert np.array_equal(a.estimate, b.estimate) and np.array_equal(a.points_used, b.points_used)
+
+
+@pytest.mark.parametrize("n", [2.5, "3", None, True, 0])
+def test_non_integer_n_trials_is_an_invalid_argument(n):
+    with pytest.raises(InvalidArgument, match="n_trials must be a positive integer"):
+        estimate([1.0, 2.0], [1, 2], 10, n)
+
+
+def test_an_overflowing_mean_is_an_error_not_inf():
+    with pytest.raises(InvalidArgument, match="overflows float64"):
+        estimate([1e308, 1.5e308], [1, 1], 10)

@@ -360,6 +360,21 @@ def test_a_registered_rule_is_used_by_the_public_functions():
 
 GOOD = np.arange(5.0)
 BAD_CALLS = [
+    # One 1-D array is one trajectory, not L trajectories of one sample each; a scalar is no trajectory.
+    (lambda: q.full_many(np.arange(5.0)), r"got one 1-D array of shape \(5,\)"),
+    (lambda: q.adaptive_many(np.ones(9), 0.1), r"got one 1-D array"),
+    (lambda: q.uniform_many([1.0, 2.0], 1), r"trajectories\[0\] must be 1-D, got shape \(\)"),
+    (lambda: q.full(5.0), r"rewards must be 1-D \(L,\), got shape \(\)"),
+    (lambda: q.uniform(np.float32(2.0), 1), r"rewards must be 1-D"),
+    (lambda: TrajectorySet.from_list(np.arange(5.0)), r"got one 1-D array"),
+    (lambda: TrajectorySet.from_list([3.0]), r"trajectories\[0\] must be 1-D"),
+    # Finite rewards whose integral overflows float64: an error, not inf.
+    (lambda: q.full(np.array([1e308, 1.7e308])), r"integral overflows float64"),
+    (lambda: q.full_many([np.ones(3), np.array([1e308, 1.7e308])]), r"overflows float64 \(trajectory 1\)"),
+    (lambda: q.adaptive_many_tols([np.array([1.7e308, 1.7e308, 1.7e308])], [0.0, 1.0]), r"overflows float64"),
+    (lambda: q.global_adaptive_many([np.full(9, 1.7e308)], max_points=5), r"overflows float64"),
+    (lambda: q.causal(np.full(9, 1.7e308), 0.1), r"overflows float64"),
+    (lambda: q.fixed_many([np.full(9, 1.7e308)], [4]), r"overflows float64"),
     (lambda: q.full(np.array([1.0, np.nan])), r"rewards must be finite"),
     (lambda: q.full(np.array([1.0, np.inf])), r"rewards must be finite"),
     (lambda: q.adaptive(np.array([-np.inf]), 1.0), r"rewards must be finite"),

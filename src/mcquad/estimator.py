@@ -56,15 +56,39 @@ class Trials:
 
 
 def _check_table(values, costs):
-    values = np.asarray(values, dtype=np.float64)
-    costs = np.asarray(costs, dtype=np.int64)
-    if values.ndim != 1 or values.shape != costs.shape or len(values) == 0:
-        raise InvalidArgument("values and costs must be 1-D arrays of the same non-zero length")
+    try:
+        values = np.asarray(values, dtype=np.float64)
+        c = np.asarray(costs)
+    except (TypeError, ValueError) as e:
+        raise InvalidArgument(f"values and costs must be arrays of numbers: {e}") from None
+    if values.ndim != 1 or values.shape != c.shape or len(values) == 0:
+        raise InvalidArgument("values and costs must be 1-D arrays of the same non-zero length, got shapes "
+                              f"{values.shape} and {c.shape}")
     if not np.all(np.isfinite(values)):
         raise InvalidArgument("values must be finite")
-    if np.any(costs < 1):
+    if c.dtype.kind == "b" or c.dtype.kind not in "iuf":
+        raise InvalidArgument(f"costs must be integers (points observed), got dtype {c.dtype}")
+    if c.dtype.kind == "f":
+        # Never truncate: a cost of 1.5 points is a caller's mistake, not 1 point.
+        bad = np.flatnonzero(~np.isfinite(c) | (c != np.round(c)))
+        if bad.size:
+            raise InvalidArgument(f"costs must be integers (points observed), got {c[bad[0]]!r} at index {bad[0]}")
+    if np.any(c < 1):
         raise InvalidArgument("costs must be >= 1 (every trajectory observes at least one point)")
-    return values, costs
+    if np.any(c > np.iinfo(np.int64).max // len(c)):
+        raise InvalidArgument("costs must be below 2**63 / S (their sums must fit in int64)")
+    return values, c.astype(np.int64)
+
+
+def _count(n, name: str) -> int:
+    """``n`` as a positive int (an integral float such as 3.0 included); InvalidArgument otherwise."""
+    if isinstance(n, (bool, np.bool_)):
+        raise InvalidArgument(f"{name} must be a positive integer, got {n!r}")
+    if isinstance(n, (float, np.floating)) and np.isfinite(n) and float(n).is_integer():
+        n = int(n)
+    if not isinstance(n, (int, np.integer)) or n < 1:
+        raise InvalidArgument(f"{name} must be a positive integer, got {n!r}")
+    return int(n)
 
 
 def budgeted_trials(values, costs, budget: int, generators) -> Trials:
@@ -83,8 +107,11 @@ def budgeted_trials(values, costs, budget: int, generators) -> Trials:
     draws of a trial depend only on its own generator.
     """
     values, costs = _check_table(values, costs)
-    if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget <= 0:
+    if isinstance(budget, (bool, np.bool_)) or not isinstance(budget, (int, np.integer)) or budget <= 0:
         raise InvalidArgument(f"budget must be a positive integer, got {budget!r}")
+    if budget > np.iinfo(np.int64).max // 2:
+        raise InvalidArgument(f"budget must be below 2**62, got {budget!r}")
+    budget = int(budget)
     S = len(values)
     gens = list(generators)
     T = len(gens)
@@ -104,14 +131,16 @@ def budgeted_trials(values, costs, budget: int, generators) -> Trials:
         if m > 0:
             m_used[t] = m
             pts[t] = cum[m - 1]
-            est[t] = values[draws[:m]].mean()
+            with np.errstate(over="ignore"):
+                est[t] = values[draws[:m]].mean()
+    if not np.all(np.isfinite(est[m_used > 0])):
+        raise InvalidArgument("the mean of the values overflows float64 (values near 1.8e308); scale them down")
     return Trials(est, m_used, pts)
 
 
 def trial_generators(n_trials: int, *keys) -> list[np.random.Generator]:
     """One independent generator per trial for the cell named by ``keys``."""
-    if n_trials < 1:
-        raise InvalidArgument(f"trials must be >= 1, got {n_trials}")
+    n_trials = _count(n_trials, "n_trials")
     return [np.random.default_rng(cell_seed(*keys, t)) for t in range(n_trials)]
 
 

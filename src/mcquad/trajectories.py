@@ -98,7 +98,13 @@ class TrajectorySet:
     def from_list(cls, trajectories: Sequence[np.ndarray], seeds=None, dt: float = 1.0,
                   meta: dict | None = None, dtype=np.float64) -> "TrajectorySet":
         """Build a set from a list of 1-D reward arrays."""
-        trajectories = [np.asarray(r, dtype=dtype).reshape(-1) for r in trajectories]
+        if isinstance(trajectories, np.ndarray) and trajectories.ndim == 1 and trajectories.dtype != object:
+            raise InvalidArgument("trajectories must be a sequence of 1-D reward arrays, got one 1-D array "
+                                  "(for a single trajectory pass [rewards])")
+        trajectories = [np.asarray(r, dtype=dtype) for r in trajectories]
+        for s, r in enumerate(trajectories):
+            if r.ndim != 1:
+                raise InvalidArgument(f"trajectories[{s}] must be 1-D, got shape {r.shape}")
         lengths = np.array([len(r) for r in trajectories], dtype=np.int64)
         offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
         rewards = np.concatenate(trajectories) if trajectories else np.zeros(0, dtype)

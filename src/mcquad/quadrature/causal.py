@@ -50,7 +50,7 @@ import numpy as np
 from ..errors import InvalidArgument
 from .simpson import _composite, _wr, use_parallel
 from . import lazy
-from .validate import validate
+from .validate import finite_results, validate
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -175,6 +175,7 @@ def _simpson_flag(rule) -> bool:
     return RULE_CODES[rule.name] == 1
 
 
+@finite_results
 def causal(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
     """Causal step-size-controlled sampling of one trajectory (see the module docstring).
 
@@ -193,6 +194,7 @@ def causal(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
     return QuadResult(float(value), int(n), piv[:n].copy())
 
 
+@finite_results
 def causal_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1, parallel=False):
     """Causal sampling of S trajectories: ``(values (S,) float64, n_points (S,) int64)``, equal to :func:`causal`."""
     a = validate(trajectories=trajectories, tol=tol, dt=dt, gamma=gamma, rule=rule)

@@ -17,7 +17,7 @@ from ..errors import InvalidArgument
 from ..trajectories import TrajectorySet
 from . import lazy
 from . import trapezoid as _trapezoid  # noqa: F401  (registers the "trapezoid" rule)
-from .validate import validate
+from .validate import finite_results, validate
 
 
 
@@ -48,6 +48,7 @@ def _parallel(parallel) -> bool:
     return bool(parallel) and numba.get_num_threads() > 1
 
 
+@finite_results
 def full(rewards, *, dt=1.0, gamma=1.0) -> float:
     """Ground-truth return G: the trapezoid over all L points (0.0 when L == 1).
 
@@ -58,6 +59,7 @@ def full(rewards, *, dt=1.0, gamma=1.0) -> float:
     return float(_trapezoid._uniform_core(a.rewards, 1, a.dt, a.gamma))
 
 
+@finite_results
 def uniform(rewards, h, *, dt=1.0, gamma=1.0, rule="trapezoid") -> QuadResult:
     """Uniform(h) (Algorithm 2): pivots 0, h, 2h, ..., with L-1 appended if missing.
 
@@ -69,6 +71,7 @@ def uniform(rewards, h, *, dt=1.0, gamma=1.0, rule="trapezoid") -> QuadResult:
     return QuadResult(float(value), int(len(pivots)), pivots)
 
 
+@finite_results
 def adaptive(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine") -> QuadResult:
     """Adaptive(tol) (Algorithm 1) by bisection of index intervals, starting from [0, L-1].
 
@@ -86,6 +89,7 @@ def adaptive(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine"
     return QuadResult(float(value), int(len(pivots)), pivots)
 
 
+@finite_results
 def full_many(trajectories, *, dt=1.0, gamma=1.0, parallel=False) -> np.ndarray:
     """(S,) float64 ground-truth returns of S trajectories, each bitwise equal to :func:`full`.
 
@@ -103,6 +107,7 @@ def full_many(trajectories, *, dt=1.0, gamma=1.0, parallel=False) -> np.ndarray:
     return values
 
 
+@finite_results
 def uniform_many(trajectories, h, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
     """Uniform(h) on S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
 
@@ -122,6 +127,7 @@ def _lazy_uniform(a, hs, parallel):
                                 lambda r, o, h: a.rule.uniform_many(r, o, h, a.dt, a.gamma, par))
 
 
+@finite_results
 def uniform_many_hs(trajectories, hs, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
     """Uniform on S trajectories for each step in ``hs``: ``(values (n_h, S), n_points (n_h, S))``."""
     a = validate(trajectories=trajectories, hs=hs, dt=dt, gamma=gamma, rule=rule)
@@ -137,6 +143,7 @@ def uniform_many_hs(trajectories, hs, *, dt=1.0, gamma=1.0, rule="trapezoid", pa
     return values, counts
 
 
+@finite_results
 def adaptive_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine", parallel=False):
     """Adaptive(tol) on S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
 
@@ -160,6 +167,7 @@ def _lazy_adaptive(a, tols, parallel):
                               lambda r, o: a.rule.adaptive_many(r, o, tols, a.dt, a.gamma, a.accept, par))
 
 
+@finite_results
 def adaptive_many_tols(trajectories, tols, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine", parallel=False):
     """Adaptive on S trajectories for each tolerance: ``(values (n_tol, S), n_points (n_tol, S))``."""
     a = validate(trajectories=trajectories, tols=tols, dt=dt, gamma=gamma, rule=rule, accept=accept)

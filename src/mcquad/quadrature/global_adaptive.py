@@ -45,7 +45,7 @@ import numpy as np
 from ..errors import InvalidArgument
 from .simpson import _fine, _simp, _wr, use_parallel
 from . import lazy
-from .validate import validate
+from .validate import finite_results, validate
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -299,6 +299,7 @@ def _check(tol, max_points, rule):
     return tol, max_points, RULE_CODES[name] == 1
 
 
+@finite_results
 def global_adaptive(rewards, *, tol=None, max_points=None, dt=1.0, gamma=1.0, rule="trapezoid"):
     """Global adaptive quadrature of one trajectory (see the module docstring).
 
@@ -318,6 +319,7 @@ def global_adaptive(rewards, *, tol=None, max_points=None, dt=1.0, gamma=1.0, ru
     return QuadResult(float(value), int(n), np.sort(piv[:n]))
 
 
+@finite_results
 def global_adaptive_many(trajectories, *, tol=None, max_points=None, dt=1.0, gamma=1.0, rule="trapezoid",
                          parallel=False):
     """Global adaptive on S trajectories: ``(values (S,) float64, n_points (S,) int64)``.

@@ -17,7 +17,7 @@ import numpy as np
 from ..errors import InvalidArgument
 from .simpson import _composite, _wr, use_parallel
 from . import lazy
-from .validate import validate
+from .validate import finite_results, validate
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -119,6 +119,7 @@ def _simpson_flag(rule) -> bool:
     return RULE_CODES[rule.name] == 1
 
 
+@finite_results
 def fixed(rewards, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid"):
     """The rule over a given schedule on one trajectory.
 
@@ -136,6 +137,7 @@ def fixed(rewards, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid"):
     return QuadResult(float(value), int(n), out[:n].copy())
 
 
+@finite_results
 def fixed_many(trajectories, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
     """One schedule applied to S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
 

@@ -8,6 +8,7 @@ compiled kernels, which do no checking of their own.
 
 from __future__ import annotations
 
+import functools
 import math
 import numbers
 import weakref
@@ -187,3 +188,28 @@ def validate(*, rewards=_UNSET, trajectories=_UNSET, h=_UNSET, hs=_UNSET, tol=_U
             raise InvalidArgument(f"unknown accept mode {accept!r}{where} (valid: {valid})")
         acc = accept
     return Checked(r, rg, src, h_, hs_, tol_, tols_, dt, gamma, rule_, acc)
+
+
+def finite_result(values):
+    """``values`` (a float or an (S,) or (n, S) array of integrals) unchanged when finite.
+
+    Finite rewards can still overflow float64 when summed (|r| near 1e308): raise
+    InvalidArgument naming the trajectory instead of returning inf or NaN.
+    """
+    v = np.asarray(values)
+    if not np.all(np.isfinite(v)):
+        k = int(np.flatnonzero(~np.isfinite(v.reshape(-1)))[0])
+        where = f" (trajectory {k % v.shape[-1]})" if v.ndim else ""
+        raise InvalidArgument(f"the integral overflows float64{where}: the rewards are too large, scale them down")
+    return values
+
+
+def finite_results(fn):
+    """Decorate a public quadrature function: its values (a float, a QuadResult's value, or the
+    first array of a ``(values, n_points)`` pair) pass through :func:`finite_result`."""
+    @functools.wraps(fn)
+    def checked(*args, **kwargs):
+        out = fn(*args, **kwargs)
+        finite_result(out[0] if isinstance(out, tuple) else getattr(out, "value", out))
+        return out
+    return checked
