@@ -92,6 +92,8 @@ class TrajectorySet:
         self.seeds = seeds
         self.dt = float(dt)
         self.meta = dict(meta or {})
+        self._mapped = None  # the read-only memory map load() gave (see rewards_known_finite)
+        self._finite = False
 
     # -- construction -------------------------------------------------------------
     @classmethod
@@ -133,9 +135,23 @@ class TrajectorySet:
         """(S,) int64 number of samples L_s of each trajectory."""
         return np.diff(self.offsets)
 
+    @property
+    def rewards_known_finite(self) -> bool:
+        """True when the rewards are finite and cannot change: a read-only memory map (as :meth:`load`
+        gives, checksums verified) scanned once, on first access.  False for rewards held in memory
+        (they may be modified), which readers such as :mod:`mcquad.quadrature` then scan themselves.
+        """
+        r = self.rewards
+        if r is not self._mapped:  # in memory, or replaced since load
+            return False
+        if not self._finite:
+            self._finite = all(np.isfinite(r[a:a + _CHUNK]).all() for a in range(0, r.shape[0], _CHUNK))
+        return self._finite
+
     def __repr__(self) -> str:
         env = self.meta.get("env_id", "?")
-        return f"TrajectorySet(env={env!r}, n={len(self)}, dt={self.dt}, max_len={self.lengths.max(initial=0)})"
+        return (f"TrajectorySet(env={env!r}, n={len(self)}, dt={self.dt}, "
+                f"max_len={self.lengths.max(initial=0)})")
 
     # -- files ------------------------------------------------------------------------
     def save(self, path, *, overwrite: bool = False) -> Path:
@@ -189,6 +205,8 @@ class TrajectorySet:
                      dt=meta.get("dt", 1.0), meta=meta)
         except (InvalidArgument, TypeError, ValueError) as e:  # e.g. dt or an array of the wrong kind
             raise DataError(f"{str(root)!r} is inconsistent: {e}") from None
+        if mmap:
+            ts._mapped = ts.rewards
         return ts
 
     def subset(self, index) -> "TrajectorySet":
@@ -203,6 +221,9 @@ class TrajectorySet:
         meta = {k: v for k, v in self.meta.items() if k not in ("sha256", "created_at")}
         meta.update(meta_update or {})
         return TrajectorySet(new, self.offsets, self.seeds, dt=self.dt, meta=meta)
+
+
+_CHUNK = 1 << 18  # rewards scanned in chunks: no temporary as large as a memory-mapped set
 
 
 def _check_layout(n_rewards: int, offsets: np.ndarray, seeds: np.ndarray, dt) -> None:

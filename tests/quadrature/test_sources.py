@@ -14,10 +14,10 @@ def _trajectories(seed=0):
     rng = np.random.default_rng(seed)
     out = [np.array([0.7]), np.array([1.0, -2.0]), rng.normal(size=3), rng.normal(size=6)]
     t = np.arange(700)
-    out.append(np.sin(t / 40.0) + 0.01 * rng.normal(size=700))            # smooth plus a little noise
-    out.append(np.where(t < 333, 1.0, 3.0) + 0.3 * np.sin(t / 7.0))       # a jump
-    out.append(np.cumsum(rng.normal(size=257)))                           # a random walk
-    out.append(rng.normal(size=1000).astype(np.float32))                  # float32, noise
+    out.append(np.sin(t / 40.0) + 0.01 * rng.normal(size=700))  # smooth plus a little noise
+    out.append(np.where(t < 333, 1.0, 3.0) + 0.3 * np.sin(t / 7.0))  # a jump
+    out.append(np.cumsum(rng.normal(size=257)))  # a random walk
+    out.append(rng.normal(size=1000).astype(np.float32))  # float32, noise
     return out
 
 
@@ -44,20 +44,46 @@ SAMPLERS = []
 for rule in ("trapezoid", "simpson"):
     SAMPLERS.append((f"full-{rule}", lambda t, g, rule=rule: (q.full_many(t, gamma=g, dt=0.5), None)))
     for h in (1, 3, 50):
-        SAMPLERS.append((f"uniform-{rule}-{h}", lambda t, g, h=h, rule=rule: q.uniform_many(t, h, rule=rule, gamma=g, dt=0.5)))
+        SAMPLERS.append(
+            (
+                f"uniform-{rule}-{h}",
+                lambda t, g, h=h, rule=rule: q.uniform_many(t, h, rule=rule, gamma=g, dt=0.5),
+            )
+        )
     for accept in q.get_rule(rule).accept_modes:
         for tol in (0.0, 1e-3, 0.1, 5.0):
-            SAMPLERS.append((f"adaptive-{rule}-{accept}-{tol}",
-                             lambda t, g, tol=tol, rule=rule, accept=accept: q.adaptive_many(t, tol, rule=rule, gamma=g,
-                                                                                               accept=accept)))
+            SAMPLERS.append(
+                (
+                    f"adaptive-{rule}-{accept}-{tol}",
+                    lambda t, g, tol=tol, rule=rule, accept=accept: q.adaptive_many(
+                        t, tol, rule=rule, gamma=g, accept=accept
+                    ),
+                )
+            )
     for tol, mp in ((None, 3), (None, 40), (1e-2, None), (0.5, 30), (0.0, 10_000)):
-        SAMPLERS.append((f"global-{rule}-{tol}-{mp}",
-                         lambda t, g, tol=tol, mp=mp, rule=rule: q.global_adaptive_many(t, tol=tol, max_points=mp,
-                                                                                         rule=rule, gamma=g)))
+        SAMPLERS.append(
+            (
+                f"global-{rule}-{tol}-{mp}",
+                lambda t, g, tol=tol, mp=mp, rule=rule: q.global_adaptive_many(
+                    t, tol=tol, max_points=mp, rule=rule, gamma=g
+                ),
+            )
+        )
     for tol, ms in ((0.0, 1), (1e-3, 1), (0.1, 2), (10.0, 1)):
-        SAMPLERS.append((f"causal-{rule}-{tol}-{ms}",
-                         lambda t, g, tol=tol, ms=ms, rule=rule: q.causal_many(t, tol, rule=rule, min_step=ms, gamma=g)))
-    SAMPLERS.append((f"fixed-{rule}", lambda t, g, rule=rule: q.fixed_many(t, [0, 2, 3, 10, 11, 300, 600], rule=rule, gamma=g)))
+        SAMPLERS.append(
+            (
+                f"causal-{rule}-{tol}-{ms}",
+                lambda t, g, tol=tol, ms=ms, rule=rule: q.causal_many(
+                    t, tol, rule=rule, min_step=ms, gamma=g
+                ),
+            )
+        )
+    SAMPLERS.append(
+        (
+            f"fixed-{rule}",
+            lambda t, g, rule=rule: q.fixed_many(t, [0, 2, 3, 10, 11, 300, 600], rule=rule, gamma=g),
+        )
+    )
 
 
 @pytest.mark.parametrize("name,run", SAMPLERS, ids=[n for n, _ in SAMPLERS])
@@ -90,7 +116,9 @@ def test_lazy_sweeps_equal_the_array_path_and_evaluate_each_point_once():
         v, n = q.uniform_many_hs(src, [4, 2, 64], rule=rule)
         wv, wn = q.uniform_many_hs(trajs, [4, 2, 64], rule=rule)
         assert np.array_equal(v, wv) and np.array_equal(n, wn)
-        assert src.n_calls == 1 and src.n_evaluations == int(wn[1].sum())  # h=2's pivots hold h=4's and h=64's
+        assert src.n_calls == 1 and src.n_evaluations == int(
+            wn[1].sum()
+        )  # h=2's pivots hold h=4's and h=64's
 
 
 def test_lazy_requests_are_batched():
@@ -120,6 +148,7 @@ def test_array_source_from_an_object_with_rewards_and_offsets():
     class Flat:
         rewards = np.array([1.0, 2.0, 3.0, 4.0])
         offsets = np.array([0, 1, 4])
+
     src = q.ArraySource(Flat())
     assert np.array_equal(src.lengths, [1, 3])
     assert src.values(np.array([1]), np.array([2]))[0] == 4.0
@@ -134,21 +163,29 @@ def test_callback_source_caches_and_enforces_its_budget_before_calling():
     assert src.n_calls == 1
     with pytest.raises(BudgetExhausted, match="at most 25"):
         q.uniform_many(src, 1)
-    assert src.n_evaluations == 2 and src.n_calls == 1 and len(fn.pairs) == 2  # nothing evaluated past the cap
+    assert (
+        src.n_evaluations == 2 and src.n_calls == 1 and len(fn.pairs) == 2
+    )  # nothing evaluated past the cap
     v, n = q.uniform_many(q.CallbackSource([10], lambda t, i: np.ones(len(t)), max_evaluations=2), 100)
     assert n[0] == 2 and v[0] == 9.0
 
 
-@pytest.mark.parametrize("call,match", [
-    (lambda: q.CallbackSource([3, 0], lambda t, i: t), "lengths must all be >= 1"),
-    (lambda: q.CallbackSource([[3]], lambda t, i: t), "lengths must be a 1-D integer array"),
-    (lambda: q.CallbackSource([3], "f"), "fn must be callable"),
-    (lambda: q.CallbackSource([3], lambda t, i: t, max_evaluations=-1), "max_evaluations"),
-    (lambda: q.full_many(q.CallbackSource([3], lambda t, i: np.ones(len(t) + 1))), "returned shape"),
-    (lambda: q.full_many(q.CallbackSource([3], lambda t, i: np.full(len(t), np.nan))), "finite"),
-    (lambda: q.CallbackSource([3], lambda t, i: t).values(np.array([0]), np.array([3])), "outside trajectory 0"),
-    (lambda: q.ArraySource(np.ones(4), np.array([0, 2, 2, 4])), "trajectory 1 is empty"),
-])
+@pytest.mark.parametrize(
+    "call,match",
+    [
+        (lambda: q.CallbackSource([3, 0], lambda t, i: t), "lengths must all be >= 1"),
+        (lambda: q.CallbackSource([[3]], lambda t, i: t), "lengths must be a 1-D integer array"),
+        (lambda: q.CallbackSource([3], "f"), "fn must be callable"),
+        (lambda: q.CallbackSource([3], lambda t, i: t, max_evaluations=-1), "max_evaluations"),
+        (lambda: q.full_many(q.CallbackSource([3], lambda t, i: np.ones(len(t) + 1))), "returned shape"),
+        (lambda: q.full_many(q.CallbackSource([3], lambda t, i: np.full(len(t), np.nan))), "finite"),
+        (
+            lambda: q.CallbackSource([3], lambda t, i: t).values(np.array([0]), np.array([3])),
+            "outside trajectory 0",
+        ),
+        (lambda: q.ArraySource(np.ones(4), np.array([0, 2, 2, 4])), "trajectory 1 is empty"),
+    ],
+)
 def test_bad_sources_raise_invalid_argument(call, match):
     with pytest.raises(InvalidArgument, match=match):
         call()

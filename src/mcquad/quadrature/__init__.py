@@ -29,7 +29,7 @@ Example::
 from .core import (QuadResult, adaptive, adaptive_many, adaptive_many_tols, full, full_many, h_hat, uniform,
                    uniform_many, uniform_many_hs)
 from .rules import RULES, Rule, get_rule, register_rule
-from . import simpson as _simpson  # noqa: F401,E402  (registers the "simpson" rule)
+from . import compiled as _compiled  # noqa: F401,E402  (registers the "trapezoid" and "simpson" rules)
 from .causal import causal, causal_many
 from .global_adaptive import global_adaptive, global_adaptive_many
 from .schedule import fixed, fixed_many

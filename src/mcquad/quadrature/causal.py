@@ -48,20 +48,18 @@ import numba
 import numpy as np
 
 from ..errors import InvalidArgument
-from .simpson import _composite, _wr, use_parallel
+from .compiled import composite
+from .kernels import jit, jit_parallel, use_parallel, wr
 from . import lazy
 from .validate import finite_results, validate
-
-_jit = numba.njit(cache=True, nogil=True)
 
 SAFETY = 0.9
 RAMP = 4.0
 GROW = 1.1
 SHRINK = 0.9
-RULE_CODES = {"trapezoid": 0, "simpson": 1}
 
 
-@_jit
+@jit
 def _divided(ts, ys, k, p, dt, d, tt):
     """p! times the p-th divided difference of the last p+1 entries (ring buffers of size 5), time in seconds.
 
@@ -80,11 +78,10 @@ def _divided(ts, ys, k, p, dt, d, tt):
     return f * d[p]
 
 
-@_jit
-def _next_step(TD, hf, ramp, tol, simpson, dt, min_step):
-    """The step control after an update: ``(hf, ramp, step)`` from ``TD = T |D|`` and the previous ``hf``, ``ramp``."""
-    p = 4 if simpson else 2
-    C = 180.0 if simpson else 12.0
+@jit
+def _next_step(TD, hf, ramp, tol, p, C, dt, min_step):
+    """The step control after an update: ``(hf, ramp, step)`` from ``TD = T |D|``, the previous
+    ``hf`` and ``ramp``, and the rule's order ``p`` and error constant ``C``."""
     grow = RAMP if ramp else GROW
     want = hf * grow if TD == 0.0 else SAFETY * (C * tol / TD) ** (1.0 / p) / dt
     if TD != 0.0 and want <= hf * grow:
@@ -93,8 +90,8 @@ def _next_step(TD, hf, ramp, tol, simpson, dt, min_step):
     return hf, ramp, int(math.floor(hf))
 
 
-@_jit
-def _causal_core(r, tol, dt, gamma, simpson, min_step, piv):
+@jit
+def _causal_core(r, tol, dt, gamma, code, p, C, period, min_step, piv):
     """Causal sampler on one trajectory: (value, n_points); all pivots into piv (size L).
 
     Only ``r[t]`` for the indices t it decides to observe is read, in increasing order.
@@ -105,25 +102,20 @@ def _causal_core(r, tol, dt, gamma, simpson, min_step, piv):
         return 0.0, 1
     last = L - 1
     T = last * dt
-    p = 4 if simpson else 2
-    period = 2 if simpson else 1
     ts = np.empty(5, np.int64)
     ys = np.empty(5, np.float64)
     d = np.empty(5, np.float64)
     tt = np.empty(5, np.float64)
     ts[0] = 0
-    ys[0] = _wr(r, 0, dt, gamma)
+    ys[0] = wr(r, 0, dt, gamma)
     k = 0  # index of the latest observation
     t = 0
-    s = 0.0
     ramp = True
     hf = float(min_step)  # the step as a real number of samples: growth limits act on it, not on its floor
     step = min_step
     while t < last:
         nxt = min(t + step, last)
-        y = _wr(r, nxt, dt, gamma)
-        if not simpson:
-            s += (nxt - t) * dt * (ys[k % 5] + y) / 2
+        y = wr(r, nxt, dt, gamma)
         k += 1
         ts[k % 5] = nxt
         ys[k % 5] = y
@@ -131,34 +123,32 @@ def _causal_core(r, tol, dt, gamma, simpson, min_step, piv):
         t = nxt
         if k >= p and k % period == 0:
             TD = T * abs(_divided(ts, ys, k, p, dt, d, tt))  # 0 also when the product underflows
-            hf, ramp, step = _next_step(TD, hf, ramp, tol, simpson, dt, min_step)
+            hf, ramp, step = _next_step(TD, hf, ramp, tol, p, C, dt, min_step)
     n = k + 1
-    if simpson:
-        s = _composite(r, piv, n, dt, gamma)
-    return s, n
+    return composite(code, r, piv, n, dt, gamma), n
 
 
-@_jit
-def _many_serial(rewards, offsets, tol, dt, gamma, simpson, min_step):
+@jit
+def _many_serial(rewards, offsets, tol, dt, gamma, code, p, C, period, min_step):
     S = offsets.shape[0] - 1
     values = np.empty(S, np.float64)
     counts = np.empty(S, np.int64)
     for s in range(S):
         r = rewards[offsets[s]:offsets[s + 1]]
         piv = np.empty(r.shape[0], np.int64)
-        values[s], counts[s] = _causal_core(r, tol, dt, gamma, simpson, min_step, piv)
+        values[s], counts[s] = _causal_core(r, tol, dt, gamma, code, p, C, period, min_step, piv)
     return values, counts
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _many_parallel(rewards, offsets, tol, dt, gamma, simpson, min_step):
+@jit_parallel
+def _many_parallel(rewards, offsets, tol, dt, gamma, code, p, C, period, min_step):
     S = offsets.shape[0] - 1
     values = np.empty(S, np.float64)
     counts = np.empty(S, np.int64)
     for s in numba.prange(S):
         r = rewards[offsets[s]:offsets[s + 1]]
         piv = np.empty(r.shape[0], np.int64)
-        values[s], counts[s] = _causal_core(r, tol, dt, gamma, simpson, min_step, piv)
+        values[s], counts[s] = _causal_core(r, tol, dt, gamma, code, p, C, period, min_step, piv)
     return values, counts
 
 
@@ -168,11 +158,11 @@ def _min_step(min_step) -> int:
     return int(min_step)
 
 
-def _simpson_flag(rule) -> bool:
-    if rule.name not in RULE_CODES:
-        valid = ", ".join(repr(k) for k in RULE_CODES)
-        raise InvalidArgument(f"rule {rule.name!r} is not supported by causal (valid: {valid})")
-    return RULE_CODES[rule.name] == 1
+def _rule_args(rule):
+    """(code, order, error constant, panel) of ``rule`` for the kernels; InvalidArgument if unusable."""
+    if not (isinstance(rule.order, int) and 1 <= rule.order <= 4) or rule.panel < 1:
+        raise InvalidArgument(f"rule {rule.name!r} has order {rule.order!r}; causal needs an order in 1..4")
+    return rule.code, rule.order, float(rule.error_constant), int(rule.panel)
 
 
 @finite_results
@@ -188,21 +178,25 @@ def causal(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
     from .core import QuadResult
 
     a = validate(rewards=rewards, tol=tol, dt=dt, gamma=gamma, rule=rule)
-    simpson = _simpson_flag(a.rule)
+    code, p, C, period = _rule_args(a.rule)
+    ms = _min_step(min_step)
+    if code is None:
+        value, pivots = lazy.generic_single(a.rewards, lambda obs: lazy.causal_tasks(
+            obs, a.rule, a.tol, a.dt, a.gamma, ms, _divided, _next_step))
+        return QuadResult(float(value), len(pivots), pivots)
     piv = np.empty(a.rewards.shape[0], np.int64)
-    value, n = _causal_core(a.rewards, a.tol, a.dt, a.gamma, simpson, _min_step(min_step), piv)
+    value, n = _causal_core(a.rewards, a.tol, a.dt, a.gamma, code, p, C, period, ms, piv)
     return QuadResult(float(value), int(n), piv[:n].copy())
 
 
 @finite_results
 def causal_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1, parallel=False):
-    """Causal sampling of S trajectories: ``(values (S,) float64, n_points (S,) int64)``, equal to :func:`causal`."""
+    """Causal sampling of S trajectories: ``(values (S,) float64, n_points (S,) int64)``, as
+    :func:`causal`."""
     a = validate(trajectories=trajectories, tol=tol, dt=dt, gamma=gamma, rule=rule)
-    simpson = _simpson_flag(a.rule)
+    code, p, C, period = _rule_args(a.rule)
     ms = _min_step(min_step)
     kernel = _many_parallel if use_parallel(parallel) else _many_serial
-    if a.source is not None:
-        return lazy.causal_many(lazy.Observed(a.source), a.tol, a.dt, a.gamma, simpson, ms, _wr, _divided,
-                                _next_step, lambda r, o: kernel(r, o, a.tol, a.dt, a.gamma, simpson, ms))
-    rg = a.ragged
-    return kernel(rg.rewards, rg.offsets, a.tol, a.dt, a.gamma, simpson, ms)
+    return lazy.run(a, lambda obs: lazy.causal_tasks(obs, a.rule, a.tol, a.dt, a.gamma, ms, _divided,
+                                                     _next_step),
+                    lambda r, o: kernel(r, o, a.tol, a.dt, a.gamma, code, p, C, period, ms))

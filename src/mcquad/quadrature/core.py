@@ -10,15 +10,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from ..errors import InvalidArgument
-from ..trajectories import TrajectorySet
-from . import lazy
-from . import trapezoid as _trapezoid  # noqa: F401  (registers the "trapezoid" rule)
+from . import compiled, lazy, trapezoid
+from .kernels import use_parallel
 from .validate import finite_results, validate
-
 
 
 @dataclass(frozen=True, eq=False)
@@ -41,13 +38,6 @@ class QuadResult:
         return f"QuadResult(value={self.value!r}, n_points={self.n_points})"
 
 
-def _parallel(parallel) -> bool:
-    # Serial unless asked: on a shared machine (or inside joblib workers) a
-    # parallel loop whose threads get descheduled was measured up to 40x slower
-    # than serial, against at best 2x faster on 2 free cores.
-    return bool(parallel) and numba.get_num_threads() > 1
-
-
 @finite_results
 def full(rewards, *, dt=1.0, gamma=1.0) -> float:
     """Ground-truth return G: the trapezoid over all L points (0.0 when L == 1).
@@ -56,7 +46,7 @@ def full(rewards, *, dt=1.0, gamma=1.0) -> float:
     discount weight ``w_i = gamma**(i*dt)``.  Equals ``uniform(rewards, 1).value`` bitwise.
     """
     a = validate(rewards=rewards, dt=dt, gamma=gamma)
-    return float(_trapezoid._uniform_core(a.rewards, 1, a.dt, a.gamma))
+    return float(trapezoid.uniform_core(a.rewards, 1, a.dt, a.gamma)[0])
 
 
 @finite_results
@@ -67,7 +57,11 @@ def uniform(rewards, h, *, dt=1.0, gamma=1.0, rule="trapezoid") -> QuadResult:
     interval may be shorter.  The value is ``rule``'s composite estimate over the pivots.
     """
     a = validate(rewards=rewards, h=h, dt=dt, gamma=gamma, rule=rule)
-    value, pivots = a.rule.uniform(a.rewards, a.h, a.dt, a.gamma)
+    if a.rule.code is None:
+        value, pivots = lazy.generic_single(a.rewards, lambda obs: lazy.uniform_tasks(
+            obs, a.rule, [a.h], a.dt, a.gamma))
+    else:
+        value, pivots = a.rule.uniform(a.rewards, a.h, a.dt, a.gamma)
     return QuadResult(float(value), int(len(pivots)), pivots)
 
 
@@ -81,11 +75,17 @@ def adaptive(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine"
     ``accept="fine"`` returns Q(i,c) + Q(c,j) (what the paper's authors ran),
     ``accept="coarse"`` returns Q(i,j) (Algorithm 1 as printed); both charge c.
     ``tol = 0`` observes every point and equals :func:`full` up to rounding.
+    (That is the trapezoid; other rules bring their own test, see :mod:`.rules`.)
 
     rewards : (L,) reward rate; tol : >= 0, in value units (reward x time).
     """
     a = validate(rewards=rewards, tol=tol, dt=dt, gamma=gamma, rule=rule, accept=accept)
-    value, pivots = a.rule.adaptive(a.rewards, a.tol, a.dt, a.gamma, a.accept)
+    if a.rule.code is None:
+        mode = a.rule.accept_modes.index(a.accept)
+        value, pivots = lazy.generic_single(a.rewards, lambda obs: lazy.adaptive_tasks(
+            obs, a.rule, [a.tol], mode, a.dt, a.gamma))
+    else:
+        value, pivots = a.rule.adaptive(a.rewards, a.tol, a.dt, a.gamma, a.accept)
     return QuadResult(float(value), int(len(pivots)), pivots)
 
 
@@ -93,18 +93,15 @@ def adaptive(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine"
 def full_many(trajectories, *, dt=1.0, gamma=1.0, parallel=False) -> np.ndarray:
     """(S,) float64 ground-truth returns of S trajectories, each bitwise equal to :func:`full`.
 
-    trajectories : a TrajectorySet, a sequence of 1-D reward arrays, or an (S, L) array.
+    trajectories : a TrajectorySet, a reward source, a sequence of 1-D reward arrays,
+        or an (S, L) array.
     parallel : run a prange over trajectories (Numba threads); results are bitwise
-        identical either way.  Off by default: see ``_parallel``.
+        identical either way.  Off by default: see :func:`.kernels.use_parallel`.
     """
-    a = validate(trajectories=trajectories, dt=dt, gamma=gamma)
-    par = _parallel(parallel)
-    if a.source is not None:
-        return lazy.full_many(lazy.Observed(a.source),
-                              lambda r, o: _trapezoid.uniform_many(r, o, 1, a.dt, a.gamma, par)[0])
-    rg = a.ragged
-    values, _ = _trapezoid.uniform_many(rg.rewards, rg.offsets, 1, a.dt, a.gamma, par)
-    return values
+    a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule="trapezoid")
+    par = use_parallel(parallel)
+    return lazy.run(a, lambda obs: lazy.full_tasks(obs, a.dt, a.gamma),
+                    lambda r, o: compiled.uniform_many(a.rule.code, r, o, 1, a.dt, a.gamma, par))[0]
 
 
 @finite_results
@@ -113,34 +110,26 @@ def uniform_many(trajectories, h, *, dt=1.0, gamma=1.0, rule="trapezoid", parall
 
     Bitwise equal to :func:`uniform` one trajectory at a time; no pivots are built.
     """
-    a = validate(trajectories=trajectories, h=h, dt=dt, gamma=gamma, rule=rule)
-    if a.source is not None:
-        values, counts = _lazy_uniform(a, [a.h], parallel)
-        return values[0], counts[0]
-    rg = a.ragged
-    return a.rule.uniform_many(rg.rewards, rg.offsets, a.h, a.dt, a.gamma, _parallel(parallel))
-
-
-def _lazy_uniform(a, hs, parallel):
-    par = _parallel(parallel)
-    return lazy.uniform_many_hs(lazy.Observed(a.source), hs,
-                                lambda r, o, h: a.rule.uniform_many(r, o, h, a.dt, a.gamma, par))
+    a = validate(h=h)  # named "h" in the message, not "hs[0]"
+    values, counts = uniform_many_hs(trajectories, [a.h], dt=dt, gamma=gamma, rule=rule, parallel=parallel)
+    return values[0], counts[0]
 
 
 @finite_results
 def uniform_many_hs(trajectories, hs, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
     """Uniform on S trajectories for each step in ``hs``: ``(values (n_h, S), n_points (n_h, S))``."""
     a = validate(trajectories=trajectories, hs=hs, dt=dt, gamma=gamma, rule=rule)
-    if a.source is not None:
-        return _lazy_uniform(a, a.hs, parallel)
-    rg = a.ragged
-    par = _parallel(parallel)
-    S = len(rg.offsets) - 1
-    values = np.empty((len(a.hs), S), np.float64)
-    counts = np.empty((len(a.hs), S), np.int64)
-    for k, h in enumerate(a.hs):
-        values[k], counts[k] = a.rule.uniform_many(rg.rewards, rg.offsets, h, a.dt, a.gamma, par)
-    return values, counts
+    par = use_parallel(parallel)
+
+    def kernel(r, o):
+        out = [compiled.uniform_many(a.rule.code, r, o, h, a.dt, a.gamma, par) for h in a.hs]
+        S = len(o) - 1
+        return (np.array([v for v, _ in out], np.float64).reshape(len(a.hs), S),
+                np.array([c for _, c in out], np.int64).reshape(len(a.hs), S))
+
+    S = len(a.source.lengths) if a.source is not None else len(a.ragged.offsets) - 1
+    return lazy.run(a, lambda obs: lazy.uniform_tasks(obs, a.rule, a.hs, a.dt, a.gamma), kernel,
+                    shape=(len(a.hs), S))
 
 
 @finite_results
@@ -149,32 +138,23 @@ def adaptive_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", acc
 
     Bitwise equal to :func:`adaptive` one trajectory at a time; no pivots are built.
     """
-    a = validate(trajectories=trajectories, tol=tol, dt=dt, gamma=gamma, rule=rule, accept=accept)
-    if a.source is not None:
-        values, counts = _lazy_adaptive(a, np.array([a.tol]), parallel)
-        return values[0], counts[0]
-    rg = a.ragged
-    values, counts = a.rule.adaptive_many(rg.rewards, rg.offsets, np.array([a.tol]), a.dt, a.gamma,
-                                          a.accept, _parallel(parallel))
+    a = validate(tol=tol)  # named "tol" in the message, not "tols[0]"
+    values, counts = adaptive_many_tols(trajectories, [a.tol], dt=dt, gamma=gamma, rule=rule, accept=accept,
+                                        parallel=parallel)
     return values[0], counts[0]
 
 
-def _lazy_adaptive(a, tols, parallel):
-    if a.rule.split is None or a.rule.points is None:
-        raise InvalidArgument(f"rule {a.rule.name!r} does not support lazy reward sources (no split/points)")
-    par = _parallel(parallel)
-    return lazy.adaptive_many(lazy.Observed(a.source), tols, a.dt, a.gamma, a.rule.split, a.rule.points,
-                              lambda r, o: a.rule.adaptive_many(r, o, tols, a.dt, a.gamma, a.accept, par))
-
-
 @finite_results
-def adaptive_many_tols(trajectories, tols, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine", parallel=False):
+def adaptive_many_tols(trajectories, tols, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine",
+                       parallel=False):
     """Adaptive on S trajectories for each tolerance: ``(values (n_tol, S), n_points (n_tol, S))``."""
     a = validate(trajectories=trajectories, tols=tols, dt=dt, gamma=gamma, rule=rule, accept=accept)
-    if a.source is not None:
-        return _lazy_adaptive(a, a.tols, parallel)
-    rg = a.ragged
-    return a.rule.adaptive_many(rg.rewards, rg.offsets, a.tols, a.dt, a.gamma, a.accept, _parallel(parallel))
+    par = use_parallel(parallel)
+    mode = a.rule.accept_modes.index(a.accept)
+    S = len(a.source.lengths) if a.source is not None else len(a.ragged.offsets) - 1
+    return lazy.run(a, lambda obs: lazy.adaptive_tasks(obs, a.rule, a.tols, mode, a.dt, a.gamma),
+                    lambda r, o: compiled.adaptive_many(a.rule.code, r, o, a.tols, a.dt, a.gamma, mode, par),
+                    shape=(len(a.tols), S))
 
 
 def h_hat(lengths, n_points):
@@ -186,7 +166,7 @@ def h_hat(lengths, n_points):
     with L_s == 1 (no interval to step over) are left out of the mean; if all
     are, the result is NaN.
     """
-    if isinstance(lengths, TrajectorySet):
+    if hasattr(lengths, "lengths"):  # a TrajectorySet or a reward source
         lengths = lengths.lengths
     L = np.asarray(lengths)
     n = np.asarray(n_points)

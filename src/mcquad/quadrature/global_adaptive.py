@@ -43,86 +43,18 @@ import numba
 import numpy as np
 
 from ..errors import InvalidArgument
-from .simpson import _fine, _simp, _wr, use_parallel
+from .compiled import coarse, node, node_cost
+from .kernels import jit, jit_parallel, use_parallel
 from . import lazy
 from .validate import finite_results, validate
 
-_jit = numba.njit(cache=True, nogil=True)
-
-RULE_CODES = {"trapezoid": 0, "simpson": 1}
-MIN_POINTS = {"trapezoid": 2, "simpson": 3}
-
-
-@_jit
-def _cost(m, simpson):
-    """Points that evaluating a node of length m observes (its parent observed its ends and midpoint)."""
-    if simpson:
-        if m <= 2:
-            return 0
-        if m == 3:
-            return 1
-        return 2
-    return 0 if m <= 1 else 1
-
-
-@_jit
-def _coarse(r, i, j, dt, gamma, simpson):
-    if simpson and j - i >= 2:
-        c = (i + j) // 2
-        return _simp(_wr(r, i, dt, gamma), _wr(r, c, dt, gamma), _wr(r, j, dt, gamma), c - i, j - c, dt)
-    return (j - i) * dt * (_wr(r, i, dt, gamma) + _wr(r, j, dt, gamma)) / 2
-
-
-@_jit
-def _evaluate(r, i, j, dt, gamma, simpson, record, piv, n):
-    """Evaluate node [i, j]: write the newly observed indices into piv[n:] (when record).
-
-    Returns (value, error, exact).
-    """
-    m = j - i
-    if simpson:
-        if m <= 4:
-            if record:
-                c = (i + j) // 2
-                for k in range(i + 1, j):
-                    if k != c:
-                        piv[n] = k
-                        n += 1
-            return _fine(r, i, j, dt, gamma), 0.0, True
-        c = (i + j) // 2
-        c1 = (i + c) // 2
-        c2 = (c + j) // 2
-        if record:
-            piv[n] = c1
-            piv[n + 1] = c2
-        xi = _wr(r, i, dt, gamma)
-        xc = _wr(r, c, dt, gamma)
-        xj = _wr(r, j, dt, gamma)
-        s1 = _simp(xi, xc, xj, c - i, j - c, dt)
-        s2 = _simp(xi, _wr(r, c1, dt, gamma), xc, c1 - i, c - c1, dt) + \
-            _simp(xc, _wr(r, c2, dt, gamma), xj, c2 - c, j - c2, dt)
-        return s2, abs(s2 - s1) / 15.0, False
-    if m <= 1:
-        return (j - i) * dt * (_wr(r, i, dt, gamma) + _wr(r, j, dt, gamma)) / 2, 0.0, True
-    c = (i + j) // 2
-    if record:
-        piv[n] = c
-    xi = _wr(r, i, dt, gamma)
-    xc = _wr(r, c, dt, gamma)
-    xj = _wr(r, j, dt, gamma)
-    fine = (c - i) * dt * (xi + xc) / 2 + (j - c) * dt * (xc + xj) / 2
-    if m == 2:
-        return fine, 0.0, True
-    return fine, abs((j - i) * dt * (xi + xj) / 2 - fine), False
-
-
-@_jit
+@jit
 def _before(e1, i1, e2, i2):
     """Heap order: larger error first, then the leftmost interval (a strict total order)."""
     return e1 > e2 or (e1 == e2 and i1 < i2)
 
 
-@_jit
+@jit
 def _heap_push(he, hi, hj, hv, size, e, i, j, v):
     k = size
     while k > 0:
@@ -141,7 +73,7 @@ def _heap_push(he, hi, hj, hv, size, e, i, j, v):
     return size + 1
 
 
-@_jit
+@jit
 def _heap_pop(he, hi, hj, hv, size):
     """Remove the top entry (the caller has read it); returns the new size."""
     size -= 1
@@ -169,8 +101,8 @@ def _heap_pop(he, hi, hj, hv, size):
     return size
 
 
-@_jit
-def _global_core(r, tol, max_points, dt, gamma, simpson, record, piv):
+@jit
+def _global_core(r, tol, max_points, dt, gamma, code, root_mid, record, piv):
     """Global adaptive on one trajectory: (value, n_points); pivots (unsorted) into piv when record.
 
     ``max_points`` is already clipped to [min points, L]; ``piv`` holds >= max_points entries.
@@ -184,7 +116,7 @@ def _global_core(r, tol, max_points, dt, gamma, simpson, record, piv):
     if record:
         piv[1] = last
     n = 2
-    if simpson and last >= 2:
+    if root_mid and last >= 2:
         if record:
             piv[2] = last // 2
         n = 3
@@ -198,9 +130,9 @@ def _global_core(r, tol, max_points, dt, gamma, simpson, record, piv):
     nl = 0
     size = 0
     esum = 0.0
-    if _cost(last, simpson) <= max_points - n:
-        v, e, exact = _evaluate(r, 0, last, dt, gamma, simpson, record, piv, n)
-        n += _cost(last, simpson)
+    if node_cost(code, last) <= max_points - n:
+        v, e, exact = node(code, r, 0, last, dt, gamma, record, piv, n)
+        n += node_cost(code, last)
         if exact:
             li[nl] = 0
             lv[nl] = v
@@ -210,7 +142,7 @@ def _global_core(r, tol, max_points, dt, gamma, simpson, record, piv):
             esum = e
     else:
         li[nl] = 0
-        lv[nl] = _coarse(r, 0, last, dt, gamma, simpson)
+        lv[nl] = coarse(code, r, 0, last, dt, gamma)
         nl += 1
     while size > 0 and n < max_points and not (tol > 0.0 and esum <= tol):
         e, i, j = he[0], hi[0], hj[0]
@@ -218,13 +150,13 @@ def _global_core(r, tol, max_points, dt, gamma, simpson, record, piv):
         esum -= e
         c = (i + j) // 2
         left = max_points - n
-        full_split = _cost(c - i, simpson) + _cost(j - c, simpson) <= left
+        full_split = node_cost(code, c - i) + node_cost(code, j - c) <= left
         for side in range(2):
             a = i if side == 0 else c
             b = c if side == 0 else j
-            k = _cost(b - a, simpson)
+            k = node_cost(code, b - a)
             if k <= max_points - n:
-                v, ec, exact = _evaluate(r, a, b, dt, gamma, simpson, record, piv, n)
+                v, ec, exact = node(code, r, a, b, dt, gamma, record, piv, n)
                 n += k
                 if exact:
                     li[nl] = a
@@ -235,7 +167,7 @@ def _global_core(r, tol, max_points, dt, gamma, simpson, record, piv):
                     esum += ec
             else:
                 li[nl] = a
-                lv[nl] = _coarse(r, a, b, dt, gamma, simpson)
+                lv[nl] = coarse(code, r, a, b, dt, gamma)
                 nl += 1
         if not full_split:
             break
@@ -250,8 +182,8 @@ def _global_core(r, tol, max_points, dt, gamma, simpson, record, piv):
     return s, n
 
 
-@_jit
-def _many_serial(rewards, offsets, tol, max_points, dt, gamma, simpson):
+@jit
+def _many_serial(rewards, offsets, tol, max_points, dt, gamma, code, root_mid):
     S = offsets.shape[0] - 1
     values = np.empty(S, np.float64)
     counts = np.empty(S, np.int64)
@@ -259,12 +191,12 @@ def _many_serial(rewards, offsets, tol, max_points, dt, gamma, simpson):
     for s in range(S):
         r = rewards[offsets[s]:offsets[s + 1]]
         mp = min(max_points, r.shape[0])
-        values[s], counts[s] = _global_core(r, tol, mp, dt, gamma, simpson, False, dummy)
+        values[s], counts[s] = _global_core(r, tol, mp, dt, gamma, code, root_mid, False, dummy)
     return values, counts
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _many_parallel(rewards, offsets, tol, max_points, dt, gamma, simpson):
+@jit_parallel
+def _many_parallel(rewards, offsets, tol, max_points, dt, gamma, code, root_mid):
     S = offsets.shape[0] - 1
     values = np.empty(S, np.float64)
     counts = np.empty(S, np.int64)
@@ -272,31 +204,28 @@ def _many_parallel(rewards, offsets, tol, max_points, dt, gamma, simpson):
     for s in numba.prange(S):
         r = rewards[offsets[s]:offsets[s + 1]]
         mp = min(max_points, r.shape[0])
-        values[s], counts[s] = _global_core(r, tol, mp, dt, gamma, simpson, False, dummy)
+        values[s], counts[s] = _global_core(r, tol, mp, dt, gamma, code, root_mid, False, dummy)
     return values, counts
 
 
 # -- public functions ---------------------------------------------------------------------------
 
 def _check(tol, max_points, rule):
-    """(tol as float, max_points as int or None, simpson flag); InvalidArgument naming the argument."""
-    name = getattr(rule, "name", None)
-    if name not in RULE_CODES:
-        valid = ", ".join(repr(k) for k in RULE_CODES)
-        raise InvalidArgument(f"rule {name!r} is not supported by global_adaptive (valid: {valid})")
+    """(tol as float, max_points as int or None); InvalidArgument naming the argument."""
     if tol is None and max_points is None:
         raise InvalidArgument("global_adaptive needs tol or max_points (got neither)")
     tol = 0.0 if tol is None else validate(tol=tol).tol
     if max_points is not None:
-        lo = MIN_POINTS[name]
+        lo = rule.min_points
         if isinstance(max_points, numbers.Real) and not isinstance(max_points, numbers.Integral) \
                 and math.isfinite(max_points) and float(max_points).is_integer():
             max_points = int(max_points)  # 40.0 is accepted as 40, as h is; 40.5 is not
         bad = isinstance(max_points, (bool, np.bool_)) or not isinstance(max_points, numbers.Integral)
         if bad or max_points < lo:
-            raise InvalidArgument(f"max_points must be an integer >= {lo} for rule {name!r}, got {max_points!r}")
+            raise InvalidArgument(f"max_points must be an integer >= {lo} for rule {rule.name!r}, "
+                                  f"got {max_points!r}")
         max_points = int(max_points)
-    return tol, max_points, RULE_CODES[name] == 1
+    return tol, max_points
 
 
 @finite_results
@@ -304,18 +233,24 @@ def global_adaptive(rewards, *, tol=None, max_points=None, dt=1.0, gamma=1.0, ru
     """Global adaptive quadrature of one trajectory (see the module docstring).
 
     rewards : (L,) reward rate at ``t_i = i*dt``; tol : >= 0 total error target in
-    value units (reward x time), or None; max_points : int point budget (>= 2 for
-    the trapezoid, >= 3 for Simpson; >= L means no limit), or None.  At least one
-    of tol and max_points is required.  Returns a :class:`QuadResult`.
+    value units (reward x time), or None; max_points : int point budget (>= the
+    rule's ``min_points``: 2 for the trapezoid, 3 for Simpson; >= L means no
+    limit), or None.  At least one of tol and max_points is required.  Returns a
+    :class:`QuadResult`.
     """
     from .core import QuadResult
 
     a = validate(rewards=rewards, dt=dt, gamma=gamma, rule=rule)
-    tol, max_points, simpson = _check(tol, max_points, a.rule)
+    tol, max_points = _check(tol, max_points, a.rule)
     L = a.rewards.shape[0]
     mp = L if max_points is None else min(max_points, L)
+    if a.rule.code is None:
+        value, pivots = lazy.generic_single(a.rewards, lambda obs: lazy.global_tasks(
+            obs, a.rule, tol, mp, a.dt, a.gamma))
+        return QuadResult(float(value), len(pivots), pivots)
     piv = np.empty(mp + 1, np.int64)
-    value, n = _global_core(a.rewards, tol, mp, a.dt, a.gamma, simpson, True, piv)
+    root_mid = bool(a.rule.root_points(3))
+    value, n = _global_core(a.rewards, tol, mp, a.dt, a.gamma, a.rule.code, root_mid, True, piv)
     return QuadResult(float(value), int(n), np.sort(piv[:n]))
 
 
@@ -327,21 +262,9 @@ def global_adaptive_many(trajectories, *, tol=None, max_points=None, dt=1.0, gam
     Equal to :func:`global_adaptive` one trajectory at a time; ``max_points`` is per trajectory.
     """
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
-    tol, max_points, simpson = _check(tol, max_points, a.rule)
+    tol, max_points = _check(tol, max_points, a.rule)
     mp = np.iinfo(np.int64).max if max_points is None else max_points
     kernel = _many_parallel if use_parallel(parallel) else _many_serial
-    if a.source is not None:
-        return lazy.global_many(lazy.Observed(a.source), tol, mp, a.dt, a.gamma, simpson, _evaluate, _cost,
-                                _node_points, lambda r, o: kernel(r, o, tol, mp, a.dt, a.gamma, simpson))
-    rg = a.ragged
-    return kernel(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, simpson)
-
-
-def _node_points(a, b, simpson):
-    """The indices that evaluating node [a, b] observes (``_cost`` of them; its ends and midpoint are known)."""
-    c = (a + b) // 2
-    if simpson:
-        if b - a <= 4:
-            return [k for k in range(a + 1, b) if k != c]
-        return [(a + c) // 2, (c + b) // 2]
-    return [c] if b - a > 1 else []
+    code, root_mid = a.rule.code, bool(a.rule.root_points(3))
+    return lazy.run(a, lambda obs: lazy.global_tasks(obs, a.rule, tol, mp, a.dt, a.gamma),
+                    lambda r, o: kernel(r, o, tol, mp, a.dt, a.gamma, code, root_mid))

@@ -1,26 +1,34 @@
-"""The samplers against a lazy reward source: only the points they charge are evaluated.
+"""Every sampler, written once over a rule's local pieces, reading rewards on demand.
 
-Each sampler is written here as a Python generator per (trajectory, parameter)
-*task* that yields the indices it must observe next and reads their rewards
-from a buffer once they are filled; :func:`_drive` advances all tasks in
-lockstep and fetches every pending request of a round with **one**
+Each sampler is a Python generator per (trajectory, parameter) *task*: it
+yields the indices it must observe next, reads their rewards from a buffer
+once they are filled, and returns its value.  :func:`_drive` advances all
+tasks in lockstep and fetches every pending request of a round with **one**
 ``source.values`` call.  Batching follows what each algorithm allows:
 
-- full, uniform (every step of a sweep), fixed: all pivots are known in advance,
-  one request in all;
+- uniform (every step of a sweep), fixed, full: all pivots are known in
+  advance, one request in all;
 - adaptive: breadth first, one request per level of the bisection tree (the
-  midpoints, or Simpson's quarter points, of every open interval of every
-  trajectory and tolerance);
-- global: one request per round, each trajectory's next pop (the two halves of
-  its worst node: the next pop depends on their errors);
+  points of every open interval of every trajectory and tolerance);
+- global: one request per round, each trajectory's next pop (the halves of its
+  worst node: the next pop depends on their errors);
 - causal: one request per round, each trajectory's next observation.
 
-The decisions (split or accept, which node next, the next step) call the same
-compiled primitives as the array kernels, so they are the same decisions.
-The values are then computed by the array kernels themselves on the buffer of
-observed rewards (NaN elsewhere): a kernel reads only its pivots, so it gives
-the values and point counts of the array path bitwise; the counts are checked
-against the points the tasks requested (a mismatch is a bug and raises).
+The tasks call the rule's pieces (:mod:`.rules`) with the same expressions
+and in the same order as the compiled kernels (the adaptive value is folded
+bottom up over the bisection tree, the recursion's sum tree; global sums its
+leaves left to right), so they make the same decisions and, for the compiled
+rules, give the same values bitwise.
+
+Two uses (:func:`run`):
+
+- a **lazy reward source** with a compiled rule: the tasks decide which points
+  to observe; the values then come from the compiled kernels run on the
+  buffer of observed rewards (NaN elsewhere).  A kernel reads only its
+  pivots, so it gives the array path's values and counts by construction; its
+  counts are checked against the points the tasks requested;
+- a rule without compiled kernels (``code=None``), on arrays or a lazy source:
+  the tasks' own values and pivots are the result.
 """
 
 from __future__ import annotations
@@ -30,14 +38,21 @@ import heapq
 import numpy as np
 
 from ..errors import InvalidArgument
+from .kernels import exact_trapezoid, trapezoid_over, uniform_pivots, wr
 from .sources import check_lengths
 
 
 class Observed:
     """Rewards read so far from ``source``: a ragged float64 buffer (NaN where unread) and a mask."""
 
-    def __init__(self, source):
+    def __init__(self, source=None, *, rewards=None, offsets=None):
         self.source = source
+        if source is None:  # every reward known: arrays
+            self.offsets = offsets
+            self.lengths = np.diff(offsets)
+            self.rewards = np.asarray(rewards, np.float64)
+            self.known = None
+            return
         self.lengths = check_lengths(source.lengths, "source.lengths")
         self.offsets = np.zeros(len(self.lengths) + 1, np.int64)
         np.cumsum(self.lengths, out=self.offsets[1:])
@@ -53,6 +68,8 @@ class Observed:
 
     def fetch(self, flat: np.ndarray) -> None:
         """Read the rewards at the flat buffer positions ``flat`` not read yet, in one request."""
+        if self.known is None:
+            return
         need = np.unique(flat)
         need = need[~self.known[need]]
         if need.size == 0:
@@ -72,196 +89,226 @@ class Observed:
         self.known[need] = True
 
 
-def _drive(obs: Observed, tasks) -> list[int]:
-    """Run ``tasks``, (trajectory s, generator) pairs, in lockstep; return the distinct points of each."""
+def _drive(obs: Observed, tasks) -> tuple[list, list]:
+    """Run ``tasks``, (trajectory s, generator) pairs, in lockstep: (pivots, value) of each."""
     seen: list[list] = [[] for _ in tasks]
+    values = [0.0] * len(tasks)
     live = []
+
+    def step(k, s, g, send):
+        try:
+            live.append((k, s, g, np.asarray(g.send(None) if send else next(g), np.int64)))
+        except StopIteration as stop:
+            values[k] = stop.value
+
     for k, (s, g) in enumerate(tasks):
-        req = next(g, None)
-        if req is not None:
-            live.append((k, s, g, np.asarray(req, np.int64)))
+        step(k, s, g, False)
     while live:
-        for k, _, _, req in live:
+        batch, live[:] = list(live), []
+        for k, _, _, req in batch:
             seen[k].append(req)
-        obs.fetch(np.concatenate([obs.offsets[s] + req for _, s, _, req in live]))
-        nxt = []
-        for k, s, g, _ in live:
-            try:
-                nxt.append((k, s, g, np.asarray(g.send(None), np.int64)))
-            except StopIteration:
-                pass
-        live = nxt
-    return [int(np.unique(np.concatenate(p)).size) if p else 0 for p in seen]
+        obs.fetch(np.concatenate([obs.offsets[s] + req for _, s, _, req in batch]))
+        for k, s, g, _ in batch:
+            step(k, s, g, True)
+    pivots = [np.unique(np.concatenate(p)) if p else np.zeros(0, np.int64) for p in seen]
+    return pivots, values
 
 
-def _check(counts, expected, values) -> None:
-    exp = np.asarray(expected, np.int64).reshape(np.shape(counts))
-    if not np.array_equal(counts, exp) or not np.all(np.isfinite(values)):
+def run(a, make_tasks, kernel, shape=None):
+    """A batch sampler call: ``a`` the validated arguments (``a.ragged`` or ``a.source``, ``a.rule``),
+    ``make_tasks(obs)`` its tasks, ``kernel(rewards, offsets) -> (values, counts)`` its compiled form.
+
+    Returns ``(values, counts)`` of shape ``shape`` (default (S,)); see the module docstring.
+    """
+    if a.rule.code is not None and a.source is None:
+        return kernel(a.ragged.rewards, a.ragged.offsets)
+    if a.source is not None:
+        obs = Observed(a.source)
+    else:
+        obs = Observed(rewards=a.ragged.rewards, offsets=a.ragged.offsets)
+    shape = (len(obs),) if shape is None else shape
+    pivots, vals = _drive(obs, make_tasks(obs))
+    expected = np.array([len(p) for p in pivots], np.int64).reshape(shape)
+    if a.rule.code is None:
+        return np.array(vals, np.float64).reshape(shape), expected
+    values, counts = kernel(obs.rewards, obs.offsets)
+    if not np.array_equal(counts, expected) or not np.all(np.isfinite(values)):
         raise RuntimeError("lazy sampler observed other points than the array kernel (a bug in mcquad)")
+    return values, counts
 
 
-# -- point sets known in advance -------------------------------------------------------------------
+def generic_single(rewards, make_tasks):
+    """(value, pivots) of a one-trajectory call under a rule without compiled kernels."""
+    r = np.asarray(rewards)
+    obs = Observed(rewards=r, offsets=np.array([0, r.shape[0]], np.int64))
+    pivots, vals = _drive(obs, make_tasks(obs))
+    return vals[0], pivots[0]
 
-def _once(pivots):
+
+# -- point sets known in advance ------------------------------------------------------------------
+
+def _composite_task(r, pivots, rule, dt, gamma):
     yield pivots
+    return rule.composite(r, pivots, pivots.shape[0], dt, gamma)
 
 
-def _uniform_pivots(L: int, h: int) -> np.ndarray:
-    p = np.arange(0, L, h, dtype=np.int64)
-    return p if p[-1] == L - 1 else np.append(p, np.int64(L - 1))
+def _full_task(r, dt, gamma):
+    piv = np.arange(r.shape[0], dtype=np.int64)
+    yield piv
+    return trapezoid_over(r, piv, piv.shape[0], dt, gamma)
 
 
-def full_many(obs: Observed, run):
-    """``run(rewards, offsets)`` of the array path, after reading every reward."""
-    _drive(obs, [(s, _once(np.arange(int(L)))) for s, L in enumerate(obs.lengths)])
-    return run(obs.rewards, obs.offsets)
+def full_tasks(obs, dt, gamma):
+    return [(s, _full_task(obs.trajectory(s), dt, gamma)) for s in range(len(obs))]
 
 
-def uniform_many_hs(obs: Observed, hs, run):
-    """Uniform for each h in ``hs``: ``run(rewards, offsets, h) -> (values (S,), counts (S,))``, stacked."""
-    tasks = [(s, _once(_uniform_pivots(int(L), h))) for h in hs for s, L in enumerate(obs.lengths)]
-    expected = _drive(obs, tasks)
-    out = [run(obs.rewards, obs.offsets, h) for h in hs]
-    values = np.array([v for v, _ in out]).reshape(len(hs), len(obs))
-    counts = np.array([c for _, c in out], np.int64).reshape(len(hs), len(obs))
-    _check(counts, expected, values)
-    return values, counts
+def uniform_tasks(obs, rule, hs, dt, gamma):
+    return [(s, _composite_task(obs.trajectory(s), uniform_pivots(int(L), h), rule, dt, gamma))
+            for h in hs for s, L in enumerate(obs.lengths)]
 
 
-def fixed_many(obs: Observed, pivots: np.ndarray, run):
-    """One schedule on every trajectory: ``run(rewards, offsets) -> (values, counts)``."""
-    def clip(L):
-        return np.concatenate([[0], pivots[(pivots > 0) & (pivots < L - 1)], [L - 1] if L > 1 else []])
-    expected = _drive(obs, [(s, _once(clip(int(L)).astype(np.int64))) for s, L in enumerate(obs.lengths)])
-    values, counts = run(obs.rewards, obs.offsets)
-    _check(counts, expected, values)
-    return values, counts
+def clip_schedule(pivots: np.ndarray, L: int) -> np.ndarray:
+    """A schedule's pivots on a trajectory of length L: 0, the entries in (0, L-1), L-1."""
+    inner = pivots[(pivots > 0) & (pivots < L - 1)]
+    return np.concatenate([[0], inner, [L - 1] if L > 1 else []]).astype(np.int64)
 
 
-# -- adaptive: one level of the bisection tree per request -------------------------------------------
+def fixed_tasks(obs, rule, pivots, dt, gamma):
+    return [(s, _composite_task(obs.trajectory(s), clip_schedule(pivots, int(L)), rule, dt, gamma))
+            for s, L in enumerate(obs.lengths)]
 
-def _adaptive_task(r, tol, dt, gamma, split, points):
-    """Breadth-first bisection of [0, L-1]; ``points(i, j)`` the indices evaluating [i, j] observes
-    (empty: a leaf), ``split(r, i, j, t, dt, gamma)`` the rule's test (it reads only those points)."""
+
+# -- adaptive: one level of the bisection tree per request ------------------------------------------
+
+def _adaptive_task(r, tol, rule, mode, dt, gamma):
+    """Breadth-first bisection of [0, L-1]; the value folded bottom up (the recursion's sum tree)."""
     L = r.shape[0]
     if L == 1:
         yield [0]
-        return
-    if tol == 0.0:
-        yield np.arange(L)  # every interval splits down to single steps: every point
-        return
-    level = [(0, L - 1, tol)]
+        return 0.0
+    # Nodes: (i, j, t, children); value[k] once known.
+    nodes = [(0, L - 1, tol)]
+    kids: list = [None]
+    value = [0.0]
+    level = [0]
     first = [0, L - 1]
     while level:
         req = list(first)
         first = []
-        nodes = []
-        for i, j, t in level:
-            p = points(i, j)
-            if p is not None:
-                req.extend(p)
-                nodes.append((i, j, t))
-            elif j - i > 1:
-                req.extend(range(i + 1, j))  # a leaf that observes every sample in it
+        for k in level:
+            i, j, _ = nodes[k]
+            p = rule.points(i, j)
+            req.extend(range(i + 1, j) if p is None else p)
         if req:
             yield req
-        level = []
-        for i, j, t in nodes:
-            if split(r, i, j, t, dt, gamma):
+        nxt = []
+        for k in level:
+            i, j, t = nodes[k]
+            if rule.points(i, j) is None:
+                value[k] = exact_trapezoid(r, i, j, dt, gamma)
+            elif rule.split(r, i, j, t, dt, gamma):
                 c = (i + j) // 2
-                level.append((i, c, t / 2))
-                level.append((c, j, t / 2))
+                kids[k] = (len(nodes), len(nodes) + 1)
+                nodes += [(i, c, t / 2), (c, j, t / 2)]
+                kids += [None, None]
+                value += [0.0, 0.0]
+                nxt += list(kids[k])
+            else:
+                value[k] = rule.accepted(r, i, j, dt, gamma, mode)
+        level = nxt
+    for k in range(len(nodes) - 1, -1, -1):  # children come after their parent
+        if kids[k] is not None:
+            value[k] = value[kids[k][0]] + value[kids[k][1]]
+    return value[0]
 
 
-def adaptive_many(obs: Observed, tols, dt, gamma, split, points, run):
-    """Adaptive for each tolerance: ``run(rewards, offsets) -> (values (T, S), counts (T, S))``."""
-    tasks = [(s, _adaptive_task(obs.trajectory(s), float(t), dt, gamma, split, points))
-             for t in tols for s in range(len(obs))]
-    expected = _drive(obs, tasks)
-    values, counts = run(obs.rewards, obs.offsets)
-    _check(counts, expected, values)
-    return values, counts
+def adaptive_tasks(obs, rule, tols, mode, dt, gamma):
+    return [(s, _adaptive_task(obs.trajectory(s), float(t), rule, mode, dt, gamma))
+            for t in tols for s in range(len(obs))]
 
 
-# -- global: each trajectory's next pop per request ------------------------------------------------------
+# -- global: each trajectory's next pop per request ----------------------------------------------------
 
-def _global_task(r, tol, max_points, dt, gamma, simpson, evaluate, cost, points):
+def _global_task(r, rule, tol, max_points, dt, gamma):
     L = r.shape[0]
     if L == 1:
         yield [0]
-        return
+        return 0.0
     mp = min(max_points, L)
     last = L - 1
-    n = 2
-    first = [0, last]
-    if simpson and last >= 2:
-        first.append(last // 2)
-        n = 3
+    first = [0, last] + list(rule.root_points(L))
+    n = len(first)
     yield first
     dummy = np.empty(1, np.int64)
-    heap: list = []
+    heap: list = []  # (-error, i, j, value): larger error first, then leftmost, as the kernel's heap
+    leaves: list = []  # (i, value)
     esum = 0.0
-    k = cost(last, simpson)
-    if k <= mp - n:
-        p = points(0, last, simpson)
+    p = rule.node_points(0, last)
+    if len(p) <= mp - n:
         if p:
             yield p
-        v, e, exact = evaluate(r, 0, last, dt, gamma, simpson, False, dummy, 0)
-        n += k
-        if not exact:
-            heapq.heappush(heap, (-e, 0, last))
+        v, e, exact = rule.node(r, 0, last, dt, gamma, False, dummy, 0)
+        n += len(p)
+        if exact:
+            leaves.append((0, v))
+        else:
+            heapq.heappush(heap, (-e, 0, last, v))
             esum = e
-    # The kernel's heap orders by larger error, then leftmost: (-e, i) is the same strict order.
+    else:
+        leaves.append((0, rule.coarse(r, 0, last, dt, gamma)))
     while heap and n < mp and not (tol > 0.0 and esum <= tol):
-        ne, i, j = heapq.heappop(heap)
+        ne, i, j, _ = heapq.heappop(heap)
         esum -= -ne
         c = (i + j) // 2
-        full_split = cost(c - i, simpson) + cost(j - c, simpson) <= mp - n
-        plan = []
+        halves = [(i, c, rule.node_points(i, c)), (c, j, rule.node_points(c, j))]
+        full_split = len(halves[0][2]) + len(halves[1][2]) <= mp - n
         req = []
         m = n
-        for a, b in ((i, c), (c, j)):
-            kk = cost(b - a, simpson)
-            if kk <= mp - m:
-                req.extend(points(a, b, simpson))
-                plan.append((a, b, kk))
-                m += kk
+        for a, b, pts in halves:
+            if len(pts) <= mp - m:
+                req.extend(pts)
+                m += len(pts)
         if req:
             yield req
-        for a, b, kk in plan:
-            v, ec, exact = evaluate(r, a, b, dt, gamma, simpson, False, dummy, 0)
-            n += kk
-            if not exact:
-                heapq.heappush(heap, (-ec, a, b))
-                esum += ec
+        for a, b, pts in halves:
+            if len(pts) <= mp - n:
+                v, ec, exact = rule.node(r, a, b, dt, gamma, False, dummy, 0)
+                n += len(pts)
+                if exact:
+                    leaves.append((a, v))
+                else:
+                    heapq.heappush(heap, (-ec, a, b, v))
+                    esum += ec
+            else:
+                leaves.append((a, rule.coarse(r, a, b, dt, gamma)))
         if not full_split:
             break
+    leaves += [(i, v) for _, i, _, v in heap]
+    s = 0.0
+    for _, v in sorted(leaves):
+        s += v
+    return s
 
 
-def global_many(obs: Observed, tol, max_points, dt, gamma, simpson, evaluate, cost, points, run):
-    tasks = [(s, _global_task(obs.trajectory(s), tol, max_points, dt, gamma, simpson, evaluate, cost, points))
-             for s in range(len(obs))]
-    expected = _drive(obs, tasks)
-    values, counts = run(obs.rewards, obs.offsets)
-    _check(counts, expected, values)
-    return values, counts
+def global_tasks(obs, rule, tol, max_points, dt, gamma):
+    return [(s, _global_task(obs.trajectory(s), rule, tol, max_points, dt, gamma)) for s in range(len(obs))]
 
 
-# -- causal: each trajectory's next observation per request ---------------------------------------------
+# -- causal: each trajectory's next observation per request -------------------------------------------
 
-def _causal_task(r, tol, dt, gamma, simpson, min_step, wr, divided, next_step):
+def _causal_task(r, rule, tol, dt, gamma, min_step, divided, next_step):
     L = r.shape[0]
     yield [0]
     if L == 1:
-        return
+        return 0.0
     last = L - 1
     T = last * dt
-    p = 4 if simpson else 2
-    period = 2 if simpson else 1
+    p = rule.order
     ts = np.empty(5, np.int64)
     ys = np.empty(5, np.float64)
     d = np.empty(5, np.float64)
     tt = np.empty(5, np.float64)
+    piv = [0]
     ts[0] = 0
     ys[0] = wr(r, 0, dt, gamma)
     k = 0
@@ -275,16 +322,15 @@ def _causal_task(r, tol, dt, gamma, simpson, min_step, wr, divided, next_step):
         k += 1
         ts[k % 5] = nxt
         ys[k % 5] = wr(r, nxt, dt, gamma)
+        piv.append(nxt)
         t = nxt
-        if k >= p and k % period == 0:
+        if k >= p and k % rule.panel == 0:
             TD = T * abs(divided(ts, ys, k, p, dt, d, tt))
-            hf, ramp, step = next_step(TD, hf, ramp, tol, simpson, dt, min_step)
+            hf, ramp, step = next_step(TD, hf, ramp, tol, p, rule.error_constant, dt, min_step)
+    pv = np.array(piv, np.int64)
+    return rule.composite(r, pv, pv.shape[0], dt, gamma)
 
 
-def causal_many(obs: Observed, tol, dt, gamma, simpson, min_step, wr, divided, next_step, run):
-    tasks = [(s, _causal_task(obs.trajectory(s), tol, dt, gamma, simpson, min_step, wr, divided, next_step))
-             for s in range(len(obs))]
-    expected = _drive(obs, tasks)
-    values, counts = run(obs.rewards, obs.offsets)
-    _check(counts, expected, values)
-    return values, counts
+def causal_tasks(obs, rule, tol, dt, gamma, min_step, divided, next_step):
+    return [(s, _causal_task(obs.trajectory(s), rule, tol, dt, gamma, min_step, divided, next_step))
+            for s in range(len(obs))]

@@ -1,38 +1,42 @@
-"""The registry of quadrature rules.
+"""The registry of quadrature rules, and what a rule supplies.
 
-A rule brings its own kernels for the uniform and the adaptive method and its
-own point accounting (the pivots it observes), so a new rule (Simpson, ...)
-plugs in with one :func:`register_rule` call and the public functions in
-:mod:`mcquad.quadrature` stay unchanged.
+A rule is a local estimate on index intervals of one trajectory: its value, its
+error estimate and its cost (the points it observes).  Every sampler (uniform,
+adaptive, global, causal, fixed) is written once in terms of these pieces, so
+a rule registered with :func:`register_rule` works in all of them.
 
-Kernel contract.  The public functions validate everything first, so a rule's
-callables receive only checked values: ``r`` a C-contiguous (L,) float32 or
-float64 array (``L >= 1``, finite), ``rewards``/``offsets`` the concatenated
-(sum L_s,) rewards and (S + 1,) int64 offsets of S trajectories, ``h`` an int
->= 1, ``tol`` a float >= 0, ``tols`` a (n_tol,) float64 array, ``dt > 0``,
-``0 < gamma <= 1``, ``accept`` one of the rule's ``accept_modes`` and
-``parallel`` a bool.  Arithmetic is float64 whatever the input dtype.
+Callables receive only checked values (the public functions validate first):
+``r`` an (L,) float32/float64 array, indices ``0 <= i < j < L`` (ints),
+``dt > 0``, ``0 < gamma <= 1``, ``t >= 0``; arithmetic is float64 on the weighted
+rewards ``w_k r_k`` (:func:`.kernels.wr`).  They may be plain Python or
+Numba-compiled functions (then callable from Python too).
 
-- ``uniform(r, h, dt, gamma) -> (value: float, pivots: (n,) int64)``
-- ``uniform_many(rewards, offsets, h, dt, gamma, parallel) -> (values (S,) float64, n_points (S,) int64)``
-- ``adaptive(r, tol, dt, gamma, accept) -> (value, pivots)``
-- ``adaptive_many(rewards, offsets, tols, dt, gamma, accept, parallel)
-  -> (values (n_tol, S) float64, n_points (n_tol, S) int64)``
+- ``composite(r, piv, n, dt, gamma) -> float``: the rule over the first ``n`` of
+  the sorted pivots ``piv`` (uniform, fixed and causal values).
+- Adaptive (bisection of [0, L-1]): ``points(i, j)`` lists the indices inside
+  ``(i, j)`` that testing ``[i, j]`` observes, or None when ``[i, j]`` is a leaf
+  (then every sample in it is observed and its value is the exact trapezoid,
+  :func:`.kernels.exact_trapezoid`); ``split(r, i, j, t, dt, gamma) -> bool``
+  the test at tolerance ``t`` (halves get ``t/2``; ``t == 0`` must split);
+  ``accepted(r, i, j, dt, gamma, mode) -> float`` the value of an interval
+  that is not split, ``mode`` the index of the accept mode in ``accept_modes``.
+- Global (a heap of nodes by error): ``root_points(L)`` the indices observed
+  with 0 and L-1 before the root is evaluated; ``node_points(i, j)`` those that
+  evaluating node ``[i, j]`` observes (its cost); ``node(r, i, j, dt, gamma,
+  record, piv, n) -> (value, error, exact)`` (an exact node has every sample
+  observed; when ``record``, it writes ``node_points`` into ``piv[n:]``);
+  ``coarse(r, i, j, dt, gamma)`` a node's value from what is observed before
+  it is evaluated; ``min_points`` the fewest points a run may be given.
+- Causal (step-size control): ``order`` p and ``error_constant`` C of the local
+  error model (error of a panel of H seconds ~ ``(panel H)^(p+1) |f^(p)| / C``),
+  ``panel`` the steps per panel (the step changes only after a whole panel).
 
-``pivots`` are sorted, unique, include 0 and L - 1, and are every index the
-rule looked at (DESIGN.md "Pivots and cost"); the ``*_many`` kernels return
-``n_points == len(pivots)`` and values bitwise equal to the single kernels,
-whether ``parallel`` or not.
-
-For a lazy reward source (:mod:`.sources`) the adaptive method runs breadth
-first in :mod:`.lazy`, and needs two more callables (the adaptive kernel's own
-decisions, one interval at a time):
-
-- ``points(i, j) -> list of int | None``: the indices evaluating ``[i, j]``
-  observes (its split test's points), or None when ``[i, j]`` is a leaf whose
-  value needs every sample in it (``j - i <= 1``: nothing new);
-- ``split(r, i, j, t, dt, gamma) -> bool``: whether the adaptive kernel splits
-  ``[i, j]`` at tolerance ``t``; it reads ``r`` only at ``i``, ``j`` and ``points(i, j)``.
+Rules compiled into the batch kernels carry a ``code`` (:mod:`.compiled`) and
+their fast ``uniform``/``adaptive`` single-trajectory kernels; a rule with
+``code=None`` runs every sampler through the generic implementation of
+:mod:`.lazy`, which calls the pieces above from Python: same pivots and
+counts, values equal up to summation order (adaptive), so it is for trying a
+rule, not for speed.
 """
 
 from __future__ import annotations
@@ -45,17 +49,26 @@ from ..errors import InvalidArgument
 
 @dataclass(frozen=True)
 class Rule:
-    """One quadrature rule: its name, kernels (see the module docstring) and accept modes."""
+    """One quadrature rule: its name, its local pieces (see the module docstring) and accept modes."""
 
     name: str
-    uniform: Callable
-    uniform_many: Callable
-    adaptive: Callable
-    adaptive_many: Callable
+    composite: Callable
+    split: Callable
+    points: Callable
+    accepted: Callable
+    node: Callable
+    node_points: Callable
+    root_points: Callable
+    coarse: Callable
+    order: int
+    error_constant: float
+    panel: int = 1
+    min_points: int = 2
     accept_modes: tuple[str, ...] = ("fine", "coarse")
     description: str = ""
-    split: Callable | None = None
-    points: Callable | None = None
+    code: int | None = None
+    uniform: Callable | None = None
+    adaptive: Callable | None = None
 
 
 RULES: dict[str, Rule] = {}

@@ -15,18 +15,15 @@ import numba
 import numpy as np
 
 from ..errors import InvalidArgument
-from .simpson import _composite, _wr, use_parallel
+from .compiled import composite
+from .kernels import jit, jit_parallel, use_parallel
 from . import lazy
 from .validate import finite_results, validate
 
-_jit = numba.njit(cache=True, nogil=True)
-
-RULE_CODES = {"trapezoid": 0, "simpson": 1}
-
-
-@_jit
+@jit
 def _clip(pivots, L, out):
-    """Write the trajectory's pivots (0, the schedule's entries in (0, L-1), L-1) into out; return the count."""
+    """Write the trajectory's pivots (0, the schedule's entries in (0, L-1), L-1) into out; return
+    the count (as :func:`.lazy.clip_schedule`)."""
     out[0] = 0
     n = 1
     for k in range(pivots.shape[0]):
@@ -42,49 +39,33 @@ def _clip(pivots, L, out):
     return n
 
 
-@_jit
-def _trapezoid(r, piv, n, dt, gamma):
-    s = 0.0
-    a = piv[0]
-    wa = _wr(r, a, dt, gamma)
-    for k in range(1, n):
-        b = piv[k]
-        wb = _wr(r, b, dt, gamma)
-        s += (b - a) * dt * (wa + wb) / 2
-        a = b
-        wa = wb
-    return s
-
-
-@_jit
-def _fixed_core(r, pivots, dt, gamma, simpson, out):
+@jit
+def _fixed_core(r, pivots, dt, gamma, code, out):
     n = _clip(pivots, r.shape[0], out)
-    if simpson:
-        return _composite(r, out, n, dt, gamma), n
-    return _trapezoid(r, out, n, dt, gamma), n
+    return composite(code, r, out, n, dt, gamma), n
 
 
-@_jit
-def _many_serial(rewards, offsets, pivots, dt, gamma, simpson):
+@jit
+def _many_serial(rewards, offsets, pivots, dt, gamma, code):
     S = offsets.shape[0] - 1
     values = np.empty(S, np.float64)
     counts = np.empty(S, np.int64)
     out = np.empty(pivots.shape[0] + 2, np.int64)
     for s in range(S):
         r = rewards[offsets[s]:offsets[s + 1]]
-        values[s], counts[s] = _fixed_core(r, pivots, dt, gamma, simpson, out)
+        values[s], counts[s] = _fixed_core(r, pivots, dt, gamma, code, out)
     return values, counts
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _many_parallel(rewards, offsets, pivots, dt, gamma, simpson):
+@jit_parallel
+def _many_parallel(rewards, offsets, pivots, dt, gamma, code):
     S = offsets.shape[0] - 1
     values = np.empty(S, np.float64)
     counts = np.empty(S, np.int64)
     for s in numba.prange(S):
         r = rewards[offsets[s]:offsets[s + 1]]
         out = np.empty(pivots.shape[0] + 2, np.int64)
-        values[s], counts[s] = _fixed_core(r, pivots, dt, gamma, simpson, out)
+        values[s], counts[s] = _fixed_core(r, pivots, dt, gamma, code, out)
     return values, counts
 
 
@@ -108,15 +89,9 @@ def check_pivots(pivots) -> np.ndarray:
     bad = np.flatnonzero(np.diff(arr) <= 0)
     if bad.size:
         k = int(bad[0])
-        raise InvalidArgument(f"pivots must be strictly increasing, got {arr[k]} then {arr[k + 1]} at index {k + 1}")
+        raise InvalidArgument(f"pivots must be strictly increasing, got {arr[k]} then {arr[k + 1]} "
+                              f"at index {k + 1}")
     return arr
-
-
-def _simpson_flag(rule) -> bool:
-    if rule.name not in RULE_CODES:
-        valid = ", ".join(repr(k) for k in RULE_CODES)
-        raise InvalidArgument(f"rule {rule.name!r} is not supported by fixed schedules (valid: {valid})")
-    return RULE_CODES[rule.name] == 1
 
 
 @finite_results
@@ -130,10 +105,13 @@ def fixed(rewards, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid"):
     from .core import QuadResult
 
     a = validate(rewards=rewards, dt=dt, gamma=gamma, rule=rule)
-    simpson = _simpson_flag(a.rule)
     p = check_pivots(pivots)
+    if a.rule.code is None:
+        value, piv = lazy.generic_single(a.rewards,
+                                         lambda obs: lazy.fixed_tasks(obs, a.rule, p, a.dt, a.gamma))
+        return QuadResult(float(value), len(piv), piv)
     out = np.empty(p.shape[0] + 2, np.int64)
-    value, n = _fixed_core(a.rewards, p, a.dt, a.gamma, simpson, out)
+    value, n = _fixed_core(a.rewards, p, a.dt, a.gamma, a.rule.code, out)
     return QuadResult(float(value), int(n), out[:n].copy())
 
 
@@ -144,10 +122,7 @@ def fixed_many(trajectories, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid", par
     Equal to :func:`fixed` one trajectory at a time.
     """
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
-    simpson = _simpson_flag(a.rule)
     p = check_pivots(pivots)
     kernel = _many_parallel if use_parallel(parallel) else _many_serial
-    if a.source is not None:
-        return lazy.fixed_many(lazy.Observed(a.source), p, lambda r, o: kernel(r, o, p, a.dt, a.gamma, simpson))
-    rg = a.ragged
-    return kernel(rg.rewards, rg.offsets, p, a.dt, a.gamma, simpson)
+    return lazy.run(a, lambda obs: lazy.fixed_tasks(obs, a.rule, p, a.dt, a.gamma),
+                    lambda r, o: kernel(r, o, p, a.dt, a.gamma, a.rule.code))

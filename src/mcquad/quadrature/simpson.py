@@ -9,7 +9,7 @@ through the three points over ``[a, b]``::
 
 which is ``2h dt/6 (x_a + 4 x_m + x_b)`` when ``h0 == h1 == h``.
 
-**Composite Simpson on pivots** ``p_0 < ... < p_n`` (:func:`_composite`), used by
+**Composite Simpson on pivots** ``p_0 < ... < p_n`` (:func:`composite`), used by
 ``uniform`` and by the fixed schedules: pairs of intervals ``(p_0, p_1, p_2)``,
 ``(p_2, p_3, p_4)``, ... get ``S``; with an odd number ``n`` of intervals the last
 one gets Cartwright's correction (the parabola through the last three pivots
@@ -49,68 +49,21 @@ and uniform Simpson reaches it at ~2,000 points).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
-from .rules import Rule, register_rule
-
-_jit = numba.njit(cache=True, nogil=True)
-
-# Bisection depth is at most ceil(log2(L)) <= 63: one stack entry per level plus one.
-_STACK = 130
-
-# The helpers below repeat the trapezoid's on purpose (its private names may change):
-# the same expressions keep the two rules' weights and sum trees identical.
-
-
-def use_parallel(parallel) -> bool:
-    """The batch kernels run serially unless asked (as mcquad.quadrature.core does: on a shared
-    machine a parallel loop with descheduled threads is far slower than serial)."""
-    return bool(parallel) and numba.get_num_threads() > 1
-
-
-@_jit
-def _wr(r, i, dt, gamma):
-    """w_i * r_i in float64 (gamma == 1 skips pow: 1.0 * x == x exactly)."""
-    x = np.float64(r[i])
-    if gamma == 1.0:
-        return x
-    return gamma ** (i * dt) * x
-
-
-@_jit
-def _uniform_count(L, h):
-    """len(pivots) of Uniform(h): the multiples of h below L, plus L-1 when it is not one."""
-    n = (L - 1) // h + 1
-    if (L - 1) % h != 0:
-        n += 1
-    return n
-
-
-@_jit
-def _push_value(vs, vd, nv, v, d):
-    """Push a finished node value at depth d; fold adjacent equal-depth siblings (the recursion's sum tree)."""
-    vs[nv] = v
-    vd[nv] = d
-    nv += 1
-    while nv >= 2 and vd[nv - 1] == vd[nv - 2]:
-        vs[nv - 2] = vs[nv - 2] + vs[nv - 1]
-        vd[nv - 2] -= 1
-        nv -= 1
-    return nv
+from .kernels import STACK, exact_trapezoid, jit, push_value, uniform_pivots, wr
 
 ACCEPT_MODES = ("fine", "coarse", "richardson")
-_MODE = {m: k for k, m in enumerate(ACCEPT_MODES)}
 
 
-@_jit
-def _simp(xa, xm, xb, h0, h1, dt):
+@jit
+def simp(xa, xm, xb, h0, h1, dt):
     """Three-point Simpson over index gaps h0, h1 (ints) of already weighted values."""
     H = h0 + h1
     return H * dt / 6 * ((2 - h1 / h0) * xa + (H * H) / (h0 * h1) * xm + (2 - h0 / h1) * xb)
 
 
-@_jit
+@jit
 def _last_interval(xa, xm, xb, h0, h1, dt):
     """Cartwright: the parabola through (a, m, b) integrated over [m, b] only (h1 = b - m)."""
     alpha = (2 * h1 * h1 + 3 * h0 * h1) / (6 * (h1 + h0))
@@ -119,32 +72,20 @@ def _last_interval(xa, xm, xb, h0, h1, dt):
     return dt * (alpha * xb + beta * xm - eta * xa)
 
 
-@_jit
-def _fine(r, i, j, dt, gamma):
-    """Trapezoid over every sample of [i, j], left to right: the interval's share of G."""
-    s = 0.0
-    xa = _wr(r, i, dt, gamma)
-    for k in range(i + 1, j + 1):
-        xb = _wr(r, k, dt, gamma)
-        s += dt * (xa + xb) / 2
-        xa = xb
-    return s
-
-
-@_jit
+@jit
 def _pair(r, a, m, b, dt, gamma):
     if b - a == 2:
-        return _fine(r, a, b, dt, gamma)
-    return _simp(_wr(r, a, dt, gamma), _wr(r, m, dt, gamma), _wr(r, b, dt, gamma), m - a, b - m, dt)
+        return exact_trapezoid(r, a, b, dt, gamma)
+    return simp(wr(r, a, dt, gamma), wr(r, m, dt, gamma), wr(r, b, dt, gamma), m - a, b - m, dt)
 
 
-@_jit
-def _composite(r, piv, n, dt, gamma):
+@jit
+def composite(r, piv, n, dt, gamma):
     """Composite Simpson over the first ``n`` entries of ``piv`` (sorted indices); see the module doc."""
     if n < 2:
         return 0.0
     if n == 2:
-        return (piv[1] - piv[0]) * dt * (_wr(r, piv[0], dt, gamma) + _wr(r, piv[1], dt, gamma)) / 2
+        return (piv[1] - piv[0]) * dt * (wr(r, piv[0], dt, gamma) + wr(r, piv[1], dt, gamma)) / 2
     s = 0.0
     k = 0
     while k + 2 <= n - 1:
@@ -153,29 +94,14 @@ def _composite(r, piv, n, dt, gamma):
     if k < n - 1:  # odd number of intervals: the last one alone
         a, m, b = piv[n - 3], piv[n - 2], piv[n - 1]
         if b - m == 1:
-            s += _fine(r, m, b, dt, gamma)
+            s += exact_trapezoid(r, m, b, dt, gamma)
         else:
-            s += _last_interval(_wr(r, a, dt, gamma), _wr(r, m, dt, gamma), _wr(r, b, dt, gamma),
+            s += _last_interval(wr(r, a, dt, gamma), wr(r, m, dt, gamma), wr(r, b, dt, gamma),
                                 m - a, b - m, dt)
     return s
 
 
-@_jit
-def _uniform_pivots(L, h):
-    n = _uniform_count(L, h)
-    piv = np.empty(n, np.int64)
-    for k in range(n):
-        piv[k] = min(k * h, L - 1)
-    return piv
-
-
-@_jit
-def _uniform_core(r, h, dt, gamma):
-    piv = _uniform_pivots(r.shape[0], h)
-    return _composite(r, piv, piv.shape[0], dt, gamma)
-
-
-@_jit
+@jit
 def _adaptive_core(r, tol, dt, gamma, mode, record, piv):
     """Adaptive Simpson on one trajectory: (value, n_points); pivots into ``piv`` when ``record``.
 
@@ -188,12 +114,12 @@ def _adaptive_core(r, tol, dt, gamma, mode, record, piv):
         piv[0] = 0
     if L == 1:
         return 0.0, 1
-    si = np.empty(_STACK, np.int64)
-    sj = np.empty(_STACK, np.int64)
-    st = np.empty(_STACK, np.float64)
-    sd = np.empty(_STACK, np.int64)
-    vs = np.empty(_STACK, np.float64)
-    vd = np.empty(_STACK, np.int64)
+    si = np.empty(STACK, np.int64)
+    sj = np.empty(STACK, np.int64)
+    st = np.empty(STACK, np.float64)
+    sd = np.empty(STACK, np.int64)
+    vs = np.empty(STACK, np.float64)
+    vd = np.empty(STACK, np.int64)
     nv = 0
     n = 1
     si[0] = 0
@@ -208,7 +134,7 @@ def _adaptive_core(r, tol, dt, gamma, mode, record, piv):
         t = st[top]
         d = sd[top]
         if j - i <= 4:
-            v = _fine(r, i, j, dt, gamma)
+            v = exact_trapezoid(r, i, j, dt, gamma)
             if record:
                 for k in range(i + 1, j + 1):
                     piv[n + k - i - 1] = k
@@ -217,13 +143,13 @@ def _adaptive_core(r, tol, dt, gamma, mode, record, piv):
             c = (i + j) // 2
             c1 = (i + c) // 2
             c2 = (c + j) // 2
-            xi = _wr(r, i, dt, gamma)
-            xc = _wr(r, c, dt, gamma)
-            xj = _wr(r, j, dt, gamma)
-            x1 = _wr(r, c1, dt, gamma)
-            x2 = _wr(r, c2, dt, gamma)
-            s1 = _simp(xi, xc, xj, c - i, j - c, dt)
-            s2 = _simp(xi, x1, xc, c1 - i, c - c1, dt) + _simp(xc, x2, xj, c2 - c, j - c2, dt)
+            xi = wr(r, i, dt, gamma)
+            xc = wr(r, c, dt, gamma)
+            xj = wr(r, j, dt, gamma)
+            x1 = wr(r, c1, dt, gamma)
+            x2 = wr(r, c2, dt, gamma)
+            s1 = simp(xi, xc, xj, c - i, j - c, dt)
+            s2 = simp(xi, x1, xc, c1 - i, c - c1, dt) + simp(xc, x2, xj, c2 - c, j - c2, dt)
             if abs(s2 - s1) > 15.0 * t or t == 0.0:
                 si[top] = c
                 sj[top] = j
@@ -247,117 +173,137 @@ def _adaptive_core(r, tol, dt, gamma, mode, record, piv):
                 piv[n + 2] = c2
                 piv[n + 3] = j
             n += 4
-        nv = _push_value(vs, vd, nv, v, d)
+        nv = push_value(vs, vd, nv, v, d)
     return vs[0], n
 
 
-@_jit
-def _split(r, i, j, t, dt, gamma):
+@jit
+def split(r, i, j, t, dt, gamma):
     """The adaptive kernel's test on [i, j] (j - i > 4) at tolerance t, with its expressions."""
     c = (i + j) // 2
     c1 = (i + c) // 2
     c2 = (c + j) // 2
-    xi = _wr(r, i, dt, gamma)
-    xc = _wr(r, c, dt, gamma)
-    xj = _wr(r, j, dt, gamma)
-    x1 = _wr(r, c1, dt, gamma)
-    x2 = _wr(r, c2, dt, gamma)
-    s1 = _simp(xi, xc, xj, c - i, j - c, dt)
-    s2 = _simp(xi, x1, xc, c1 - i, c - c1, dt) + _simp(xc, x2, xj, c2 - c, j - c2, dt)
+    xi = wr(r, i, dt, gamma)
+    xc = wr(r, c, dt, gamma)
+    xj = wr(r, j, dt, gamma)
+    x1 = wr(r, c1, dt, gamma)
+    x2 = wr(r, c2, dt, gamma)
+    s1 = simp(xi, xc, xj, c - i, j - c, dt)
+    s2 = simp(xi, x1, xc, c1 - i, c - c1, dt) + simp(xc, x2, xj, c2 - c, j - c2, dt)
     return abs(s2 - s1) > 15.0 * t or t == 0.0
 
 
-def _points(i, j):
+def points(i, j):
+    """Adaptive: the indices [i, j]'s test observes beyond its ends, or None for a leaf (j - i <= 4)."""
     if j - i <= 4:
         return None
     c = (i + j) // 2
     return [(i + c) // 2, c, (c + j) // 2]
 
 
-@_jit
-def _uniform_many_serial(rewards, offsets, h, dt, gamma):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
-    for s in range(S):
-        r = rewards[offsets[s]:offsets[s + 1]]
-        values[s] = _uniform_core(r, h, dt, gamma)
-        counts[s] = _uniform_count(r.shape[0], h)
-    return values, counts
+@jit
+def accepted(r, i, j, dt, gamma, mode):
+    """Adaptive: the value of an accepted interval (j - i > 4): S2 (fine), S1 (coarse), S2 + (S2 - S1)/15."""
+    c = (i + j) // 2
+    c1 = (i + c) // 2
+    c2 = (c + j) // 2
+    xi = wr(r, i, dt, gamma)
+    xc = wr(r, c, dt, gamma)
+    xj = wr(r, j, dt, gamma)
+    s1 = simp(xi, xc, xj, c - i, j - c, dt)
+    s2 = simp(xi, wr(r, c1, dt, gamma), xc, c1 - i, c - c1, dt) + \
+        simp(xc, wr(r, c2, dt, gamma), xj, c2 - c, j - c2, dt)
+    if mode == 0:
+        return s2
+    if mode == 1:
+        return s1
+    return s2 + (s2 - s1) / 15.0
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _uniform_many_parallel(rewards, offsets, h, dt, gamma):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
-    for s in numba.prange(S):
-        r = rewards[offsets[s]:offsets[s + 1]]
-        values[s] = _uniform_core(r, h, dt, gamma)
-        counts[s] = _uniform_count(r.shape[0], h)
-    return values, counts
+def node_points(i, j):
+    """Global: the indices evaluating node [i, j] observes beyond its ends and midpoint."""
+    c = (i + j) // 2
+    if j - i <= 4:
+        return [k for k in range(i + 1, j) if k != c]
+    return [(i + c) // 2, (c + j) // 2]
 
 
-@_jit
-def _adaptive_many_serial(rewards, offsets, tols, dt, gamma, mode):
-    S = offsets.shape[0] - 1
-    T = tols.shape[0]
-    values = np.empty((T, S), np.float64)
-    counts = np.empty((T, S), np.int64)
-    dummy = np.empty(1, np.int64)
-    for s in range(S):
-        r = rewards[offsets[s]:offsets[s + 1]]
-        for k in range(T):
-            values[k, s], counts[k, s] = _adaptive_core(r, tols[k], dt, gamma, mode, False, dummy)
-    return values, counts
+def root_points(L):
+    """Global: the root's midpoint, observed before the root is evaluated (besides 0 and L-1)."""
+    return [(L - 1) // 2] if L >= 3 else []
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _adaptive_many_parallel(rewards, offsets, tols, dt, gamma, mode):
-    S = offsets.shape[0] - 1
-    T = tols.shape[0]
-    values = np.empty((T, S), np.float64)
-    counts = np.empty((T, S), np.int64)
-    dummy = np.empty(1, np.int64)  # never written: record is False
-    for s in numba.prange(S):
-        r = rewards[offsets[s]:offsets[s + 1]]
-        for k in range(T):
-            values[k, s], counts[k, s] = _adaptive_core(r, tols[k], dt, gamma, mode, False, dummy)
-    return values, counts
+@jit
+def uniform_core(r, h, dt, gamma):
+    """Uniform(h) on one trajectory: (value, n_points)."""
+    piv = uniform_pivots(r.shape[0], h)
+    return composite(r, piv, piv.shape[0], dt, gamma), piv.shape[0]
+
+
+@jit
+def adaptive_core(r, tol, dt, gamma, mode, record, piv, wi, wf):
+    """Adaptive Simpson on one trajectory (``wi``, ``wf``: unused, the trapezoid's workspace)."""
+    return _adaptive_core(r, tol, dt, gamma, mode, record, piv)
+
+
+@jit
+def node(r, i, j, dt, gamma, record, piv, n):
+    """Global adaptive: evaluate node [i, j] (its ends and midpoint observed).
+
+    ``j - i <= 4``: observe its remaining samples (into piv[n:] when record), exact;
+    else observe the quarter points: (S2, |S2 - S1| / 15, False)."""
+    m = j - i
+    if m <= 4:
+        if record:
+            c = (i + j) // 2
+            for k in range(i + 1, j):
+                if k != c:
+                    piv[n] = k
+                    n += 1
+        return exact_trapezoid(r, i, j, dt, gamma), 0.0, True
+    c = (i + j) // 2
+    c1 = (i + c) // 2
+    c2 = (c + j) // 2
+    if record:
+        piv[n] = c1
+        piv[n + 1] = c2
+    xi = wr(r, i, dt, gamma)
+    xc = wr(r, c, dt, gamma)
+    xj = wr(r, j, dt, gamma)
+    s1 = simp(xi, xc, xj, c - i, j - c, dt)
+    s2 = simp(xi, wr(r, c1, dt, gamma), xc, c1 - i, c - c1, dt) + \
+        simp(xc, wr(r, c2, dt, gamma), xj, c2 - c, j - c2, dt)
+    return s2, abs(s2 - s1) / 15.0, False
+
+
+@jit
+def node_cost(m):
+    """Points that evaluating a node of length m observes (its ends and midpoint are observed)."""
+    if m <= 2:
+        return 0
+    if m == 3:
+        return 1
+    return 2
+
+
+@jit
+def coarse(r, i, j, dt, gamma):
+    """A node's value from its ends and midpoint: S1 = S(i, c, j) (the trapezoid when j - i < 2)."""
+    if j - i >= 2:
+        c = (i + j) // 2
+        return simp(wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma), c - i, j - c, dt)
+    return (j - i) * dt * (wr(r, i, dt, gamma) + wr(r, j, dt, gamma)) / 2
 
 
 # -- the Rule's Python-level kernels (arguments already validated) -------------------------------
 
 def uniform(r, h, dt, gamma):
-    pivots = _uniform_pivots(r.shape[0], h)
-    return float(_composite(r, pivots, pivots.shape[0], dt, gamma)), pivots
-
-
-def uniform_many(rewards, offsets, h, dt, gamma, parallel):
-    kernel = _uniform_many_parallel if parallel else _uniform_many_serial
-    return kernel(rewards, offsets, h, dt, gamma)
+    pivots = uniform_pivots(r.shape[0], h)
+    return float(composite(r, pivots, pivots.shape[0], dt, gamma)), pivots
 
 
 def adaptive(r, tol, dt, gamma, accept):
     L = r.shape[0]
     piv = np.empty(L, np.int64)
-    value, n = _adaptive_core(r, tol, dt, gamma, _MODE[accept], True, piv)
+    value, n = _adaptive_core(r, tol, dt, gamma, ACCEPT_MODES.index(accept), True, piv)
     return float(value), (piv[:n].copy() if 2 * n < L else piv[:n])
-
-
-def adaptive_many(rewards, offsets, tols, dt, gamma, accept, parallel):
-    kernel = _adaptive_many_parallel if parallel else _adaptive_many_serial
-    return kernel(rewards, offsets, tols, dt, gamma, _MODE[accept])
-
-
-SIMPSON = register_rule(Rule(
-    name="simpson",
-    uniform=uniform,
-    uniform_many=uniform_many,
-    adaptive=adaptive,
-    adaptive_many=adaptive_many,
-    accept_modes=ACCEPT_MODES,
-    split=_split,
-    points=_points,
-    description="composite Simpson (Cartwright's last interval); adaptive bisection with |S2 - S1| > 15 tol",
-))

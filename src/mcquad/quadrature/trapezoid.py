@@ -8,7 +8,7 @@ Semantics are DESIGN.md "Semantics", on index intervals of one trajectory
 The adaptive kernel replaces the recursion of Algorithm 1 by an explicit
 stack, visiting intervals in the same depth-first, left-first order.  It sums
 the pieces in the order the recursion does (``Adaptive(i,c) + Adaptive(c,j)``,
-see :func:`_push_value`) and evaluates every expression in the same order as
+see :func:`.kernels.push_value`) and evaluates every expression in the same order as
 the obvious recursive reference in the tests, so values are bitwise equal to
 it, not just close.  All arithmetic is float64, whatever the reward dtype.
 
@@ -28,13 +28,9 @@ from llvmlite import ir
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from .rules import Rule, register_rule
+from .kernels import STACK, jit, push_value, trapezoid_over, uniform_count, wr
 
-# Bisection depth is at most ceil(log2(L)) <= 63; a depth-first stack holds at
-# most one pending right half per level plus the current pair.
-_STACK = 130
-
-_jit = numba.njit(cache=True, nogil=True)
+ACCEPT_MODES = ("fine", "coarse")
 
 
 @intrinsic
@@ -61,57 +57,20 @@ def _prefetch(typingctx, arr, idx):
     return numba.types.void(arr, idx), codegen
 
 
-@_jit
-def _wr(r, i, dt, gamma):
-    """w_i * r_i in float64 (gamma == 1 skips pow: 1.0 * x == x exactly)."""
-    x = np.float64(r[i])
-    if gamma == 1.0:
-        return x
-    return gamma ** (i * dt) * x
-
-
-@_jit
+@jit
 def _uniform_core(r, h, dt, gamma):
     """Trapezoid over pivots 0, h, 2h, ..., L-1 (last interval possibly shorter); a running sum."""
     last = r.shape[0] - 1
     s = 0.0
     a = 0
-    wa = _wr(r, 0, dt, gamma)
+    wa = wr(r, 0, dt, gamma)
     while a < last:
         b = min(a + h, last)
-        wb = _wr(r, b, dt, gamma)
+        wb = wr(r, b, dt, gamma)
         s += (b - a) * dt * (wa + wb) / 2
         a = b
         wa = wb
     return s
-
-
-@_jit
-def _uniform_count(L, h):
-    """len(pivots) of Uniform(h): the multiples of h below L, plus L-1 when it is not one."""
-    n = (L - 1) // h + 1
-    if (L - 1) % h != 0:
-        n += 1
-    return n
-
-
-@_jit
-def _push_value(vs, vd, nv, v, d):
-    """Push the finished value ``v`` of a node at depth ``d``; fold completed sibling pairs.
-
-    Depth-first, left-first traversal finishes a left sibling before its right
-    sibling starts, so two adjacent entries of equal depth are always the two
-    halves of one parent: replace them by left + right at depth - 1.  This
-    reproduces the recursion's sum tree exactly.  Returns the new stack size.
-    """
-    vs[nv] = v
-    vd[nv] = d
-    nv += 1
-    while nv >= 2 and vd[nv - 1] == vd[nv - 2]:
-        vs[nv - 2] = vs[nv - 2] + vs[nv - 1]
-        vd[nv - 2] -= 1
-        nv -= 1
-    return nv
 
 
 @numba.njit(inline="always")
@@ -129,7 +88,7 @@ def _t4(q, o):
     return (q[o] + q[o + 1]) + (q[o + 2] + q[o + 3])
 
 
-@_jit
+@jit
 def _tree_sum(r, dt, gamma):
     """Adaptive(tol=0): every interval splits, so the value is the leaves Q(k, k+1)
     summed over the bisection tree of [0, L-1].  Blocks of <= 8 leaves are
@@ -137,11 +96,11 @@ def _tree_sum(r, dt, gamma):
     L = r.shape[0]
     if L == 1:
         return 0.0
-    si = np.empty(_STACK, np.int64)
-    sj = np.empty(_STACK, np.int64)
-    sd = np.empty(_STACK, np.int64)
-    vs = np.empty(_STACK, np.float64)
-    vd = np.empty(_STACK, np.int64)
+    si = np.empty(STACK, np.int64)
+    sj = np.empty(STACK, np.int64)
+    sd = np.empty(STACK, np.int64)
+    vs = np.empty(STACK, np.float64)
+    vd = np.empty(STACK, np.int64)
     q = np.empty(8, np.float64)
     nv = 0
     si[0] = 0
@@ -164,9 +123,9 @@ def _tree_sum(r, dt, gamma):
             sd[top + 1] = d + 1
             top += 2
             continue
-        xa = _wr(r, i, dt, gamma)
+        xa = wr(r, i, dt, gamma)
         for k in range(n):
-            xb = _wr(r, i + k + 1, dt, gamma)
+            xb = wr(r, i + k + 1, dt, gamma)
             q[k] = 1 * dt * (xa + xb) / 2
             xa = xb
         if n == 1:
@@ -185,19 +144,20 @@ def _tree_sum(r, dt, gamma):
             v = _t3(q, 0) + _t4(q, 3)
         else:
             v = _t4(q, 0) + _t4(q, 4)
-        nv = _push_value(vs, vd, nv, v, d)
+        nv = push_value(vs, vd, nv, v, d)
     return vs[0]
 
 
 def _workspace():
     """Stacks for :func:`_adaptive_core`, allocated once per trajectory, reused across tolerances."""
-    return np.empty((4, _STACK), np.int64), np.empty((5, _STACK), np.float64)
+    return np.empty((4, STACK), np.int64), np.empty((5, STACK), np.float64)
 
 
-_workspace_jit = _jit(_workspace)
+workspace = jit(_workspace)
+"""Compiled :func:`_workspace`, for the batch loops."""
 
 
-@_jit
+@jit
 def _adaptive_core(r, tol, dt, gamma, coarse, record, piv, wi, wf):
     """Algorithm 1 on one trajectory.  Returns (value, n_points); when ``record``,
     writes the sorted pivots into ``piv[:n_points]`` (``piv`` must hold L entries).
@@ -228,8 +188,8 @@ def _adaptive_core(r, tol, dt, gamma, coarse, record, piv, wi, wf):
     sj[0] = L - 1
     sd[0] = 0
     st[0] = tol
-    sxi[0] = _wr(r, 0, dt, gamma)
-    sxj[0] = _wr(r, L - 1, dt, gamma)
+    sxi[0] = wr(r, 0, dt, gamma)
+    sxj[0] = wr(r, L - 1, dt, gamma)
     sq[0] = (L - 1) * dt * (sxi[0] + sxj[0]) / 2
     top = 1
     while top > 0:
@@ -250,7 +210,7 @@ def _adaptive_core(r, tol, dt, gamma, coarse, record, piv, wi, wf):
             c = (i + j) // 2
             _prefetch(r, (i + c) // 2)
             _prefetch(r, (c + j) // 2)
-            xc = _wr(r, c, dt, gamma)
+            xc = wr(r, c, dt, gamma)
             qic = (c - i) * dt * (xi + xc) / 2
             qcj = (j - c) * dt * (xc + xj) / 2
             if abs(qij - qic - qcj) > t or t == 0.0:
@@ -277,82 +237,95 @@ def _adaptive_core(r, tol, dt, gamma, coarse, record, piv, wi, wf):
                 piv[n] = c
                 piv[n + 1] = j
             n += 2
-        nv = _push_value(vs, vd, nv, v, d)
+        nv = push_value(vs, vd, nv, v, d)
     return vs[0], n
 
 
-@_jit
-def _split(r, i, j, t, dt, gamma):
+@jit
+def split(r, i, j, t, dt, gamma):
     """The adaptive kernel's test on [i, j] (j - i >= 2) at tolerance t, with its expressions."""
     c = (i + j) // 2
-    xi = _wr(r, i, dt, gamma)
-    xj = _wr(r, j, dt, gamma)
-    xc = _wr(r, c, dt, gamma)
+    xi = wr(r, i, dt, gamma)
+    xj = wr(r, j, dt, gamma)
+    xc = wr(r, c, dt, gamma)
     qij = (j - i) * dt * (xi + xj) / 2
     qic = (c - i) * dt * (xi + xc) / 2
     qcj = (j - c) * dt * (xc + xj) / 2
     return abs(qij - qic - qcj) > t or t == 0.0
 
 
-def _points(i, j):
+def points(i, j):
+    """Adaptive: the index [i, j]'s test observes beyond its ends, or None for a leaf (j - i <= 1)."""
     return [(i + j) // 2] if j - i > 1 else None
 
 
-# The serial and parallel loops over trajectories are separate functions (not one
-# function jitted twice) so that each has its own on-disk cache entry.  Each
-# trajectory is computed by the same serial code either way: bitwise identical.
-@_jit
-def _uniform_many_serial(rewards, offsets, h, dt, gamma):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
-    for s in range(S):
-        r = rewards[offsets[s]:offsets[s + 1]]
-        values[s] = _uniform_core(r, h, dt, gamma)
-        counts[s] = _uniform_count(r.shape[0], h)
-    return values, counts
+@jit
+def accepted(r, i, j, dt, gamma, mode):
+    """Adaptive: the value of an accepted interval [i, j] (j - i >= 2): Q(i,c) + Q(c,j) (fine),
+    Q(i,j) (coarse)."""
+    c = (i + j) // 2
+    xi = wr(r, i, dt, gamma)
+    xj = wr(r, j, dt, gamma)
+    if mode == 1:
+        return (j - i) * dt * (xi + xj) / 2
+    xc = wr(r, c, dt, gamma)
+    return (c - i) * dt * (xi + xc) / 2 + (j - c) * dt * (xc + xj) / 2
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _uniform_many_parallel(rewards, offsets, h, dt, gamma):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
-    for s in numba.prange(S):
-        r = rewards[offsets[s]:offsets[s + 1]]
-        values[s] = _uniform_core(r, h, dt, gamma)
-        counts[s] = _uniform_count(r.shape[0], h)
-    return values, counts
+def node_points(i, j):
+    """Global: the indices evaluating node [i, j] observes beyond its ends."""
+    return [(i + j) // 2] if j - i > 1 else []
 
 
-@_jit
-def _adaptive_many_serial(rewards, offsets, tols, dt, gamma, coarse):
-    S = offsets.shape[0] - 1
-    T = tols.shape[0]
-    values = np.empty((T, S), np.float64)
-    counts = np.empty((T, S), np.int64)
-    dummy = np.empty(1, np.int64)  # never written: record is False
-    for s in range(S):
-        r = rewards[offsets[s]:offsets[s + 1]]
-        wi, wf = _workspace_jit()
-        for k in range(T):
-            values[k, s], counts[k, s] = _adaptive_core(r, tols[k], dt, gamma, coarse, False, dummy, wi, wf)
-    return values, counts
+def root_points(L):
+    """Global: the indices observed before the root is evaluated, besides 0 and L-1."""
+    return []
 
 
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _adaptive_many_parallel(rewards, offsets, tols, dt, gamma, coarse):
-    S = offsets.shape[0] - 1
-    T = tols.shape[0]
-    values = np.empty((T, S), np.float64)
-    counts = np.empty((T, S), np.int64)
-    dummy = np.empty(1, np.int64)  # never written: record is False
-    for s in numba.prange(S):
-        r = rewards[offsets[s]:offsets[s + 1]]
-        wi, wf = _workspace_jit()
-        for k in range(T):
-            values[k, s], counts[k, s] = _adaptive_core(r, tols[k], dt, gamma, coarse, False, dummy, wi, wf)
-    return values, counts
+@jit
+def uniform_core(r, h, dt, gamma):
+    """Uniform(h) on one trajectory: (value, n_points), no pivots built."""
+    return _uniform_core(r, h, dt, gamma), uniform_count(r.shape[0], h)
+
+
+@jit
+def adaptive_core(r, tol, dt, gamma, mode, record, piv, wi, wf):
+    """Adaptive(tol) on one trajectory, ``mode`` the index of the accept mode in ACCEPT_MODES."""
+    return _adaptive_core(r, tol, dt, gamma, mode == 1, record, piv, wi, wf)
+
+
+@jit
+def node(r, i, j, dt, gamma, record, piv, n):
+    """Global adaptive: evaluate node [i, j] (its ends observed): observe c = (i+j)//2 (into piv[n] when
+    record); (value Q(i,c) + Q(c,j), error |Q(i,j) - value|, exact: j - i <= 2)."""
+    m = j - i
+    if m <= 1:
+        return (j - i) * dt * (wr(r, i, dt, gamma) + wr(r, j, dt, gamma)) / 2, 0.0, True
+    c = (i + j) // 2
+    if record:
+        piv[n] = c
+    xi = wr(r, i, dt, gamma)
+    xc = wr(r, c, dt, gamma)
+    xj = wr(r, j, dt, gamma)
+    fine = (c - i) * dt * (xi + xc) / 2 + (j - c) * dt * (xc + xj) / 2
+    if m == 2:
+        return fine, 0.0, True
+    return fine, abs((j - i) * dt * (xi + xj) / 2 - fine), False
+
+
+@jit
+def node_cost(m):
+    """Points that evaluating a node of length m observes (its ends are observed)."""
+    return 0 if m <= 1 else 1
+
+
+@jit
+def coarse(r, i, j, dt, gamma):
+    """A node's value from its ends alone: Q(i, j)."""
+    return (j - i) * dt * (wr(r, i, dt, gamma) + wr(r, j, dt, gamma)) / 2
+
+
+composite = trapezoid_over
 
 
 # -- the Rule's Python-level kernels (arguments already validated) -------------------------------
@@ -363,11 +336,6 @@ def uniform(r, h, dt, gamma):
     if pivots[-1] != L - 1:
         pivots = np.append(pivots, np.int64(L - 1))
     return float(_uniform_core(r, h, dt, gamma)), pivots
-
-
-def uniform_many(rewards, offsets, h, dt, gamma, parallel):
-    kernel = _uniform_many_parallel if parallel else _uniform_many_serial
-    return kernel(rewards, offsets, h, dt, gamma)
 
 
 _ALL = np.arange(0, dtype=np.int64)
@@ -393,21 +361,3 @@ def adaptive(r, tol, dt, gamma, accept):
     value, n = _adaptive_core(r, tol, dt, gamma, accept == "coarse", True, piv, *_workspace())
     # Copy a short prefix so a result does not pin an L-sized buffer.
     return float(value), (piv[:n].copy() if 2 * n < L else piv[:n])
-
-
-def adaptive_many(rewards, offsets, tols, dt, gamma, accept, parallel):
-    kernel = _adaptive_many_parallel if parallel else _adaptive_many_serial
-    return kernel(rewards, offsets, tols, dt, gamma, accept == "coarse")
-
-
-TRAPEZOID = register_rule(Rule(
-    name="trapezoid",
-    uniform=uniform,
-    uniform_many=uniform_many,
-    adaptive=adaptive,
-    adaptive_many=adaptive_many,
-    accept_modes=("fine", "coarse"),
-    split=_split,
-    points=_points,
-    description="trapezoid rule; adaptive bisection with the strict |Q(i,j) - Q(i,c) - Q(c,j)| > tol test",
-))

@@ -11,13 +11,11 @@ from __future__ import annotations
 import functools
 import math
 import numbers
-import weakref
 from typing import NamedTuple
 
 import numpy as np
 
 from ..errors import InvalidArgument
-from ..trajectories import TrajectorySet
 from .sources import float_array, check_lengths, is_lazy, ragged
 
 _UNSET = object()
@@ -35,22 +33,6 @@ class Ragged(NamedTuple):
 
 
 _CHUNK = 1 << 18
-# Loaded TrajectorySets whose rewards are known finite -> that array.  A
-# read-only memory map (TrajectorySet.load, checksum verified) cannot change
-# under us, so repeated calls on one loaded set (a sweep) scan it once.
-_KNOWN_FINITE: "weakref.WeakKeyDictionary[TrajectorySet, np.ndarray]" = weakref.WeakKeyDictionary()
-
-
-def _read_only_map(a: np.ndarray) -> bool:
-    """True if ``a`` is a read-only view of a file mapped read-only (np.load(mmap_mode="r"))."""
-    if a.flags.writeable:
-        return False
-    b = a
-    while b is not None:
-        if isinstance(b, np.memmap):
-            return b.mode == "r"
-        b = getattr(b, "base", None)
-    return False
 
 
 def _all_finite(x: np.ndarray) -> bool:
@@ -62,7 +44,8 @@ def _all_finite(x: np.ndarray) -> bool:
 def _check_finite(arr: np.ndarray, name: str) -> None:
     if arr.size and not _all_finite(arr.reshape(-1)):
         bad = int(np.flatnonzero(~np.isfinite(arr.reshape(-1)))[0])
-        raise InvalidArgument(f"{name} must be finite (no NaN or inf), found {arr.reshape(-1)[bad]} at index {bad}")
+        raise InvalidArgument(f"{name} must be finite (no NaN or inf), found {arr.reshape(-1)[bad]} "
+                              f"at index {bad}")
 
 
 def _rewards(rewards) -> np.ndarray:
@@ -79,16 +62,15 @@ def _trajectories(trajectories) -> Ragged:
     rewards, offsets = ragged(trajectories)
     if not rewards.size:
         return Ragged(rewards, offsets)
-    cacheable = isinstance(trajectories, TrajectorySet) and _read_only_map(trajectories.rewards)
-    if cacheable and _KNOWN_FINITE.get(trajectories) is trajectories.rewards:
+    # A source that vouches for its rewards (a loaded TrajectorySet: checksummed, read-only, scanned
+    # once) is not scanned again: a sweep calls the samplers many times on one set.
+    if getattr(trajectories, "rewards_known_finite", False):
         return Ragged(rewards, offsets)
     if not _all_finite(rewards):
         bad = int(np.flatnonzero(~np.isfinite(rewards))[0])
         s = int(np.searchsorted(offsets, bad, side="right") - 1)
         raise InvalidArgument(f"rewards must be finite (no NaN or inf), found {rewards[bad]} "
                               f"in trajectory {s} at index {bad - offsets[s]}")
-    if cacheable:
-        _KNOWN_FINITE[trajectories] = trajectories.rewards
     return Ragged(rewards, offsets)
 
 
@@ -126,7 +108,8 @@ def _many(values, check, name: str) -> list:
 
 
 def _dt(dt) -> float:
-    if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, numbers.Real) or not (math.isfinite(dt) and dt > 0):
+    if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, numbers.Real) \
+            or not (math.isfinite(dt) and dt > 0):
         raise InvalidArgument(f"dt must be a positive finite number, got {dt!r}")
     return float(dt)
 
@@ -200,7 +183,8 @@ def finite_result(values):
     if not np.all(np.isfinite(v)):
         k = int(np.flatnonzero(~np.isfinite(v.reshape(-1)))[0])
         where = f" (trajectory {k % v.shape[-1]})" if v.ndim else ""
-        raise InvalidArgument(f"the integral overflows float64{where}: the rewards are too large, scale them down")
+        raise InvalidArgument(f"the integral overflows float64{where}: the rewards are too large, "
+                              "scale them down")
     return values
 
 
