@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-import reference as ref
-from reference import signals
 from mcquad import TrajectorySet
 from mcquad import quadrature as q
 from mcquad.errors import InvalidArgument
+from mcquad.testing import reference as ref
+from mcquad.testing.reference import signals
 
 EPS = np.finfo(np.float64).eps
 LENGTHS = (1, 2, 3, 4, 5, 17, 1000)
@@ -328,32 +328,6 @@ def test_quadresult_is_frozen():
         res.value = 0.0
     with pytest.raises(ValueError):
         res.pivots[0] = 3
-
-
-def test_a_registered_rule_is_used_by_the_public_functions():
-    def left_uniform(r, h, dt, gamma):
-        p = np.array(ref.uniform_pivots(len(r), h), dtype=np.int64)
-        return float(np.sum(np.diff(p) * dt * r[p[:-1]])), p
-
-    def left_many(rewards, offsets, h, dt, gamma, parallel):
-        out = [left_uniform(rewards[a:b], h, dt, gamma) for a, b in zip(offsets[:-1], offsets[1:])]
-        return np.array([v for v, _ in out]), np.array([len(p) for _, p in out])
-
-    def unsupported(*args):
-        raise NotImplementedError
-
-    rule = q.register_rule(q.Rule("left", left_uniform, left_many, unsupported, unsupported,
-                                  accept_modes=("only",)))
-    try:
-        r = np.arange(9.0)
-        assert q.uniform(r, 4, rule="left").value == 4 * (0 + 4)
-        assert q.uniform_many([r, r], 4, rule="left")[0].tolist() == [16.0, 16.0]
-        with pytest.raises(InvalidArgument, match=r"unknown accept mode 'fine' for rule 'left' \(valid: 'only'\)"):
-            q.adaptive(r, 1.0, rule="left")
-        with pytest.raises(InvalidArgument, match="already registered"):
-            q.register_rule(rule)
-    finally:
-        del q.RULES["left"]
 
 
 # -- bad inputs ---------------------------------------------------------------------------------

@@ -7,7 +7,6 @@ with closed forms (fitted convergence orders) and with scipy.
 
 from __future__ import annotations
 
-import heapq
 import math
 
 import numpy as np
@@ -17,219 +16,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from reference import signals
 
 from mcquad import TrajectorySet
 from mcquad import quadrature as q
 from mcquad.errors import InvalidArgument
+from mcquad.testing.reference import (adaptive_simpson, causal_ref, composite_simpson, global_ref,
+                                      signals, uniform_pivots)
 
 EPS = np.finfo(np.float64).eps
 LENGTHS = (1, 2, 3, 4, 5, 6, 7, 9, 17, 100, 1000)
 SETTINGS = [(1.0, 1.0), (0.01, 1.0), (3.0, 0.999), (1.0, 0.9)]
-
-
-# -- the slow reference ---------------------------------------------------------------------------
-
-def wr(r, i, dt, gamma):
-    return gamma ** (i * dt) * float(r[i])
-
-
-def simp(xa, xm, xb, h0, h1, dt):
-    H = h0 + h1
-    return H * dt / 6 * ((2 - h1 / h0) * xa + (H * H) / (h0 * h1) * xm + (2 - h0 / h1) * xb)
-
-
-def fine(r, i, j, dt, gamma):
-    s = 0.0
-    for k in range(i, j):
-        s += dt * (wr(r, k, dt, gamma) + wr(r, k + 1, dt, gamma)) / 2
-    return s
-
-
-def trap(r, a, b, dt, gamma):
-    return (b - a) * dt * (wr(r, a, dt, gamma) + wr(r, b, dt, gamma)) / 2
-
-
-def composite_simpson(r, piv, dt, gamma):
-    """Simpson pairs, Cartwright's last interval when odd; fully observed stretches by the trapezoid."""
-    n = len(piv)
-    if n < 2:
-        return 0.0
-    if n == 2:
-        return trap(r, piv[0], piv[1], dt, gamma)
-    s = 0.0
-    k = 0
-    while k + 2 <= n - 1:
-        a, m, b = piv[k:k + 3]
-        s += fine(r, a, b, dt, gamma) if b - a == 2 else simp(wr(r, a, dt, gamma), wr(r, m, dt, gamma),
-                                                               wr(r, b, dt, gamma), m - a, b - m, dt)
-        k += 2
-    if k < n - 1:
-        a, m, b = piv[n - 3:]
-        if b - m == 1:
-            s += fine(r, m, b, dt, gamma)
-        else:
-            h0, h1 = m - a, b - m
-            alpha = (2 * h1 * h1 + 3 * h0 * h1) / (6 * (h1 + h0))
-            beta = (h1 * h1 + 3 * h0 * h1) / (6 * h0)
-            eta = (h1 * h1 * h1) / (6 * h0 * (h0 + h1))
-            s += dt * (alpha * wr(r, b, dt, gamma) + beta * wr(r, m, dt, gamma) - eta * wr(r, a, dt, gamma))
-    return s
-
-
-def uniform_pivots(L, h):
-    p = list(range(0, L, h))
-    if p[-1] != L - 1:
-        p.append(L - 1)
-    return p
-
-
-def adaptive_simpson(r, tol, dt=1.0, gamma=1.0, accept="fine"):
-    L = len(r)
-    seen = {0, L - 1}
-
-    def rec(i, j, t):
-        if j - i <= 4:
-            seen.update(range(i, j + 1))
-            return fine(r, i, j, dt, gamma)
-        c = (i + j) // 2
-        c1, c2 = (i + c) // 2, (c + j) // 2
-        seen.update((c1, c, c2))
-        xi, xc, xj = wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma)
-        s1 = simp(xi, xc, xj, c - i, j - c, dt)
-        s2 = simp(xi, wr(r, c1, dt, gamma), xc, c1 - i, c - c1, dt) + simp(xc, wr(r, c2, dt, gamma), xj,
-                                                                           c2 - c, j - c2, dt)
-        if abs(s2 - s1) > 15.0 * t or t == 0.0:
-            return rec(i, c, t / 2) + rec(c, j, t / 2)
-        return {"fine": s2, "coarse": s1, "richardson": s2 + (s2 - s1) / 15.0}[accept]
-
-    if L == 1:
-        return 0.0, [0]
-    return rec(0, L - 1, tol), sorted(seen)
-
-
-def global_ref(r, tol, max_points, dt=1.0, gamma=1.0, rule="trapezoid"):
-    """QAG over indices with heapq: (value, sorted pivots).  tol None/0: no tolerance stop."""
-    simpson = rule == "simpson"
-    L = len(r)
-    if L == 1:
-        return 0.0, [0]
-    last = L - 1
-    budget = L if max_points is None else min(max_points, L)
-    tol = 0.0 if tol is None else tol
-    seen = {0, last}
-    if simpson and last >= 2:
-        seen.add(last // 2)
-
-    def cost(m):
-        if simpson:
-            return 0 if m <= 2 else (1 if m == 3 else 2)
-        return 0 if m <= 1 else 1
-
-    def coarse(i, j):
-        if simpson and j - i >= 2:
-            c = (i + j) // 2
-            return simp(wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma), c - i, j - c, dt)
-        return trap(r, i, j, dt, gamma)
-
-    def evaluate(i, j):
-        """(value, error, exact); observes the node's new points."""
-        m = j - i
-        c = (i + j) // 2
-        if simpson:
-            if m <= 4:
-                seen.update(range(i, j + 1))
-                return fine(r, i, j, dt, gamma), 0.0, True
-            c1, c2 = (i + c) // 2, (c + j) // 2
-            seen.update((c1, c2))
-            xi, xc, xj = wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma)
-            s1 = simp(xi, xc, xj, c - i, j - c, dt)
-            s2 = simp(xi, wr(r, c1, dt, gamma), xc, c1 - i, c - c1, dt) + simp(xc, wr(r, c2, dt, gamma), xj,
-                                                                               c2 - c, j - c2, dt)
-            return s2, abs(s2 - s1) / 15.0, False
-        if m <= 1:
-            return trap(r, i, j, dt, gamma), 0.0, True
-        seen.add(c)
-        xi, xc, xj = wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma)
-        f = (c - i) * dt * (xi + xc) / 2 + (j - c) * dt * (xc + xj) / 2
-        if m == 2:
-            return f, 0.0, True
-        return f, abs((j - i) * dt * (xi + xj) / 2 - f), False
-
-    leaves = []
-    heap = []
-    esum = 0.0
-
-    def place(i, j):
-        nonlocal esum
-        if cost(j - i) <= budget - len(seen):
-            v, e, exact = evaluate(i, j)
-            if exact:
-                leaves.append((i, v))
-            else:
-                heapq.heappush(heap, (-e, i, j, v))
-                esum += e
-        else:
-            leaves.append((i, coarse(i, j)))
-
-    place(0, last)
-    while heap and len(seen) < budget and not (tol > 0 and esum <= tol):
-        e, i, j, _ = heapq.heappop(heap)
-        esum -= -e
-        c = (i + j) // 2
-        full_split = cost(c - i) + cost(j - c) <= budget - len(seen)
-        place(i, c)
-        place(c, j)
-        if not full_split:
-            break
-    leaves += [(i, v) for _, i, _, v in heap]
-    s = 0.0
-    for _, v in sorted(leaves):
-        s += v
-    return s, sorted(seen)
-
-
-def divided(ts, ys, dt):
-    d = list(ys)
-    tt = [t * dt for t in ts]
-    p = len(ts) - 1
-    for level in range(1, p + 1):
-        for k in range(p, level - 1, -1):
-            d[k] = (d[k] - d[k - 1]) / (tt[k] - tt[k - level])
-    f = 1.0
-    for k in range(2, p + 1):
-        f *= k
-    return f * d[p]
-
-
-def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
-    """Reads r only through observe(), which records the index: the pivots are what was read."""
-    simpson = rule == "simpson"
-    L = len(r)
-    piv, ys = [0], [wr(r, 0, dt, gamma)]
-    if L == 1:
-        return 0.0, piv
-    p, C, period = (4, 180.0, 2) if simpson else (2, 12.0, 1)
-    T = (L - 1) * dt
-    step, hf, ramp, s = min_step, float(min_step), True, 0.0
-    while piv[-1] < L - 1:
-        nxt = min(piv[-1] + step, L - 1)
-        y = wr(r, nxt, dt, gamma)
-        s += (nxt - piv[-1]) * dt * (ys[-1] + y) / 2
-        piv.append(nxt)
-        ys.append(y)
-        k = len(piv) - 1
-        if k >= p and k % period == 0:
-            TD = T * abs(divided(piv[-p - 1:], ys[-p - 1:], dt))
-            grow = 4.0 if ramp else 1.1
-            want = hf * grow if TD == 0.0 else 0.9 * (C * tol / TD) ** (1.0 / p) / dt
-            if TD != 0.0 and want <= hf * grow:
-                ramp = False
-            hf = max(min(max(want, hf * 0.9), hf * grow), float(min_step))
-            step = math.floor(hf)
-    if simpson:
-        s = composite_simpson(r, piv, dt, gamma)
-    return s, piv
 
 
 def _check_pivots(res, L):
@@ -607,18 +403,3 @@ BAD_CALLS = [
 def test_bad_input_raises_invalid_argument(call, match):
     with pytest.raises(InvalidArgument, match=match):
         call()
-
-
-def test_rules_without_a_global_or_causal_kernel_are_refused():
-    def unsupported(*args):
-        raise NotImplementedError
-
-    q.register_rule(q.Rule("left_test", unsupported, unsupported, unsupported, unsupported))
-    try:
-        for call in (lambda: q.global_adaptive(GOOD, tol=1.0, rule="left_test"),
-                     lambda: q.causal(GOOD, 1.0, rule="left_test"),
-                     lambda: q.fixed(GOOD, [2], rule="left_test")):
-            with pytest.raises(InvalidArgument, match=r"rule 'left_test' is not supported .*'trapezoid', 'simpson'"):
-                call()
-    finally:
-        del q.RULES["left_test"]

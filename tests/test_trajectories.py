@@ -100,3 +100,18 @@ def test_streamed_write_equals_save_byte_for_byte(tmp_path):
     with pytest.raises(InvalidArgument, match="pieces hold 5 rewards; offsets say 30"):
         write_set(tmp_path / "short", parts[:1], ts.offsets, ts.seeds, dt=0.5, meta={}, dtype=np.float32)
     assert not (tmp_path / "short").exists() and not list(tmp_path.glob(".short*"))
+
+
+def test_a_loaded_set_vouches_for_its_rewards_once(tmp_path):
+    from mcquad import quadrature as q
+
+    ts = TrajectorySet.from_list([np.arange(5.0), np.ones(3)])
+    assert not ts.rewards_known_finite  # in memory: may change, readers scan it
+    ts.save(tmp_path / "s")
+    loaded = TrajectorySet.load(tmp_path / "s")
+    assert loaded.rewards_known_finite and loaded.rewards_known_finite
+    assert not TrajectorySet.load(tmp_path / "s", mmap=False).rewards_known_finite
+    loaded.rewards = np.array([1.0, np.nan, 0, 0, 0, 0, 0, 0])  # replaced: no longer vouched for
+    assert not loaded.rewards_known_finite
+    with pytest.raises(Exception, match="finite"):
+        q.full_many(loaded)

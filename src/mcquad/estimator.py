@@ -72,7 +72,8 @@ def _check_table(values, costs):
         # Never truncate: a cost of 1.5 points is a caller's mistake, not 1 point.
         bad = np.flatnonzero(~np.isfinite(c) | (c != np.round(c)))
         if bad.size:
-            raise InvalidArgument(f"costs must be integers (points observed), got {c[bad[0]]!r} at index {bad[0]}")
+            raise InvalidArgument(f"costs must be integers (points observed), got {c[bad[0]]!r} "
+                                  f"at index {bad[0]}")
     if np.any(c < 1):
         raise InvalidArgument("costs must be >= 1 (every trajectory observes at least one point)")
     if np.any(c > np.iinfo(np.int64).max // len(c)):
@@ -134,7 +135,8 @@ def budgeted_trials(values, costs, budget: int, generators) -> Trials:
             with np.errstate(over="ignore"):
                 est[t] = values[draws[:m]].mean()
     if not np.all(np.isfinite(est[m_used > 0])):
-        raise InvalidArgument("the mean of the values overflows float64 (values near 1.8e308); scale them down")
+        raise InvalidArgument("the mean of the values overflows float64 (values near 1.8e308); "
+                              "scale them down")
     return Trials(est, m_used, pts)
 
 

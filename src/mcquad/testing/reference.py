@@ -1,0 +1,283 @@
+"""Slow, obvious pure-Python references of every sampler in :mod:`mcquad.quadrature`.
+
+One trajectory at a time, indexing the NumPy array, recursion where the
+algorithm is recursive (Algorithm 1 as printed), a ``heapq`` for global
+adaptive.  Every expression is written in the same order as in the compiled
+kernels, so the results are expected to be bitwise equal, not just close.
+``float(r[i])`` matters: under NumPy 2 a float32 scalar times a Python float
+stays float32, and the library computes in float64.
+
+Shared by the test suite and the benchmarks (and usable to check a rule of
+one's own); it imports nothing of mcquad.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+
+import numpy as np
+
+def weight(i, dt, gamma):
+    return gamma ** (i * dt)
+
+
+def Q(r, a, b, dt, gamma):
+    """Trapezoid on the index interval [a, b]: (b - a) * dt * (w_a r_a + w_b r_b) / 2."""
+    return (b - a) * dt * (weight(a, dt, gamma) * float(r[a]) + weight(b, dt, gamma) * float(r[b])) / 2
+
+
+def uniform_pivots(L, h):
+    pivots = list(range(0, L, h))
+    if pivots[-1] != L - 1:
+        pivots.append(L - 1)
+    return pivots
+
+
+def uniform(r, h, dt=1.0, gamma=1.0):
+    """(value, pivots) of Uniform(h): trapezoid over 0, h, 2h, ..., L-1, summed left to right."""
+    pivots = uniform_pivots(len(r), h)
+    value = 0.0
+    for a, b in zip(pivots[:-1], pivots[1:]):
+        value += Q(r, a, b, dt, gamma)
+    return value, pivots
+
+
+def full(r, dt=1.0, gamma=1.0):
+    return uniform(r, 1, dt, gamma)[0]
+
+
+def adaptive(r, tol, dt=1.0, gamma=1.0, accept="fine"):
+    """(value, sorted pivots) of Adaptive(tol), Algorithm 1 by recursion.
+
+    Split when ``|Q(i,j) - Q(i,c) - Q(c,j)| > tol`` (strict) or ``tol == 0``
+    (DESIGN: tol = 0 visits every point); on acceptance return the fine or the
+    coarse estimate; the midpoint c is charged either way.
+    """
+    L = len(r)
+    observed = {0, L - 1}
+
+    def rec(i, j, tol):
+        if j - i <= 1:
+            return Q(r, i, j, dt, gamma)
+        c = (i + j) // 2
+        observed.add(c)
+        qij = Q(r, i, j, dt, gamma)
+        qic = Q(r, i, c, dt, gamma)
+        qcj = Q(r, c, j, dt, gamma)
+        if abs(qij - qic - qcj) > tol or tol == 0:
+            return rec(i, c, tol / 2) + rec(c, j, tol / 2)
+        return qic + qcj if accept == "fine" else qij
+
+    return rec(0, L - 1, tol), sorted(observed)
+
+
+def signals(rng, L):
+    """A few kinds of trajectory: noise, smooth, piecewise constant, a spike, float32 noise."""
+    t = np.arange(L, dtype=np.float64)
+    spike = np.zeros(L)
+    spike[rng.integers(L)] = 5.0
+    return {
+        "noise": rng.normal(size=L),
+        "smooth": np.sin(t / max(L, 1) * 7.0) + 0.1 * t / max(L, 1),
+        "steps": np.repeat(rng.integers(-3, 4, size=L // 7 + 1), 7)[:L].astype(np.float64),
+        "spike": spike,
+        "float32": rng.normal(size=L).astype(np.float32),
+    }
+
+
+# -- Simpson, global adaptive, causal -------------------------------------------------------------
+
+def wr(r, i, dt, gamma):
+    """w_i r_i in float64."""
+    return gamma ** (i * dt) * float(r[i])
+
+
+def simp(xa, xm, xb, h0, h1, dt):
+    H = h0 + h1
+    return H * dt / 6 * ((2 - h1 / h0) * xa + (H * H) / (h0 * h1) * xm + (2 - h0 / h1) * xb)
+
+
+def exact_trapezoid(r, i, j, dt, gamma):
+    """The trapezoid over every sample of [i, j]: the interval's share of G."""
+    s = 0.0
+    for k in range(i, j):
+        s += dt * (wr(r, k, dt, gamma) + wr(r, k + 1, dt, gamma)) / 2
+    return s
+
+
+def composite_simpson(r, piv, dt, gamma):
+    """Simpson pairs, Cartwright's last interval when odd; fully observed stretches by the trapezoid."""
+    n = len(piv)
+    if n < 2:
+        return 0.0
+    if n == 2:
+        return Q(r, piv[0], piv[1], dt, gamma)
+    s = 0.0
+    k = 0
+    while k + 2 <= n - 1:
+        a, m, b = piv[k:k + 3]
+        if b - a == 2:
+            s += exact_trapezoid(r, a, b, dt, gamma)
+        else:
+            s += simp(wr(r, a, dt, gamma), wr(r, m, dt, gamma), wr(r, b, dt, gamma), m - a, b - m, dt)
+        k += 2
+    if k < n - 1:
+        a, m, b = piv[n - 3:]
+        if b - m == 1:
+            s += exact_trapezoid(r, m, b, dt, gamma)
+        else:
+            h0, h1 = m - a, b - m
+            alpha = (2 * h1 * h1 + 3 * h0 * h1) / (6 * (h1 + h0))
+            beta = (h1 * h1 + 3 * h0 * h1) / (6 * h0)
+            eta = (h1 * h1 * h1) / (6 * h0 * (h0 + h1))
+            s += dt * (alpha * wr(r, b, dt, gamma) + beta * wr(r, m, dt, gamma) - eta * wr(r, a, dt, gamma))
+    return s
+
+
+def adaptive_simpson(r, tol, dt=1.0, gamma=1.0, accept="fine"):
+    L = len(r)
+    seen = {0, L - 1}
+
+    def rec(i, j, t):
+        if j - i <= 4:
+            seen.update(range(i, j + 1))
+            return exact_trapezoid(r, i, j, dt, gamma)
+        c = (i + j) // 2
+        c1, c2 = (i + c) // 2, (c + j) // 2
+        seen.update((c1, c, c2))
+        xi, xc, xj = wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma)
+        s1 = simp(xi, xc, xj, c - i, j - c, dt)
+        s2 = simp(xi, wr(r, c1, dt, gamma), xc, c1 - i, c - c1, dt) + simp(xc, wr(r, c2, dt, gamma), xj,
+                                                                           c2 - c, j - c2, dt)
+        if abs(s2 - s1) > 15.0 * t or t == 0.0:
+            return rec(i, c, t / 2) + rec(c, j, t / 2)
+        return {"fine": s2, "coarse": s1, "richardson": s2 + (s2 - s1) / 15.0}[accept]
+
+    if L == 1:
+        return 0.0, [0]
+    return rec(0, L - 1, tol), sorted(seen)
+
+
+def global_ref(r, tol, max_points, dt=1.0, gamma=1.0, rule="trapezoid"):
+    """QAG over indices with heapq: (value, sorted pivots).  tol None/0: no tolerance stop."""
+    simpson = rule == "simpson"
+    L = len(r)
+    if L == 1:
+        return 0.0, [0]
+    last = L - 1
+    budget = L if max_points is None else min(max_points, L)
+    tol = 0.0 if tol is None else tol
+    seen = {0, last}
+    if simpson and last >= 2:
+        seen.add(last // 2)
+
+    def cost(m):
+        if simpson:
+            return 0 if m <= 2 else (1 if m == 3 else 2)
+        return 0 if m <= 1 else 1
+
+    def coarse(i, j):
+        if simpson and j - i >= 2:
+            c = (i + j) // 2
+            return simp(wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma), c - i, j - c, dt)
+        return Q(r, i, j, dt, gamma)
+
+    def evaluate(i, j):
+        """(value, error, exact); observes the node's new points."""
+        m = j - i
+        c = (i + j) // 2
+        if simpson:
+            if m <= 4:
+                seen.update(range(i, j + 1))
+                return exact_trapezoid(r, i, j, dt, gamma), 0.0, True
+            c1, c2 = (i + c) // 2, (c + j) // 2
+            seen.update((c1, c2))
+            xi, xc, xj = wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma)
+            s1 = simp(xi, xc, xj, c - i, j - c, dt)
+            s2 = simp(xi, wr(r, c1, dt, gamma), xc, c1 - i, c - c1, dt) + simp(xc, wr(r, c2, dt, gamma), xj,
+                                                                               c2 - c, j - c2, dt)
+            return s2, abs(s2 - s1) / 15.0, False
+        if m <= 1:
+            return Q(r, i, j, dt, gamma), 0.0, True
+        seen.add(c)
+        xi, xc, xj = wr(r, i, dt, gamma), wr(r, c, dt, gamma), wr(r, j, dt, gamma)
+        f = (c - i) * dt * (xi + xc) / 2 + (j - c) * dt * (xc + xj) / 2
+        if m == 2:
+            return f, 0.0, True
+        return f, abs((j - i) * dt * (xi + xj) / 2 - f), False
+
+    leaves = []
+    heap = []
+    esum = 0.0
+
+    def place(i, j):
+        nonlocal esum
+        if cost(j - i) <= budget - len(seen):
+            v, e, exact = evaluate(i, j)
+            if exact:
+                leaves.append((i, v))
+            else:
+                heapq.heappush(heap, (-e, i, j, v))
+                esum += e
+        else:
+            leaves.append((i, coarse(i, j)))
+
+    place(0, last)
+    while heap and len(seen) < budget and not (tol > 0 and esum <= tol):
+        e, i, j, _ = heapq.heappop(heap)
+        esum -= -e
+        c = (i + j) // 2
+        full_split = cost(c - i) + cost(j - c) <= budget - len(seen)
+        place(i, c)
+        place(c, j)
+        if not full_split:
+            break
+    leaves += [(i, v) for _, i, _, v in heap]
+    s = 0.0
+    for _, v in sorted(leaves):
+        s += v
+    return s, sorted(seen)
+
+
+def divided(ts, ys, dt):
+    d = list(ys)
+    tt = [t * dt for t in ts]
+    p = len(ts) - 1
+    for level in range(1, p + 1):
+        for k in range(p, level - 1, -1):
+            d[k] = (d[k] - d[k - 1]) / (tt[k] - tt[k - level])
+    f = 1.0
+    for k in range(2, p + 1):
+        f *= k
+    return f * d[p]
+
+
+def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
+    """Reads r only through observe(), which records the index: the pivots are what was read."""
+    simpson = rule == "simpson"
+    L = len(r)
+    piv, ys = [0], [wr(r, 0, dt, gamma)]
+    if L == 1:
+        return 0.0, piv
+    p, C, period = (4, 180.0, 2) if simpson else (2, 12.0, 1)
+    T = (L - 1) * dt
+    step, hf, ramp, s = min_step, float(min_step), True, 0.0
+    while piv[-1] < L - 1:
+        nxt = min(piv[-1] + step, L - 1)
+        y = wr(r, nxt, dt, gamma)
+        s += (nxt - piv[-1]) * dt * (ys[-1] + y) / 2
+        piv.append(nxt)
+        ys.append(y)
+        k = len(piv) - 1
+        if k >= p and k % period == 0:
+            TD = T * abs(divided(piv[-p - 1:], ys[-p - 1:], dt))
+            grow = 4.0 if ramp else 1.1
+            want = hf * grow if TD == 0.0 else 0.9 * (C * tol / TD) ** (1.0 / p) / dt
+            if TD != 0.0 and want <= hf * grow:
+                ramp = False
+            hf = max(min(max(want, hf * 0.9), hf * grow), float(min_step))
+            step = math.floor(hf)
+    if simpson:
+        s = composite_simpson(r, piv, dt, gamma)
+    return s, piv
