@@ -4,7 +4,7 @@
 
 1. ``adaptive(r, 0)`` on one 50,000-sample trajectory vs ``numpy.trapezoid(r)``  (target <= 3x).
 2. ``adaptive_many`` on 200 x 50,000 at a tolerance observing ~500 points each vs
-   the pure-Python recursive reference of tests/reference.py, per trajectory (target >= 300x).
+   the pure-Python recursive reference of mcquad.testing.reference, per trajectory (target >= 300x).
 3. ``uniform_many`` at the step giving ~500 points vs the reference, and ``full_many`` vs numpy.
 
 Numba compilation is excluded (every kernel is called once before timing).
@@ -15,18 +15,15 @@ Each timing is the best of several rounds, all functions timed in every round
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-import reference as ref  # noqa: E402
-
-from mcquad import TrajectorySet  # noqa: E402
-from mcquad import quadrature as q  # noqa: E402
+from mcquad import TrajectorySet
+from mcquad import quadrature as q
+from mcquad.testing import reference as ref  # the slow pure-Python references
 
 
 def timings(fns: dict, rounds: int = 7) -> dict:
@@ -42,19 +39,6 @@ def timings(fns: dict, rounds: int = 7) -> dict:
             for _ in range(number):
                 fn()
             out[name] = min(out[name], (time.perf_counter() - t0) / number)
-    return out
-
-
-def smooth_rewards(rng, S, L):
-    """Smooth, MuJoCo-like reward rates: a level plus a few random slow oscillations, float32."""
-    t = np.arange(L) / L
-    k = 6
-    amp = rng.normal(size=(S, k)) / np.arange(1, k + 1)
-    freq = rng.uniform(1, 40, size=(S, k))
-    phase = rng.uniform(0, 2 * np.pi, size=(S, k))
-    out = np.ones((S, L), dtype=np.float32)
-    for m in range(k):
-        out += (amp[:, m:m + 1] * np.sin(2 * np.pi * freq[:, m:m + 1] * t + phase[:, m:m + 1])).astype(np.float32)
     return out
 
 
@@ -90,7 +74,7 @@ def main(argv=None):
     print(f"    quadrature.full       {t_full * 1e6:9.1f} us   ratio {t_full / t_np:5.2f}x numpy")
 
     # 2. batch adaptive at ~500 points per trajectory vs the recursive reference
-    X = smooth_rewards(rng, S, L)
+    X = ref.smooth_rewards(rng, S, L)
     ts = TrajectorySet.from_list(list(X), dtype=np.float32)
     tol = tol_for_points(ts, args.points)
     h = max(1, (L - 1) // (args.points - 1))

@@ -13,39 +13,24 @@ budget), as a ratio to the best uniform trapezoid's.  Last column: time per
 trajectory of the batch kernel at its ~128-point setting (serial).
 
 Then the speed of the compiled kernels against the pure-Python references of
-tests/test_quadrature_extra.py on the same trajectories, as ratios measured
+mcquad.testing.reference on the same trajectories, as ratios measured
 side by side (Numba compilation excluded; best of several repeats).
 """
 
 from __future__ import annotations
 
 import argparse
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-import test_quadrature_extra as ref  # noqa: E402  (the slow references)
-
-from mcquad import TrajectorySet  # noqa: E402
-from mcquad import quadrature as q  # noqa: E402
+from mcquad import TrajectorySet
+from mcquad import quadrature as q
+from mcquad.testing import reference as ref  # the slow pure-Python references
 
 BUDGETS = (16, 32, 64, 128, 256, 512, 1024)
-
-
-def smooth_rewards(rng, S, L):
-    t = np.arange(L) / L
-    k = 6
-    amp = rng.normal(size=(S, k)) / np.arange(1, k + 1)
-    freq = rng.uniform(1, 40, size=(S, k))
-    phase = rng.uniform(0, 2 * np.pi, size=(S, k))
-    out = np.ones((S, L), dtype=np.float32)
-    for m in range(k):
-        out += (amp[:, m:m + 1] * np.sin(2 * np.pi * freq[:, m:m + 1] * t + phase[:, m:m + 1])).astype(np.float32)
-    return out
 
 
 def methods(L):
@@ -84,7 +69,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     S, L = args.starts, args.length
     rng = np.random.default_rng(args.seed)
-    X = smooth_rewards(rng, S, L)
+    X = ref.smooth_rewards(rng, S, L)
     where = rng.uniform(0.1, 0.9, size=(S, 1)) * L
     if args.signal == "bump":
         X += (3 * np.exp(-((np.arange(L) - where) / 300.0) ** 2)).astype(np.float32)
@@ -136,7 +121,7 @@ def main(argv=None):
         "causal trapezoid, tol=10": (lambda r: ref.causal_ref(r, 10.0), lambda: q.causal_many(sub, 10.0)),
         "causal simpson, tol=10": (lambda r: ref.causal_ref(r, 10.0, rule="simpson"),
                                    lambda: q.causal_many(sub, 10.0, rule="simpson")),
-        "fixed, 128 pivots": (lambda r: sum(ref.trap(r, a, b, 1.0, 1.0) for a, b in zip(piv[:-1], piv[1:])),
+        "fixed, 128 pivots": (lambda r: sum(ref.Q(r, a, b, 1.0, 1.0) for a, b in zip(piv[:-1], piv[1:])),
                               lambda: q.fixed_many(sub, piv)),
     }
     print(f"speed per trajectory ({nref} trajectories): pure-Python reference vs the compiled batch form")

@@ -11,7 +11,8 @@ from mcquad import DataError, InvalidArgument, OutputExists, TrajectorySet
 def make_set(dtype=np.float64):
     rng = np.random.default_rng(0)
     trajs = [rng.normal(size=n) for n in (1, 5, 17, 3)]
-    return TrajectorySet.from_list(trajs, seeds=[10, 11, 12, 13], dt=0.5, meta={"env_id": "x"}, dtype=dtype), trajs
+    ts = TrajectorySet.from_list(trajs, seeds=[10, 11, 12, 13], dt=0.5, meta={"env_id": "x"}, dtype=dtype)
+    return ts, trajs
 
 
 @pytest.mark.parametrize("dtype", [np.float64, np.float32])
@@ -92,9 +93,11 @@ def test_streamed_write_equals_save_byte_for_byte(tmp_path):
     parts = [rng.normal(size=n) for n in (5, 0, 17, 8)]
     ts = TrajectorySet.from_list(parts[:1] + parts[2:], dt=0.5, meta={"env_id": "x"}, dtype=np.float32)
     ts.save(tmp_path / "saved")
-    write_set(tmp_path / "streamed", parts, ts.offsets, ts.seeds, dt=0.5, meta={"env_id": "x"}, dtype=np.float32)
+    write_set(tmp_path / "streamed", parts, ts.offsets, ts.seeds, dt=0.5, meta={"env_id": "x"},
+              dtype=np.float32)
     for name in ("rewards", "offsets", "seeds"):
-        assert (tmp_path / "saved" / f"{name}.npy").read_bytes() == (tmp_path / "streamed" / f"{name}.npy").read_bytes()
+        saved = (tmp_path / "saved" / f"{name}.npy").read_bytes()
+        assert saved == (tmp_path / "streamed" / f"{name}.npy").read_bytes()
     back = TrajectorySet.load(tmp_path / "streamed")
     assert back.rewards.dtype == np.float32 and np.array_equal(back.rewards, ts.rewards)
     with pytest.raises(InvalidArgument, match="pieces hold 5 rewards; offsets say 30"):

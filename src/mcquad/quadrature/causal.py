@@ -25,10 +25,9 @@ odd estimate cannot derail it:
   ``h`` may grow by up to 4x per update until the first update that does not ask
   for more than that (``D == 0`` asks for the maximum), so that an unknown
   signal is approached in ~log4(h) steps;
-- afterwards ``h`` changes by a factor in ``[0.9, 1.1]`` per update.  Measured on
-  smooth signals (benchmarks/quadrature_extra.py), smoothly varying steps keep
-  much of the cancellation of local errors that makes the uniform trapezoid hard
-  to beat; factors of 4 (a common ODE setting) gave errors 5-20x larger.
+- afterwards ``h`` changes by a factor in ``[0.9, 1.1]`` per update: smoothly
+  varying steps keep much of the cancellation of local errors that makes the
+  uniform trapezoid hard to beat (measured in benchmarks/README.md).
 
 Steps are never rejected: a live system cannot go back, so a too-large step
 is corrected only from the next one on.

@@ -2,7 +2,7 @@
 
 Numba caches a compiled function on disk only when it calls other compiled
 functions by name: a loop that takes its kernel as an argument, or a closure
-over it, is recompiled in every process (6-8 s each, measured).  So the
+over it, is recompiled in every process (benchmarks/README.md).  So the
 compiled samplers dispatch on a small integer, ``Rule.code``, through the
 functions below: this module is the one place that lists the compiled rules.
 A rule registered without a code (plain Python callables, see

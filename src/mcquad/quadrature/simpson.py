@@ -42,9 +42,8 @@ test looks at is a pivot; halves reuse their parent's quarter points.
 What Simpson converges to: the integral of the underlying smooth rate, not G.
 G, the trapezoid over every sample, differs from that integral by about
 ``(dt^2 / 12) (f'(T) - f'(0))`` (Euler-Maclaurin), so errors measured against G
-level off at that size once Simpson's own error is smaller (on the 50,000-sample
-smooth signals of benchmarks/quadrature_extra.py, |G - I| ~ 2e-4 for |G| ~ 5e4,
-and uniform Simpson reaches it at ~2,000 points).
+level off at that size once Simpson's own error is smaller (measured in
+benchmarks/README.md).
 """
 
 from __future__ import annotations

@@ -40,7 +40,7 @@ def _prefetch(typingctx, arr, idx):
     Adaptive traversal reads one sample per node at an address that depends on
     the previous decision, so on sets larger than the cache every node waits for
     memory; fetching both children's midpoints early overlaps those waits
-    (measured 10-40% faster on float32 sets of 40-400 MB, ~500 points each).
+    (measured in benchmarks/README.md).
     """
     def codegen(context, builder, signature, args):
         aryty = signature.args[0]

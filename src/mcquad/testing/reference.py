@@ -18,6 +18,22 @@ import math
 
 import numpy as np
 
+LENGTHS = (1, 2, 3, 4, 5, 6, 7, 9, 17, 100, 1000)
+"""Trajectory lengths the references are checked on: every short case, then a few long ones."""
+SETTINGS = [(1.0, 1.0), (0.01, 1.0), (3.0, 0.999), (1.0, 0.9)]
+"""(dt, gamma) pairs the references are checked on."""
+
+
+def check_pivots(res, L):
+    """Assert that a QuadResult's pivots are sorted unique int64 indices with both ends, and its
+    cost their count."""
+    p = res.pivots
+    assert p.dtype == np.int64
+    assert res.n_points == len(p) <= L
+    assert p[0] == 0 and p[-1] == L - 1
+    assert np.all(np.diff(p) > 0)
+
+
 def weight(i, dt, gamma):
     return gamma ** (i * dt)
 
@@ -281,3 +297,19 @@ def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
     if simpson:
         s = composite_simpson(r, piv, dt, gamma)
     return s, piv
+
+
+# -- signals for benchmarks -------------------------------------------------------------------------
+
+def smooth_rewards(rng, S, L):
+    """Smooth, MuJoCo-like reward rates: a level plus a few random slow oscillations, float32."""
+    t = np.arange(L) / L
+    k = 6
+    amp = rng.normal(size=(S, k)) / np.arange(1, k + 1)
+    freq = rng.uniform(1, 40, size=(S, k))
+    phase = rng.uniform(0, 2 * np.pi, size=(S, k))
+    out = np.ones((S, L), dtype=np.float32)
+    for m in range(k):
+        wave = amp[:, m:m + 1] * np.sin(2 * np.pi * freq[:, m:m + 1] * t + phase[:, m:m + 1])
+        out += wave.astype(np.float32)
+    return out

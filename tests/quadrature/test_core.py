@@ -15,7 +15,7 @@ from mcquad import TrajectorySet
 from mcquad import quadrature as q
 from mcquad.errors import InvalidArgument
 from mcquad.testing import reference as ref
-from mcquad.testing.reference import signals
+from mcquad.testing.reference import check_pivots, signals
 
 EPS = np.finfo(np.float64).eps
 LENGTHS = (1, 2, 3, 4, 5, 17, 1000)
@@ -121,7 +121,8 @@ def test_many_equal_single(dtype, parallel):
                 assert v.dtype == np.float64 and n.dtype == np.int64
             tols = [0.0, 1e-3, 0.5, 20.0]
             for accept in ("fine", "coarse"):
-                V, N = q.adaptive_many_tols(source, tols, dt=dt, gamma=gamma, accept=accept, parallel=parallel)
+                V, N = q.adaptive_many_tols(source, tols, dt=dt, gamma=gamma, accept=accept,
+                                            parallel=parallel)
                 assert V.shape == N.shape == (len(tols), len(trajs))
                 for k, tol in enumerate(tols):
                     v, n = q.adaptive_many(source, tol, dt=dt, gamma=gamma, accept=accept, parallel=parallel)
@@ -282,22 +283,14 @@ def test_prop_exact_on_linear_signals(L, alpha, beta, tol, h, accept):
         assert res.n_points == min(L, 3)
 
 
-def _check_pivots(res, L):
-    p = res.pivots
-    assert p.dtype == np.int64
-    assert res.n_points == len(p) <= L
-    assert p[0] == 0 and p[-1] == L - 1
-    assert np.all(np.diff(p) > 0)
-
-
 @settings(max_examples=100, deadline=None)
 @given(rewards_st, tol_st, st.integers(1, 400), dt_st, gamma_st, st.sampled_from(["fine", "coarse"]))
 def test_prop_pivots_valid_and_many_equals_single(r, tol, h, dt, gamma, accept):
     L = len(r)
     a = q.adaptive(r, tol, dt=dt, gamma=gamma, accept=accept)
     u = q.uniform(r, h, dt=dt, gamma=gamma)
-    _check_pivots(a, L)
-    _check_pivots(u, L)
+    check_pivots(a, L)
+    check_pivots(u, L)
     trajs = [r, r[: max(1, L // 2)]]
     va, na = q.adaptive_many(trajs, tol, dt=dt, gamma=gamma, accept=accept)
     vu, nu = q.uniform_many(trajs, h, dt=dt, gamma=gamma)
@@ -377,7 +370,8 @@ BAD_CALLS = [
     (lambda: q.adaptive_many([GOOD], 1.0, rule="simpsonn"), r"unknown rule 'simpsonn'"),
     (lambda: q.adaptive(GOOD, 1.0, accept="xyz"), r"unknown accept mode 'xyz' for rule 'trapezoid' "
                                                   r"\(valid: 'fine', 'coarse'\)"),
-    (lambda: q.adaptive_many([GOOD, np.array([1.0, np.nan])], 1.0), r"rewards must be finite .* trajectory 1 at index 1"),
+    (lambda: q.adaptive_many([GOOD, np.array([1.0, np.nan])], 1.0),
+     r"rewards must be finite .* trajectory 1 at index 1"),
     (lambda: q.uniform_many([GOOD, np.zeros(0)], 2), r"trajectories\[1\] is empty"),
     (lambda: q.full_many([GOOD, np.zeros((2, 2))]), r"trajectories\[1\] must be 1-D"),
     (lambda: q.full_many(3.0), r"trajectories must be a TrajectorySet, a reward source or a sequence"),
