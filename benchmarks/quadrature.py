@@ -70,7 +70,8 @@ def main(argv=None):
     t_np, t_ad0, t_full = t["np"], t["ad0"], t["full"]
     print(f"[1] L={L:,} float64, tol=0")
     print(f"    numpy.trapezoid       {t_np * 1e6:9.1f} us")
-    print(f"    quadrature.adaptive   {t_ad0 * 1e6:9.1f} us   ratio {t_ad0 / t_np:5.2f}x numpy (target <= 3x)")
+    print(f"    quadrature.adaptive   {t_ad0 * 1e6:9.1f} us   ratio {t_ad0 / t_np:5.2f}x numpy "
+          "(target <= 3x)")
     print(f"    quadrature.full       {t_full * 1e6:9.1f} us   ratio {t_full / t_np:5.2f}x numpy")
 
     # 2. batch adaptive at ~500 points per trajectory vs the recursive reference
@@ -110,7 +111,6 @@ def main(argv=None):
         t_ref, t_uref = t["ref"] / nref, t["uref"] / nref
         t_one, t_scan, t_mem, t_ser, t_par, t_user, t_upar, t_fnp, t_fm = (
             t[k] / S for k in ("one", "scan", "mem", "ser", "par", "user", "upar", "fnp", "fm"))
-        del loaded
 
     print(f"[2] adaptive_many, {S} x {L:,} float32, tol={tol:.4g}, mean points {n.mean():.0f}")
     print(f"    reference (pure Python, {nref} traj)  {t_ref * 1e6:9.1f} us/traj "
@@ -123,8 +123,8 @@ def main(argv=None):
           f" (rescans every sample for NaN/inf: {t_scan * 1e6:.1f} us/traj of it)")
     print(f"[3] uniform_many, h={h}, points {nu.mean():.0f}, loaded set")
     print(f"    reference                           {t_uref * 1e6:9.1f} us/traj")
-    print(f"    uniform_many serial                 {t_user * 1e6:9.2f} us/traj {t_uref / t_user:6.0f}x faster")
-    print(f"    uniform_many parallel               {t_upar * 1e6:9.2f} us/traj {t_uref / t_upar:6.0f}x faster")
+    for label, tu in (("serial  ", t_user), ("parallel", t_upar)):
+        print(f"    uniform_many {label}               {tu * 1e6:9.2f} us/traj {t_uref / tu:6.0f}x faster")
     print(f"    full_many vs numpy.trapezoid(X, axis=1): {t_fm * 1e6:.1f} vs {t_fnp * 1e6:.1f} us/traj "
           f"(ratio {t_fm / t_fnp:.2f}x)")
 

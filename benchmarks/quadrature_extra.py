@@ -95,7 +95,8 @@ def main(argv=None):
         return errs[ok].min() if ok.any() else np.nan
 
     base = {n: best("uniform trapezoid", n) for n in BUDGETS}
-    print(f"{S} {args.signal} trajectories x {L:,} samples (float32, dt = 1); mean |G| = {np.abs(G).mean():.4g}")
+    print(f"{S} {args.signal} trajectories x {L:,} samples (float32, dt = 1); "
+          f"mean |G| = {np.abs(G).mean():.4g}")
     print("mean |error| of the best parameter with mean points <= n, as a ratio to uniform trapezoid")
     head = "".join(f"{n:>9d}" for n in BUDGETS)
     print(f"{'method':31s}{head}   us/traj")
@@ -133,7 +134,6 @@ def main(argv=None):
         t_fast = best_time(fast, repeat=9) / nref
         print(f"  {name:30s} points {counts.mean():6.0f}   reference {t_slow * 1e6:9.1f} us   "
               f"compiled {t_fast * 1e6:7.1f} us   {t_slow / t_fast:6.0f}x faster")
-    del sub
     tmp.cleanup()
 
 

@@ -181,7 +181,8 @@ class TrajectorySet:
         except (json.JSONDecodeError, UnicodeDecodeError, OSError) as e:
             raise DataError(f"{str(root / 'meta.json')!r} is corrupt: {e}") from None
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-            raise DataError(f"{str(root)!r} is not a trajectory set (format {meta.get('format') if isinstance(meta, dict) else None!r})")
+            fmt = meta.get("format") if isinstance(meta, dict) else None
+            raise DataError(f"{str(root)!r} is not a trajectory set (format {fmt!r})")
         if meta.get("format_version") != FORMAT_VERSION:
             raise DataError(f"{str(root)!r} has format version {meta.get('format_version')!r}; "
                             f"this mcquad reads version {FORMAT_VERSION}")

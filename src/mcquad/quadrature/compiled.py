@@ -137,50 +137,17 @@ def adaptive_many(code, rewards, offsets, tols, dt, gamma, mode, parallel):
     return kernel(code, rewards, offsets, tols, dt, gamma, mode)
 
 
-TRAPEZOID_RULE = register_rule(
-    Rule(
-        name="trapezoid",
-        composite=trapezoid.composite,
-        split=trapezoid.split,
-        points=trapezoid.points,
-        accepted=trapezoid.accepted,
-        node=trapezoid.node,
-        node_points=trapezoid.node_points,
-        coarse=trapezoid.coarse,
-        root_points=trapezoid.root_points,
-        order=2,
-        error_constant=12.0,
-        panel=1,
-        min_points=2,
-        accept_modes=trapezoid.ACCEPT_MODES,
-        code=TRAPEZOID,
-        uniform=trapezoid.uniform,
-        adaptive=trapezoid.adaptive,
-        description="trapezoid rule; adaptive bisection with the strict "
-        "|Q(i,j) - Q(i,c) - Q(c,j)| > tol test",
-    )
-)
+def _register(module, name, code, **kw) -> Rule:
+    """Register the compiled rule whose pieces are the functions of ``module`` (same names as Rule's)."""
+    pieces = ("composite", "split", "points", "accepted", "node", "node_points", "root_points", "coarse",
+              "uniform", "adaptive")
+    return register_rule(Rule(name=name, code=code, accept_modes=module.ACCEPT_MODES,
+                              **{k: getattr(module, k) for k in pieces}, **kw))
 
-SIMPSON_RULE = register_rule(
-    Rule(
-        name="simpson",
-        composite=simpson.composite,
-        split=simpson.split,
-        points=simpson.points,
-        accepted=simpson.accepted,
-        node=simpson.node,
-        node_points=simpson.node_points,
-        coarse=simpson.coarse,
-        root_points=simpson.root_points,
-        order=4,
-        error_constant=180.0,
-        panel=2,
-        min_points=3,
-        accept_modes=simpson.ACCEPT_MODES,
-        code=SIMPSON,
-        uniform=simpson.uniform,
-        adaptive=simpson.adaptive,
-        description="composite Simpson (Cartwright's last interval); adaptive bisection with "
-        "|S2 - S1| > 15 tol",
-    )
-)
+
+TRAPEZOID_RULE = _register(trapezoid, "trapezoid", TRAPEZOID, order=2, error_constant=12.0, panel=1,
+                           min_points=2, description="trapezoid rule; adaptive bisection with the strict "
+                           "|Q(i,j) - Q(i,c) - Q(c,j)| > tol test")
+SIMPSON_RULE = _register(simpson, "simpson", SIMPSON, order=4, error_constant=180.0, panel=2, min_points=3,
+                         description="composite Simpson (Cartwright's last interval); adaptive bisection "
+                         "with |S2 - S1| > 15 tol")

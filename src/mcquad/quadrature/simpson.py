@@ -142,13 +142,7 @@ def _adaptive_core(r, tol, dt, gamma, mode, record, piv):
             c = (i + j) // 2
             c1 = (i + c) // 2
             c2 = (c + j) // 2
-            xi = wr(r, i, dt, gamma)
-            xc = wr(r, c, dt, gamma)
-            xj = wr(r, j, dt, gamma)
-            x1 = wr(r, c1, dt, gamma)
-            x2 = wr(r, c2, dt, gamma)
-            s1 = simp(xi, xc, xj, c - i, j - c, dt)
-            s2 = simp(xi, x1, xc, c1 - i, c - c1, dt) + simp(xc, x2, xj, c2 - c, j - c2, dt)
+            s1, s2 = panel(r, i, j, dt, gamma)
             if abs(s2 - s1) > 15.0 * t or t == 0.0:
                 si[top] = c
                 sj[top] = j
@@ -160,12 +154,7 @@ def _adaptive_core(r, tol, dt, gamma, mode, record, piv):
                 sd[top + 1] = d + 1
                 top += 2
                 continue
-            if mode == 0:
-                v = s2
-            elif mode == 1:
-                v = s1
-            else:
-                v = s2 + (s2 - s1) / 15.0
+            v = _accept(s1, s2, mode)
             if record:
                 piv[n] = c1
                 piv[n + 1] = c
@@ -177,8 +166,8 @@ def _adaptive_core(r, tol, dt, gamma, mode, record, piv):
 
 
 @jit
-def split(r, i, j, t, dt, gamma):
-    """The adaptive kernel's test on [i, j] (j - i > 4) at tolerance t, with its expressions."""
+def panel(r, i, j, dt, gamma):
+    """(S1, S2) on [i, j] (j - i > 4): S1 = S(i, c, j), S2 = S(i, c1, c) + S(c, c2, j)."""
     c = (i + j) // 2
     c1 = (i + c) // 2
     c2 = (c + j) // 2
@@ -189,6 +178,23 @@ def split(r, i, j, t, dt, gamma):
     x2 = wr(r, c2, dt, gamma)
     s1 = simp(xi, xc, xj, c - i, j - c, dt)
     s2 = simp(xi, x1, xc, c1 - i, c - c1, dt) + simp(xc, x2, xj, c2 - c, j - c2, dt)
+    return s1, s2
+
+
+@jit
+def _accept(s1, s2, mode):
+    """The value of an accepted interval: S2 (fine), S1 (coarse) or S2 + (S2 - S1)/15 (richardson)."""
+    if mode == 0:
+        return s2
+    if mode == 1:
+        return s1
+    return s2 + (s2 - s1) / 15.0
+
+
+@jit
+def split(r, i, j, t, dt, gamma):
+    """Adaptive: the test on [i, j] (j - i > 4) at tolerance t."""
+    s1, s2 = panel(r, i, j, dt, gamma)
     return abs(s2 - s1) > 15.0 * t or t == 0.0
 
 
@@ -202,21 +208,9 @@ def points(i, j):
 
 @jit
 def accepted(r, i, j, dt, gamma, mode):
-    """Adaptive: the value of an accepted interval (j - i > 4): S2 (fine), S1 (coarse), S2 + (S2 - S1)/15."""
-    c = (i + j) // 2
-    c1 = (i + c) // 2
-    c2 = (c + j) // 2
-    xi = wr(r, i, dt, gamma)
-    xc = wr(r, c, dt, gamma)
-    xj = wr(r, j, dt, gamma)
-    s1 = simp(xi, xc, xj, c - i, j - c, dt)
-    s2 = simp(xi, wr(r, c1, dt, gamma), xc, c1 - i, c - c1, dt) + \
-        simp(xc, wr(r, c2, dt, gamma), xj, c2 - c, j - c2, dt)
-    if mode == 0:
-        return s2
-    if mode == 1:
-        return s1
-    return s2 + (s2 - s1) / 15.0
+    """Adaptive: the value of an accepted interval (j - i > 4), ``mode`` an index in ACCEPT_MODES."""
+    s1, s2 = panel(r, i, j, dt, gamma)
+    return _accept(s1, s2, mode)
 
 
 def node_points(i, j):
@@ -266,12 +260,7 @@ def node(r, i, j, dt, gamma, record, piv, n):
     if record:
         piv[n] = c1
         piv[n + 1] = c2
-    xi = wr(r, i, dt, gamma)
-    xc = wr(r, c, dt, gamma)
-    xj = wr(r, j, dt, gamma)
-    s1 = simp(xi, xc, xj, c - i, j - c, dt)
-    s2 = simp(xi, wr(r, c1, dt, gamma), xc, c1 - i, c - c1, dt) + \
-        simp(xc, wr(r, c2, dt, gamma), xj, c2 - c, j - c2, dt)
+    s1, s2 = panel(r, i, j, dt, gamma)
     return s2, abs(s2 - s1) / 15.0, False
 
 
