@@ -90,7 +90,7 @@ def test_bad_tables(values, costs, match):
 
 
 @pytest.mark.parametrize("costs,match", [
-    ([1.5, 2.0], "costs must be integers"),         # was truncated to 1
+    ([1.5, 2.0], "costs must be integers"),  # not 1 point
     ([1.0, np.nan], "costs must be integers"),
     ([True, False], "costs must be integers"),
     (["a", "b"], "costs must be integers"),
