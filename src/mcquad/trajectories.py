@@ -92,13 +92,21 @@ class TrajectorySet:
         self.seeds = seeds
         self.dt = float(dt)
         self.meta = dict(meta or {})
+        self._mapped = None  # the read-only memory map load() gave (see rewards_known_finite)
+        self._finite = False
 
     # -- construction -------------------------------------------------------------
     @classmethod
     def from_list(cls, trajectories: Sequence[np.ndarray], seeds=None, dt: float = 1.0,
                   meta: dict | None = None, dtype=np.float64) -> "TrajectorySet":
         """Build a set from a list of 1-D reward arrays."""
-        trajectories = [np.asarray(r, dtype=dtype).reshape(-1) for r in trajectories]
+        if isinstance(trajectories, np.ndarray) and trajectories.ndim == 1 and trajectories.dtype != object:
+            raise InvalidArgument("trajectories must be a sequence of 1-D reward arrays, got one 1-D array "
+                                  "(for a single trajectory pass [rewards])")
+        trajectories = [np.asarray(r, dtype=dtype) for r in trajectories]
+        for s, r in enumerate(trajectories):
+            if r.ndim != 1:
+                raise InvalidArgument(f"trajectories[{s}] must be 1-D, got shape {r.shape}")
         lengths = np.array([len(r) for r in trajectories], dtype=np.int64)
         offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
         rewards = np.concatenate(trajectories) if trajectories else np.zeros(0, dtype)
@@ -127,9 +135,23 @@ class TrajectorySet:
         """(S,) int64 number of samples L_s of each trajectory."""
         return np.diff(self.offsets)
 
+    @property
+    def rewards_known_finite(self) -> bool:
+        """True when the rewards are finite and cannot change: a read-only memory map (as :meth:`load`
+        gives, checksums verified) scanned once, on first access.  False for rewards held in memory
+        (they may be modified), which readers such as :mod:`mcquad.quadrature` then scan themselves.
+        """
+        r = self.rewards
+        if r is not self._mapped:  # in memory, or replaced since load
+            return False
+        if not self._finite:
+            self._finite = all(np.isfinite(r[a:a + _CHUNK]).all() for a in range(0, r.shape[0], _CHUNK))
+        return self._finite
+
     def __repr__(self) -> str:
         env = self.meta.get("env_id", "?")
-        return f"TrajectorySet(env={env!r}, n={len(self)}, dt={self.dt}, max_len={self.lengths.max(initial=0)})"
+        return (f"TrajectorySet(env={env!r}, n={len(self)}, dt={self.dt}, "
+                f"max_len={self.lengths.max(initial=0)})")
 
     # -- files ------------------------------------------------------------------------
     def save(self, path, *, overwrite: bool = False) -> Path:
@@ -159,7 +181,8 @@ class TrajectorySet:
         except (json.JSONDecodeError, UnicodeDecodeError, OSError) as e:
             raise DataError(f"{str(root / 'meta.json')!r} is corrupt: {e}") from None
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
-            raise DataError(f"{str(root)!r} is not a trajectory set (format {meta.get('format') if isinstance(meta, dict) else None!r})")
+            fmt = meta.get("format") if isinstance(meta, dict) else None
+            raise DataError(f"{str(root)!r} is not a trajectory set (format {fmt!r})")
         if meta.get("format_version") != FORMAT_VERSION:
             raise DataError(f"{str(root)!r} has format version {meta.get('format_version')!r}; "
                             f"this mcquad reads version {FORMAT_VERSION}")
@@ -183,6 +206,8 @@ class TrajectorySet:
                      dt=meta.get("dt", 1.0), meta=meta)
         except (InvalidArgument, TypeError, ValueError) as e:  # e.g. dt or an array of the wrong kind
             raise DataError(f"{str(root)!r} is inconsistent: {e}") from None
+        if mmap:
+            ts._mapped = ts.rewards
         return ts
 
     def subset(self, index) -> "TrajectorySet":
@@ -197,6 +222,9 @@ class TrajectorySet:
         meta = {k: v for k, v in self.meta.items() if k not in ("sha256", "created_at")}
         meta.update(meta_update or {})
         return TrajectorySet(new, self.offsets, self.seeds, dt=self.dt, meta=meta)
+
+
+_CHUNK = 1 << 18  # rewards scanned in chunks: no temporary as large as a memory-mapped set
 
 
 def _check_layout(n_rewards: int, offsets: np.ndarray, seeds: np.ndarray, dt) -> None:
