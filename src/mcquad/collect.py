@@ -2,7 +2,8 @@
 
 Start state ``s`` is the state after ``env.reset(seed=seed0 + s)``.  Seeds are
 split into chunks, each chunk is one job run by the env class's batched
-simulator (``rollout_batch``), and each finished chunk is written atomically
+simulator (``rollout_batch`` of :class:`mcquad.envs.protocol.BatchedEnv`,
+whose names this module reads directly), and each finished chunk is written atomically
 to ``<out>.partial/`` so an interrupted collection resumes where it stopped.
 """
 
@@ -10,7 +11,6 @@ from __future__ import annotations
 
 import fcntl
 import functools
-import inspect
 import json
 import shutil
 import zipfile
@@ -42,8 +42,7 @@ def _chunk_job(job, on_steps=None):
     if path is not None and Path(path).is_file():
         return path
     cls = env_class(env_id)
-    kw = {} if on_steps is None else {"on_steps": on_steps}
-    rewards = cls.rollout_batch(np.asarray(seeds), resolve(policy), horizon=horizon, **kw, **env_kwargs)
+    rewards = cls.rollout_batch(seeds, resolve(policy), horizon=horizon, on_steps=on_steps, **env_kwargs)
     lengths = np.array([len(r) for r in rewards], dtype=np.int64)
     flat = np.concatenate(rewards) if rewards else np.zeros(0)
     if path is None:
@@ -55,7 +54,10 @@ def _chunk_job(job, on_steps=None):
 
 
 def _serial_with_steps(jobs, horizon: int, desc: str, progress: bool) -> list:
-    """Run the chunks in this process under one bar of (start, fine step) pairs, i.e. in steps/s."""
+    """Run the chunks in this process under one bar of (start, fine step) pairs, i.e. in steps/s.
+
+    ``horizon``: fine steps of a trajectory that does not terminate (``trajectory_steps``).
+    """
     from tqdm.auto import tqdm
 
     def on_disk(job):
@@ -105,16 +107,15 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
     TrajectorySet with ``dt = 1.0`` (time in fine steps) unless the env class
     says otherwise (``trajectory_dt``); ``meta`` holds the spec.
     """
-    if not isinstance(n_starts, (int, np.integer)) or n_starts < 1:
+    if isinstance(n_starts, bool) or not isinstance(n_starts, (int, np.integer)) or n_starts < 1:
         raise InvalidArgument(f"n_starts must be a positive integer, got {n_starts!r}")
-    if horizon is not None and (not isinstance(horizon, (int, np.integer)) or horizon < 1):
-        raise InvalidArgument(f"horizon must be a positive integer, got {horizon!r}")
     env_kwargs = dict(env_kwargs or {})
     if "horizon" in env_kwargs:
         raise InvalidArgument("horizon is collect()'s own argument (fine steps), not an env kwarg")
     cls = env_class(env_id)
     resolve(policy)  # fail early on an unknown policy name
     fine_dt = cls.fine_dt(**env_kwargs)  # ... and on bad env kwargs, before any work starts
+    steps = cls.trajectory_steps(horizon, **env_kwargs)  # ... and on a bad horizon
     spec = collection_spec(env_id, policy, n_starts, seed0=seed0, horizon=horizon, env_kwargs=env_kwargs)
     out = Path(out) if out is not None else None
     if out is not None and out.exists():
@@ -126,8 +127,8 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
             return existing
         if not force:
             raise OutputExists(f"output {str(out)!r} already holds a different run (use --force to replace it)")
-    engine = engine or getattr(cls, "default_engine", "joblib")
-    chunk_size = chunk_size or getattr(cls, "default_chunk_size", 100)
+    engine = engine or cls.default_engine
+    chunk_size = chunk_size or cls.default_chunk_size
     seeds = np.arange(seed0, seed0 + n_starts, dtype=np.int64)
     chunks = [seeds[i:i + chunk_size] for i in range(0, n_starts, chunk_size)]
     partial = None
@@ -142,15 +143,15 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
     jobs = [(env_id, policy, c.tolist(), horizon, env_kwargs,
              None if partial is None else str(partial / f"chunk-{k:05d}-{chunk_size}.npz"))
             for k, c in enumerate(chunks)]
-    if engine == "serial" and "on_steps" in inspect.signature(cls.rollout_batch).parameters:
-        results = _serial_with_steps(jobs, horizon or cls.horizon, f"collect {env_id}", progress)
+    if engine == "serial":
+        results = _serial_with_steps(jobs, steps, f"collect {env_id}", progress)
     else:
         results = run_jobs(_chunk_job, jobs, engine=engine, n_jobs=n_jobs, address=address,
                            progress=progress, desc=f"collect {env_id}")
     lengths = np.concatenate([_chunk_part(res, "lengths") for res in results])
     offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
-    dtype = dtype or getattr(cls, "reward_dtype", np.float64)
-    dt = getattr(cls, "trajectory_dt", lambda **kw: 1.0)(**env_kwargs)
+    dtype = dtype or cls.reward_dtype
+    dt = cls.trajectory_dt(**env_kwargs)
     meta = {**spec, "spec": spec, "fine_dt_seconds": fine_dt, "policy": spec["policy"]}
     if out is not None:
         # Streamed from the chunk files to rewards.npy: the peak is one chunk, not the set.

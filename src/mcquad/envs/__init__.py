@@ -3,16 +3,20 @@
 Every environment class is a real ``gymnasium.Env`` and also offers a batched
 simulator for fast collection, the classmethod::
 
-    rollout_batch(seeds, policy, *, horizon=None, **env_kwargs) -> list[np.ndarray]
+    rollout_batch(seeds, policy, *, horizon=None, on_steps=None, **env_kwargs) -> list[np.ndarray]
 
 which returns, for each reset seed, the 1-D array of per-fine-step rewards of
 the episode (until termination or the horizon), equal to what stepping the
-``Env`` itself would give.
+``Env`` itself would give.  The whole contract is :mod:`mcquad.envs.protocol`;
+:func:`check_batched_env` checks a class against it.
 """
 
 from __future__ import annotations
 
 import gymnasium
+
+from .checker import check_batched_env, probe_policy
+from .protocol import BatchedEnv, BatchedEnvBase
 
 _ENVS = {
     # id: (entry point, default max_episode_steps or None when the env sets its own horizon)
@@ -25,6 +29,9 @@ _ENVS = {
     "mcquad/Ant-v0": "mcquad.envs.mujoco:AntEnv",
     "mcquad/LinearQuadratic-v0": "mcquad.envs.linear:LinearQuadraticEnv",
 }
+
+
+__all__ = ["BatchedEnv", "BatchedEnvBase", "check_batched_env", "env_class", "env_ids", "probe_policy"]
 
 
 def _register() -> None:

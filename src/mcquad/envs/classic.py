@@ -37,6 +37,7 @@ from gymnasium.utils import seeding
 from numba import njit
 
 from ..errors import InvalidArgument
+from .protocol import BatchedEnvBase, StepCounter, check_horizon, check_seeds
 
 # Gymnasium CartPole-v1 constants, spelled and combined exactly as there so
 # that every floating-point operation is the same one.
@@ -69,14 +70,6 @@ def _check_refine(refine) -> int:
     return int(refine)
 
 
-def _check_horizon(horizon, default: int) -> int:
-    if horizon is None:
-        return default
-    if isinstance(horizon, bool) or not isinstance(horizon, numbers.Integral) or horizon < 1:
-        raise InvalidArgument(f"horizon must be a positive integer, got {horizon!r}")
-    return int(horizon)
-
-
 def _check_reward(reward) -> bool:
     """True for the smooth CartPole reward."""
     if reward not in CARTPOLE_REWARDS:
@@ -87,13 +80,6 @@ def _check_reward(reward) -> bool:
 def _no_unknown(kwargs: dict) -> None:
     if kwargs:
         raise InvalidArgument(f"unknown env argument {next(iter(kwargs))!r}")
-
-
-def _check_seeds(seeds) -> np.ndarray:
-    arr = np.asarray(seeds)
-    if arr.ndim != 1 or (arr.size and (arr.dtype.kind not in "iu" or arr.min() < 0)):
-        raise InvalidArgument(f"seeds must be a 1-D sequence of non-negative integers, got {seeds!r}")
-    return arr.astype(np.int64)
 
 
 @njit(cache=True)
@@ -168,20 +154,21 @@ def _mountaincar_kernel(states, actions, delta, smooth, alive, k, rewards):
     return terminated, -1
 
 
-class _FineEnv(gymnasium.Env):
-    """Shared step/reset/batched-rollout machinery; subclasses set the physics."""
+class _FineEnv(BatchedEnvBase, gymnasium.Env):
+    """Shared step/reset/batched-rollout machinery; subclasses set the physics.
+
+    ``horizon`` (class) is the horizon at the default ``refine``; an instance's is its own.
+    """
 
     metadata = {"render_modes": []}
     _obs_dim: int
     _kernel = None
     _base_horizon: int
-    reward_dtype = np.float64
-    default_engine = "joblib"
-    default_chunk_size = 100
 
     def __init__(self, refine: int = 100, horizon: int | None = None, render_mode: str | None = None):
         self.refine = _check_refine(refine)
-        self.horizon = _check_horizon(horizon, self._base_horizon * self.refine)
+        horizon = check_horizon(horizon)
+        self.horizon = self._base_horizon * self.refine if horizon is None else horizon
         if render_mode is not None:
             raise InvalidArgument(f"render_mode {render_mode!r} is not supported (no rendering)")
         self.render_mode = None
@@ -231,13 +218,21 @@ class _FineEnv(gymnasium.Env):
     @classmethod
     def start_states(cls, seeds) -> np.ndarray:
         """(n, obs_dim) float64: the state after ``reset(seed=s)`` for each seed."""
-        seeds = _check_seeds(seeds)
+        seeds = check_seeds(seeds)
         low, high = cls._reset_bounds
         return np.array([cls._start_state(seeding.np_random(int(s))[0], low, high) for s in seeds],
                         dtype=np.float64).reshape(len(seeds), cls._obs_dim)
 
     @classmethod
-    def rollout_batch(cls, seeds, policy, *, horizon: int | None = None, refine: int = 100, **kw) -> list[np.ndarray]:
+    def trajectory_steps(cls, horizon: int | None = None, refine: int = 100, **kw) -> int:
+        """``horizon`` if given, else the env's ``base horizon * refine`` fine steps."""
+        cls._params(refine=refine, **kw)
+        horizon = check_horizon(horizon)
+        return cls._base_horizon * refine if horizon is None else horizon
+
+    @classmethod
+    def rollout_batch(cls, seeds, policy, *, horizon: int | None = None, on_steps=None, refine: int = 100,
+                      **kw) -> list[np.ndarray]:
         """Roll out ``policy`` from the reset state of every seed, all in lock-step.
 
         Parameters
@@ -247,6 +242,7 @@ class _FineEnv(gymnasium.Env):
             (the Env's observations), ``t`` (n_alive,) float64 simulated time of
             each row (see the module docstring for units); called once per fine step.
         horizon : maximum fine steps (default: the env's horizon at this ``refine``).
+        on_steps : optional progress callback (:mod:`mcquad.envs.protocol`).
 
         Returns
         -------
@@ -254,12 +250,12 @@ class _FineEnv(gymnasium.Env):
         termination (inclusive) or the horizon: exactly what stepping the Env
         from the same reset gives.
         """
-        refine = _check_refine(refine)
+        horizon = cls.trajectory_steps(horizon, refine=refine, **kw)
         step_size, smooth = cls._params(refine=refine, **kw)
         step_time = cls.fine_dt(refine=refine, **kw)
-        horizon = _check_horizon(horizon, cls._base_horizon * refine)
         states = cls.start_states(seeds)
         n = len(states)
+        counter = StepCounter(on_steps, n)
         rewards = np.empty((n, horizon), dtype=np.float64)
         lengths = np.full(n, horizon, dtype=np.int64)
         alive = np.arange(n, dtype=np.int64)
@@ -279,6 +275,8 @@ class _FineEnv(gymnasium.Env):
                 lengths[alive[terminated]] = k + 1
                 keep = ~terminated
                 states, alive = states[keep], alive[keep]
+            counter.tick(k)
+        counter.close(n * horizon)
         return [rewards[j, :lengths[j]].copy() for j in range(n)]
 
 
@@ -301,6 +299,7 @@ class CartPoleEnv(_FineEnv):
     _obs_dim = 4
     _kernel = staticmethod(_cartpole_kernel)
     _base_horizon = 500
+    horizon = 500 * 100
     _reset_bounds = (-0.05, 0.05)
     _zero_after_end = True
     _action_space = spaces.Discrete(2)
@@ -348,6 +347,7 @@ class MountainCarEnv(_FineEnv):
     _obs_dim = 2
     _kernel = staticmethod(_mountaincar_kernel)
     _base_horizon = 200
+    horizon = 200 * 100
     _reset_bounds = (-0.6, -0.4)
     _zero_after_end = False
     _action_space = spaces.Discrete(3)

@@ -36,6 +36,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 
 from ..errors import InvalidArgument
+from .protocol import BatchedEnvBase, StepCounter, check_horizon, check_seeds
 
 DEFAULTS = dict(a=1.0, b=1.0, sigma=0.5, k=2.0, q=1.0, r=0.1, x0_mean=1.0, x0_std=0.5, T=2.0, dt=1e-3)
 _NONNEG = ("sigma", "x0_std", "q", "r")
@@ -64,11 +65,8 @@ def _params(**kw) -> dict:
 def _length(p: dict, horizon) -> int:
     """Samples per episode: ``T/dt + 1``, or ``horizon`` when that is smaller."""
     full = int(round(p["T"] / p["dt"])) + 1
-    if horizon is None:
-        return full
-    if isinstance(horizon, bool) or not isinstance(horizon, numbers.Integral) or horizon < 1:
-        raise InvalidArgument(f"horizon must be a positive integer (samples), got {horizon!r}")
-    return min(int(horizon), full)
+    horizon = check_horizon(horizon)
+    return full if horizon is None else min(horizon, full)
 
 
 def _check_gamma(gamma) -> float:
@@ -89,7 +87,7 @@ def _int_t_exp(lam: float, t: float) -> float:
     return (math.exp(lam * t) * (lam * t - 1) + 1) / (lam * lam)
 
 
-class LinearQuadraticEnv(gymnasium.Env):
+class LinearQuadraticEnv(BatchedEnvBase, gymnasium.Env):
     """Stochastic scalar linear system under linear feedback (see the module docstring).
 
     Parameters (all floats; defaults in :data:`DEFAULTS`)
@@ -108,7 +106,7 @@ class LinearQuadraticEnv(gymnasium.Env):
     """
 
     metadata = {"render_modes": []}
-    reward_dtype = np.float64
+    horizon = 2001  # samples at the defaults: T / dt + 1
     default_engine = "serial"  # vectorised NumPy: a chunk takes milliseconds, worker start-up would dominate
     default_chunk_size = 1000
 
@@ -164,19 +162,27 @@ class LinearQuadraticEnv(gymnasium.Env):
         return _params(**kw)["dt"]
 
     @classmethod
-    def rollout_batch(cls, seeds, policy, *, horizon: int | None = None, **kw) -> list[np.ndarray]:
+    def trajectory_steps(cls, horizon: int | None = None, **kw) -> int:
+        """Samples per episode: ``T/dt + 1``, or ``horizon`` when that is smaller."""
+        return _length(_params(**kw), horizon)
+
+    @classmethod
+    def rollout_batch(cls, seeds, policy, *, horizon: int | None = None, on_steps=None,
+                      **kw) -> list[np.ndarray]:
         """The reward-rate samples of one episode per reset seed, all in lock-step.
 
         seeds : (n,) non-negative ints.  policy : ``policy(obs (n, 1) float32, t (n,) seconds) ->
         (n, 1)`` offsets, called once per step.  Returns n float64 arrays of length
         ``L = T/dt + 1`` (or ``horizon``), equal to stepping the Env from ``reset(seed=s)``.
+        ``on_steps``: optional progress callback (:mod:`mcquad.envs.protocol`).
         """
         p = _params(**kw)
         L = _length(p, horizon)
-        seeds = np.asarray(seeds)
-        if seeds.ndim != 1 or (seeds.size and (seeds.dtype.kind not in "iu" or seeds.min() < 0)):
-            raise InvalidArgument(f"seeds must be a 1-D sequence of non-negative integers, got {seeds!r}")
+        seeds = check_seeds(seeds)
         n = len(seeds)
+        if n == 0:
+            return []
+        counter = StepCounter(on_steps, n)
         x = np.empty(n)
         noise = np.empty((n, max(L - 1, 0)))
         for j, s in enumerate(seeds):
@@ -194,6 +200,8 @@ class LinearQuadraticEnv(gymnasium.Env):
             rewards[:, i] = -(q * x * x + r * u * u)
             if i < L - 1:
                 x = x + (a * x + b * u) * dt + sdt * noise[:, i]
+            counter.tick(i)
+        counter.close(n * L)
         return list(rewards)
 
     @classmethod

@@ -59,6 +59,7 @@ from gymnasium.envs.mujoco.swimmer_v5 import SwimmerEnv as _SwimmerV5
 
 from ..engines import default_jobs
 from ..errors import InvalidArgument
+from .protocol import BatchedEnvBase, StepCounter, check_seeds
 
 FINE_DT = 0.001
 _STATE = int(mujoco.mjtState.mjSTATE_INTEGRATION)
@@ -141,7 +142,11 @@ class _Lane:
     def run(self, policy, horizon, lock, on_steps, failed, every=250):
         """Step until every row is finished or ``failed`` (an Event) is set; report
         progress every ``every`` fine steps; set ``failed`` on an error."""
-        n, reported = len(self.lengths), 0
+        def report(k):
+            with lock:
+                on_steps(k)
+
+        counter = StepCounter(report, len(self.lengths), every)
         try:
             for k in range(horizon):
                 with lock:
@@ -149,21 +154,17 @@ class _Lane:
                 self.step()
                 if not self.finish(k) or failed.is_set():
                     break
-                if k % every == every - 1:
-                    with lock:
-                        on_steps(n * every)
-                    reported += n * every
+                counter.tick(k)
         except BaseException:
             failed.set()  # stops the other lane too
             raise
-        with lock:
-            on_steps(n * horizon - reported)
+        counter.close(len(self.lengths) * horizon)
 
     def result(self):
         return [self.rewards[i, :self.lengths[i]] for i in range(len(self.lengths))]
 
 
-class _FineMujoco:
+class _FineMujoco(BatchedEnvBase):
     """Mixin turning a Gymnasium v5 MuJoCo env into its dt = 0.001 version."""
 
     horizon = 50_000
@@ -226,10 +227,8 @@ class _FineMujoco:
         list of S float64 arrays, reward of each fine step; a trajectory ends at
         (and includes) its terminating step, else after ``horizon`` steps.
         """
-        seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
-        horizon = cls.horizon if horizon is None else int(horizon)
-        if horizon < 1:
-            raise InvalidArgument(f"horizon must be a positive integer, got {horizon!r}")
+        seeds = check_seeds(seeds)
+        horizon = cls.trajectory_steps(horizon)
         env = cls(**env_kwargs)
         n = len(seeds)
         if n == 0:

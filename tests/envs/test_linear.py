@@ -12,6 +12,7 @@ from scipy.integrate import quad, solve_ivp
 import mcquad  # noqa: F401  (registers mcquad/ ids)
 from mcquad import quadrature as q
 from mcquad.collect import collect
+from mcquad.envs import check_batched_env
 from mcquad.envs.linear import DEFAULTS, LinearQuadraticEnv as LQ
 from mcquad.errors import InvalidArgument
 from mcquad.policies import load
@@ -25,30 +26,18 @@ def test_check_env():
         check_env(gymnasium.make(ID, T=0.05).unwrapped, skip_render_check=True)
 
 
-def _step_env(seed, policy, **kw):
-    env = gymnasium.make(ID, **kw)
-    obs, info = env.reset(seed=seed)
-    out, trunc = [], False
-    while not trunc:
-        obs, r, term, trunc, info = env.step(policy(obs[None], np.array([info["t"]]))[0])
-        assert not term
-        out.append(r)
-    assert info["t"] == pytest.approx(len(out) * env.unwrapped.params["dt"])
-    return np.array(out)
-
-
 def _wiggle(obs, t):  # a non-zero, state- and time-dependent offset
     return np.clip(np.sin(7 * t)[:, None] * 0.5 + 0.1 * obs, -1, 1).astype(np.float32)
 
 
-@pytest.mark.parametrize("policy", [load("linear/zero"), _wiggle])
-def test_batched_equals_env_bitwise(policy):
+@pytest.mark.parametrize("policy", [load("linear/zero"), _wiggle, None])
+@pytest.mark.parametrize("horizon", [None, 12])
+def test_batched_env_protocol(policy, horizon):
+    # bit for bit against Env.step (whose info["t"] the policy gets), batch invariant, seeds/horizon handled
     kw = dict(T=0.3, dt=0.01, sigma=0.7, a=0.3)
-    batch = LQ.rollout_batch([0, 5, 9], policy, **kw)
-    for s, r in zip([0, 5, 9], batch):
-        assert len(r) == 31
-        assert np.array_equal(r, _step_env(s, policy, **kw))
-    assert not np.array_equal(batch[0], LQ.rollout_batch([5], policy, **kw)[0])
+    batch = check_batched_env(LQ, policy, seeds=[0, 5, 9, 2], horizon=horizon, **kw)
+    assert [len(r) for r in batch] == [horizon or 31] * 4
+    assert not np.array_equal(batch[0], batch[1])  # the seed matters
 
 
 def test_offset_changes_rewards():

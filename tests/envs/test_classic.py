@@ -10,9 +10,11 @@ from gymnasium.utils.env_checker import check_env
 
 import mcquad  # noqa: F401  (registers mcquad/ ids)
 from mcquad.collect import collect
+from mcquad.envs import check_batched_env
 from mcquad.envs.classic import THETA_THRESHOLD, CartPoleEnv, MountainCarEnv
 from mcquad.errors import InvalidArgument
 from mcquad.policies import load
+from mcquad.policies.classic import CartPoleDrop
 
 ENVS = [  # (our id, Gymnasium's id, our class, number of actions)
     ("mcquad/CartPole-v0", "CartPole-v1", CartPoleEnv, 2),
@@ -123,38 +125,25 @@ class _Chaotic:
         return (np.floor(np.abs(obs[:, 0]) * 1e4 + np.abs(obs[:, 1]) * 1e3).astype(np.int64)) % self.n_actions
 
 
-def _env_rollout(cls, seed, policy, horizon=None, **kw):
-    """The slow, obvious reference: step the Env one fine step at a time."""
-    env = cls(horizon=horizon, **kw)
-    obs, info = env.reset(seed=int(seed))
-    rewards = []
-    while True:
-        a = policy(obs[None, :], np.array([info["t"]]))[0]
-        obs, r, term, trunc, info = env.step(a)
-        rewards.append(r)
-        if term or trunc:
-            return np.array(rewards)
-
-
-CASES = [  # (class, policy, env kwargs, horizon)
+CASES = [  # (class, policy, env kwargs, horizon); None: a probe policy of check_batched_env
     (CartPoleEnv, "cartpole/drop", {"refine": 5}, None),
     (CartPoleEnv, "cartpole/drop", {"refine": 10, "reward": "smooth"}, None),
     (CartPoleEnv, "cartpole/balance", {"refine": 5, "reward": "smooth"}, 800),
     (CartPoleEnv, _Chaotic(2), {"refine": 10, "reward": "smooth"}, None),
+    (CartPoleEnv, None, {"refine": 1}, 200),
     (MountainCarEnv, "mountaincar/energy", {"refine": 5}, None),
     (MountainCarEnv, _Chaotic(3), {"refine": 2}, 300),
+    (MountainCarEnv, None, {"refine": 3}, 300),
 ]
 
 
 @pytest.mark.parametrize("cls, policy, kwargs, horizon", CASES)
-def test_batched_equals_env(cls, policy, kwargs, horizon):
+def test_batched_env_protocol(cls, policy, kwargs, horizon):
+    # bit for bit against Env.step, batch invariant, seeds/horizon/progress handled
     policy = load(policy) if isinstance(policy, str) else policy
-    seeds = [0, 1, 5, 12, 99, 1234]
-    batched = cls.rollout_batch(seeds, policy, horizon=horizon, **kwargs)
-    for seed, rewards in zip(seeds, batched):
-        ref = _env_rollout(cls, seed, policy, horizon=horizon, **kwargs)
-        assert rewards.dtype == np.float64 and rewards.ndim == 1
-        assert np.array_equal(rewards, ref)
+    batched = check_batched_env(cls, policy, seeds=[0, 1, 5, 12, 99, 1234], horizon=horizon, **kwargs)
+    if isinstance(policy, CartPoleDrop):
+        assert len({len(r) for r in batched}) > 1  # the check covered terminations at different steps
 
 
 @pytest.mark.parametrize("cls, policy, kwargs", [
@@ -162,10 +151,7 @@ def test_batched_equals_env(cls, policy, kwargs, horizon):
     (MountainCarEnv, "mountaincar/energy", {}),
 ])
 def test_batched_equals_env_at_refine_100(cls, policy, kwargs):
-    policy = load(policy)
-    seeds = [3, 42]
-    for seed, rewards in zip(seeds, cls.rollout_batch(seeds, policy, refine=100, **kwargs)):
-        assert np.array_equal(rewards, _env_rollout(cls, seed, policy, refine=100, **kwargs))
+    check_batched_env(cls, load(policy), seeds=[3, 42], horizon=None, refine=100, **kwargs)
 
 
 def test_collect_uses_the_batched_simulator():
@@ -199,12 +185,6 @@ def test_bad_reward(reward):
 
 def test_bad_batch_arguments():
     pol = load("cartpole/balance")
-    with pytest.raises(InvalidArgument, match="horizon"):
-        CartPoleEnv.rollout_batch([0], pol, horizon=0)
-    with pytest.raises(InvalidArgument, match="seeds"):
-        CartPoleEnv.rollout_batch([-1], pol)
-    with pytest.raises(InvalidArgument, match="seeds"):
-        CartPoleEnv.rollout_batch([0.5], pol)
     with pytest.raises(InvalidArgument, match="colour"):
         MountainCarEnv.rollout_batch([0], pol, colour="red")
     with pytest.raises(InvalidArgument, match="action"):
