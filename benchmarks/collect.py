@@ -10,7 +10,11 @@ For each MuJoCo env, side by side in one run, over the same reset states:
   2x128 float32 MLP of Linear, LayerNorm, ReLU blocks and a tanh output,
   evaluated by :class:`mcquad.policies.mlp.MLPPolicy`) on the batch every fine
   step, rewards computed, only rewards kept.  ``--width W`` uses a random
-  2xW MLP of the same form instead (e.g. 256, a heavier policy).
+  2xW MLP of the same form instead (e.g. 256, a heavier policy);
+- ``whole``: the same with the policy's matrix products taken over the whole
+  batch at once (``MLPPolicy(rows=None)``, batch-variant) instead of the
+  batch-invariant fixed 16-row blocks ``collect`` uses; ``inv`` = collect / whole,
+  the throughput cost of batch invariance.
 
 Hopper and Ant run with ``terminate_when_unhealthy=False`` so that falls do
 not shrink the batch and both sides step the same number of simulations.  Then the
@@ -35,26 +39,10 @@ import mujoco.batch
 import mujoco.rollout
 import numpy as np
 
+from mcquad.policies.mlp import ROWS, MLPPolicy, load_npz
+
 NAMES = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant"]
 NO_TERMINATION = {"Hopper": {"terminate_when_unhealthy": False}, "Ant": {"terminate_when_unhealthy": False}}
-
-
-def mlp_policy(obs_dim: int, act_dim: int, width: int = 256, seed: int = 0):
-    """A random 2 x ``width`` float32 actor, ``(batch, obs_dim) -> (batch, act_dim)`` in [-1, 1]."""
-    rng = np.random.default_rng(seed)
-    sizes = [obs_dim, width, width, act_dim]
-    ws = [(rng.normal(size=(a, b)) / np.sqrt(a)).astype(np.float32) for a, b in zip(sizes[:-1], sizes[1:])]
-    bs = [np.zeros(b, np.float32) for b in sizes[1:]]
-
-    def policy(obs, t=None):
-        x = np.asarray(obs, np.float32)
-        for w, b in zip(ws[:-1], bs[:-1]):
-            x = x @ w + b
-            x = (x - x.mean(1, keepdims=True)) / np.sqrt(x.var(1, keepdims=True) + 1e-5)
-            np.maximum(x, 0, out=x)
-        return np.tanh((x @ ws[-1] + bs[-1]).astype(np.float64))
-
-    return policy
 
 
 class _Clock:
@@ -101,18 +89,18 @@ def physics_batch(env, seeds, steps, nthread):
     return clock.rates(len(seeds) * steps)
 
 
-def make_policy(name, env, width=None):
-    """The shipped ``dau/<name>`` policy, or a random 2 x ``width`` MLP."""
+def make_policy(name, env, width=None, rows=ROWS):
+    """The shipped ``dau/<name>`` policy, or a random 2 x ``width`` MLP; ``rows`` as MLPPolicy's."""
     if width is None:
-        from mcquad.policies import load
+        from mcquad.policies import WEIGHTS_DIR
 
-        return load(f"dau/{name}")
-    return mlp_policy(env.observation_space.shape[0], env.action_space.shape[0], width=width)
+        return load_npz(WEIGHTS_DIR / f"{name}.npz", name=f"dau/{name}", rows=rows)
+    return MLPPolicy.random(env.observation_space.shape[0], env.action_space.shape[0], width=width, rows=rows)
 
 
-def collection(cls, name, seeds, steps, kwargs, nthread, width=None):
+def collection(cls, name, seeds, steps, kwargs, nthread, width=None, rows=ROWS):
     env = cls(**kwargs)
-    policy = make_policy(name, env, width)
+    policy = make_policy(name, env, width, rows)
     clock = _Clock()
     out = cls.rollout_batch(seeds, policy, horizon=steps, nthread=nthread, **kwargs)
     return clock.rates(sum(len(r) for r in out))
@@ -174,8 +162,10 @@ def main(argv=None):
     print(f"policy: {what}; {args.starts} starts x {args.steps} fine steps, {nthread} threads, "
           f"median of {args.repeat} rounds; "
           f"steps/s (wall); ratio = collect / rollout, wall; cpu = the same ratio per CPU-second;\n"
+          f"whole = collect with batch-variant whole-batch products; inv = collect / whole, wall;\n"
           f"1000x50k = estimated wall time of 1,000 starts x the env's horizon; load = 1-min load average")
-    print(f"{'env':<24}{'rollout':>10}{'batch':>10}{'collect':>10}{'ratio':>8}{'cpu':>8}{'1000x50k':>12}{'load':>7}")
+    print(f"{'env':<24}{'rollout':>10}{'batch':>10}{'collect':>10}{'whole':>10}{'ratio':>8}{'cpu':>8}"
+          f"{'inv':>7}{'1000x50k':>12}{'load':>7}")
     for name in args.envs:
         cls = env_class(f"mcquad/{name}-v0")
         kwargs = NO_TERMINATION.get(name, {})
@@ -185,14 +175,16 @@ def main(argv=None):
         # CPU rates (steps per CPU-second) are insensitive to other processes' load.
         rounds = np.array([(physics_rollout(env, seeds, args.steps, nthread),
                             physics_batch(env, seeds, args.steps, nthread),
-                            collection(cls, name, seeds, args.steps, kwargs, nthread, args.width))
+                            collection(cls, name, seeds, args.steps, kwargs, nthread, args.width),
+                            collection(cls, name, seeds, args.steps, kwargs, nthread, args.width, rows=None))
                            for _ in range(args.repeat)])
-        phys, batch, coll = np.median(rounds[:, :, 0], axis=0)
+        phys, batch, coll, whole = np.median(rounds[:, :, 0], axis=0)
         ratio = np.median(rounds[:, 2, 0] / rounds[:, 0, 0])
         cpu_ratio = np.median(rounds[:, 2, 1] / rounds[:, 0, 1])
+        inv = np.median(rounds[:, 2, 0] / rounds[:, 3, 0])
         full = 1000 * cls.horizon / coll / 60
-        print(f"{name:<24}{phys:>10.0f}{batch:>10.0f}{coll:>10.0f}{ratio:>8.2f}{cpu_ratio:>8.2f}{full:>8.0f} min"
-              f"{os.getloadavg()[0]:>7.1f}", flush=True)
+        print(f"{name:<24}{phys:>10.0f}{batch:>10.0f}{coll:>10.0f}{whole:>10.0f}{ratio:>8.2f}{cpu_ratio:>8.2f}"
+              f"{inv:>7.2f}{full:>8.0f} min{os.getloadavg()[0]:>7.1f}", flush=True)
     if args.rss_env:
         peaks = []
         for steps in args.rss_steps:
@@ -203,7 +195,8 @@ def main(argv=None):
         slope = (b["peak_mb"] - a["peak_mb"]) / (t2 - t1)
         horizon = env_class(f"mcquad/{args.rss_env}-v0").horizon
         est = b["peak_mb"] + slope * (horizon - t2)
-        print(f"peak RSS of collect({args.rss_env}, {args.rss_starts} starts): {t1} steps {a['peak_mb']:.0f} MB, "
+        print(f"peak RSS of collect({args.rss_env}, {args.rss_starts} starts): "
+              f"{t1} steps {a['peak_mb']:.0f} MB, "
               f"{t2} steps {b['peak_mb']:.0f} MB (import {b['before_mb']:.0f} MB); "
               f"linear extrapolation to {horizon} steps: {est:.0f} MB")
 

@@ -211,22 +211,35 @@ def test_collect_stores_the_batched_rewards():
         np.testing.assert_array_equal(ts[i], r.astype(np.float32))
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_shipped_dau_policy_if_present(name):
+def _shipped(name):
     from mcquad import policies
 
     if f"dau/{name}" not in policies.available():
         pytest.skip(f"dau/{name} weights not shipped yet")
-    mlp = policies.load(f"dau/{name}")
+    return policies.load(f"dau/{name}")
 
-    def policy(obs, t=None):
-        # A BLAS matmul may round a row differently in a batch than alone, and contact
-        # dynamics amplify that; row by row, batch and reference see identical actions.
-        return np.concatenate([mlp(obs[i:i + 1]) for i in range(len(obs))])
 
+@pytest.mark.parametrize("name", NAMES)
+def test_shipped_dau_policy_is_batch_invariant_and_equals_env_step(name):
+    # The MLP's forward is batch invariant (mcquad.policies.mlp), so a start alone, in a
+    # batch of 10 and stepped through the Env see identical actions and trajectories.
     cls = env_class(f"mcquad/{name}-v0")
-    out = cls.rollout_batch([0, 1], policy, horizon=300)
-    for s, r in zip([0, 1], out):
-        ref, _, _, _ = gym_reference(name, s, policy, 300, **cls._defaults)
-        assert len(r) == len(ref)
-        np.testing.assert_allclose(r, ref, rtol=1e-9, atol=1e-12)
+    check_batched_env(cls, _shipped(name), seeds=range(10), horizon=300, rtol=RTOL.get(name, 0.0))
+
+
+@pytest.mark.parametrize("name", ["HalfCheetah", "Ant"])
+def test_growing_n_starts_keeps_earlier_trajectories(name):
+    # Ant's contact dynamics turn a last-bit difference in an action into different
+    # trajectories within 1,500 steps; so does HalfCheetah's, at a smaller scale.
+    from mcquad.collect import collect
+
+    env_id, policy = f"mcquad/{name}-v0", f"dau/{name}"
+    _shipped(name)
+    kw = dict(horizon=1500, engine="serial", progress=False)
+    alone = collect(env_id, policy, 1, seed0=11, **kw)
+    small = collect(env_id, policy, 3, seed0=11, **kw)
+    large = collect(env_id, policy, 12, seed0=2, chunk_size=5, **kw)
+    np.testing.assert_array_equal(small[0], alone[0])
+    np.testing.assert_array_equal(large[9], alone[0])
+    for i in range(3):
+        np.testing.assert_array_equal(large[9 + i], small[i])

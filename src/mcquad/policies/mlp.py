@@ -17,6 +17,7 @@ import numpy as np
 from ..errors import DataError, InvalidArgument
 
 _LN_EPS = 1e-5  # torch.nn.LayerNorm default
+ROWS = 16  # rows per matrix product; see MLPPolicy
 
 
 class MLPPolicy:
@@ -25,9 +26,23 @@ class MLPPolicy:
 
     Attributes: ``name``, ``env_id`` (Gymnasium v5 id), ``env_kwargs``,
     ``obs_dim``, ``act_dim``, ``meta`` (everything stored with the weights).
+
+    **Batch invariance.**  A row's action depends on that row alone, bit for
+    bit, whatever else is in the batch.  A BLAS matrix product does not give
+    that: its kernel and summation order depend on the matrix shape (one row
+    goes through a matrix-vector kernel, a batch through blocked matrix-matrix
+    code), so a row rounds differently alone than in a batch, and chaotic
+    dynamics amplify the last bit into different trajectories.  Here the batch
+    is zero-padded to a multiple of ``ROWS`` (16) rows and multiplied as a stack
+    of (16, in) @ (in, out) products, so every row goes through a product of
+    the same shape whatever the batch size; the remaining operations are
+    element-wise or reductions within a row.  ``rows=None`` multiplies the
+    whole batch at once instead (batch-variant; ``benchmarks/collect.py``
+    compares the two).
     """
 
-    def __init__(self, arrays: dict, name: str | None = None):
+    def __init__(self, arrays: dict, name: str | None = None, rows: int | None = ROWS):
+        self.rows = rows
         self.meta = json.loads(str(arrays["meta"]))
         self.name = name or self.meta["name"]
         self.env_id = self.meta["env_id"]
@@ -50,32 +65,61 @@ class MLPPolicy:
         x = np.asarray(obs, np.float64)
         if x.ndim != 2 or x.shape[1] != self.obs_dim:
             raise InvalidArgument(f"obs must have shape (batch, {self.obs_dim}), got {x.shape}")
-        x = np.clip((x - self.mean) / self.std, -self.clip, self.clip).astype(np.float32)
+        n = len(x)
+        rows = self.rows or max(n, 1)
+        blocks = np.zeros((-(-n // rows), rows, self.obs_dim), np.float32)
+        flat = blocks.reshape(-1, self.obs_dim)
+        flat[:n] = np.clip((x - self.mean) / self.std, -self.clip, self.clip)
+        x = blocks
         # In place, in the order of the formulas: (x - mu) / sqrt(var + eps) * w + b, then ReLU.
         # This runs every fine step of a collection, on the whole batch.
         for w, b in self.layers:
-            if w.ndim == 2:  # stored transposed: (in, out)
+            if w.ndim == 2:  # stored transposed: (in, out); one (rows, in) @ (in, out) product per block
                 x = x @ w
                 x += b
             else:  # LayerNorm then ReLU
-                x -= x.mean(1, keepdims=True)
-                var = np.square(x).mean(1, keepdims=True)
+                x -= x.mean(-1, keepdims=True)
+                var = np.square(x).mean(-1, keepdims=True)
                 var += _LN_EPS
                 x /= np.sqrt(var)
                 x *= w
                 x += b
                 np.maximum(x, 0.0, out=x)
-        u = np.tanh(x.astype(np.float64))
+        u = np.tanh(x.reshape(-1, x.shape[-1])[:n].astype(np.float64))
         return self.low + (u + 1.0) * 0.5 * (self.high - self.low)
 
     def __repr__(self):
-        return f"MLPPolicy({self.name!r}, env_id={self.env_id!r}, obs_dim={self.obs_dim}, act_dim={self.act_dim})"
+        return (f"MLPPolicy({self.name!r}, env_id={self.env_id!r}, obs_dim={self.obs_dim}, "
+                f"act_dim={self.act_dim})")
+
+    @classmethod
+    def random(cls, obs_dim: int, act_dim: int, width: int = 128, seed: int = 0, env_id: str = "",
+               rows: int | None = ROWS) -> MLPPolicy:
+        """A random actor of the exported layout: 2 x (Linear, LayerNorm, ReLU) of ``width``, Linear, tanh.
+
+        Actions in [-1, 1]; for tests and benchmarks.
+        """
+        rng = np.random.default_rng(seed)
+        meta = {"name": f"random-2x{width}", "env_id": env_id, "env_kwargs": {}, "obs_dim": obs_dim,
+                "act_dim": act_dim, "obs_clip": 10.0}
+        arrays = {"meta": json.dumps(meta), "obs_mean": rng.normal(size=obs_dim) * 0.1,
+                  "obs_std": rng.uniform(0.5, 2.0, obs_dim), "act_low": -np.ones(act_dim),
+                  "act_high": np.ones(act_dim)}
+        sizes, i = [obs_dim, width, width, act_dim], 0
+        for k, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
+            arrays[f"layer{i:02d}_weight"] = (rng.normal(size=(b, a)) / np.sqrt(a)).astype(np.float32)
+            arrays[f"layer{i:02d}_bias"] = (rng.normal(size=b) * 0.1).astype(np.float32)
+            if k < len(sizes) - 2:  # LayerNorm at i + 1, ReLU (no parameters) at i + 2
+                arrays[f"layer{i + 1:02d}_weight"] = rng.uniform(0.5, 1.5, b).astype(np.float32)
+                arrays[f"layer{i + 1:02d}_bias"] = (rng.normal(size=b) * 0.1).astype(np.float32)
+            i += 3
+        return cls(arrays, rows=rows)
 
 
-def load_npz(path, name: str | None = None) -> MLPPolicy:
+def load_npz(path, name: str | None = None, rows: int | None = ROWS) -> MLPPolicy:
     """The :class:`MLPPolicy` stored in ``path`` (an exported ``.npz``)."""
     path = Path(path)
     if not path.is_file():
         raise DataError(f"policy file {path} does not exist")
     with np.load(path, allow_pickle=False) as z:
-        return MLPPolicy({k: z[k] for k in z.files}, name=name)
+        return MLPPolicy({k: z[k] for k in z.files}, name=name, rows=rows)
