@@ -10,11 +10,11 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 
 import mcquad.envs  # noqa: E402, F401  (registers the ids)
 from mcquad.envs import check_batched_env, env_class  # noqa: E402
-from mcquad.envs.mujoco import AntEnv, HopperEnv, SwimmerEnv  # noqa: E402
+from mcquad.envs.mujoco import AntEnv, HopperEnv, PusherEnv, SwimmerEnv, object_goal_distances  # noqa: E402
 from mcquad.errors import InvalidArgument  # noqa: E402
 
-NAMES = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant"]
-EXACT = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah"]
+NAMES = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant", "Pusher"]
+EXACT = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Pusher"]
 
 
 def linear_tanh(obs_dim, act_dim, seed=1, scale=0.5, record=None):
@@ -156,6 +156,36 @@ def test_is_a_gymnasium_env_at_fine_dt(name):
     assert u.model.opt.timestep == 0.001
     assert type(u).fine_dt() == 0.001
     check_env(u, skip_render_check=True)
+
+
+@pytest.mark.parametrize("name", ["Hopper", "Pusher"])
+def test_final_observations_equal_gymnasium(name):
+    # the observation env.step returns after each episode's last step: at a fall, or at the horizon
+    cls = env_class(f"mcquad/{name}-v0")
+    policy = linear_tanh(*_policy_for(cls))
+    seeds, steps = [0, 1, 2, 3], 500
+    rewards, final = cls.rollout_final(seeds, policy, horizon=steps)
+    for s, r, obs in zip(seeds, rewards, final):
+        ref, ref_obs, term, _ = gym_reference(name, s, policy, steps)
+        assert len(r) == len(ref)
+        env = gymnasium.make(f"{name}-v5", frame_skip=1, max_episode_steps=10**6)
+        env.unwrapped.model.opt.timestep = 0.001
+        o, _ = env.reset(seed=s)
+        for k in range(len(ref)):
+            o, *_ = env.step(policy(o[None])[0])
+        np.testing.assert_array_equal(obs, o)
+    if name == "Hopper":
+        assert min(len(r) for r in rewards) < steps  # falls covered
+
+
+def test_pusher_object_goal_distances():
+    policy = linear_tanh(*_policy_for(PusherEnv))
+    d = object_goal_distances([0, 4], policy, horizon=200)
+    _, final = PusherEnv.rollout_final([0, 4], policy, horizon=200)
+    np.testing.assert_array_equal(d, [np.linalg.norm(o[17:20] - o[20:23]) for o in final])
+    # at the start the object is >= 0.17 m from the goal (v5's reset), and 200 ms barely move it
+    assert np.all(d > 0.15)
+    assert PusherEnv.horizon == 50_000 and PusherEnv().observation_space.shape == (23,)
 
 
 def test_ant_observation_default_excludes_contact_forces():

@@ -27,6 +27,7 @@ _ENVS = {
     "mcquad/Hopper-v0": "mcquad.envs.mujoco:HopperEnv",
     "mcquad/HalfCheetah-v0": "mcquad.envs.mujoco:HalfCheetahEnv",
     "mcquad/Ant-v0": "mcquad.envs.mujoco:AntEnv",
+    "mcquad/Pusher-v0": "mcquad.envs.mujoco:PusherEnv",
     "mcquad/LinearQuadratic-v0": "mcquad.envs.linear:LinearQuadraticEnv",
 }
 

@@ -55,6 +55,7 @@ from gymnasium.envs.mujoco.ant_v5 import AntEnv as _AntV5
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv as _HalfCheetahV5
 from gymnasium.envs.mujoco.hopper_v5 import HopperEnv as _HopperV5
 from gymnasium.envs.mujoco.inverted_double_pendulum_v5 import InvertedDoublePendulumEnv as _IDPV5
+from gymnasium.envs.mujoco.pusher_v5 import PusherEnv as _PusherV5
 from gymnasium.envs.mujoco.swimmer_v5 import SwimmerEnv as _SwimmerV5
 
 from ..engines import default_jobs
@@ -99,6 +100,7 @@ class _Lane:
         self.rewards = np.empty((n, horizon))  # pages of unused steps are never touched
         self.lengths = np.full(n, horizon, dtype=np.int64)
         self.act_dim = env.action_space.shape[0]
+        self.final = np.full((n, env.observation_space.shape[0]), np.nan)  # the obs each row ends in
         self.active = np.arange(n)
         self.ids = None  # None = every simulation, cheaper than an index array
 
@@ -133,6 +135,7 @@ class _Lane:
                                    self.ids, self.active)
         self.rewards[self.active, k] = r
         if term.any():
+            self.final[self.active[term]] = self.cls._obs(self.env, self._view(), self.ctx, self.ids)[term]
             self.lengths[self.active[term]] = k + 1
             self.active = self.active[~term]
             self.cls._drop(self.ctx, ~term)
@@ -158,6 +161,8 @@ class _Lane:
         except BaseException:
             failed.set()  # stops the other lane too
             raise
+        if self.alive:
+            self.final[self.active] = self.cls._obs(self.env, self._view(), self.ctx, self.ids)
         counter.close(len(self.lengths) * horizon)
 
     def result(self):
@@ -227,17 +232,28 @@ class _FineMujoco(BatchedEnvBase):
         list of S float64 arrays, reward of each fine step; a trajectory ends at
         (and includes) its terminating step, else after ``horizon`` steps.
         """
+        return cls.rollout_final(seeds, policy, horizon=horizon, nthread=nthread, on_steps=on_steps,
+                                 **env_kwargs)[0]
+
+    @classmethod
+    def rollout_final(cls, seeds, policy, *, horizon: int | None = None, nthread: int | None = None,
+                      on_steps=None, **env_kwargs) -> tuple[list[np.ndarray], np.ndarray]:
+        """:meth:`rollout_batch`'s rewards and the (S, obs_dim) observation each episode ends in.
+
+        The final observation is the one ``env.step`` returns after the episode's
+        last fine step (its terminating step, or step ``horizon``).
+        """
         seeds = check_seeds(seeds)
         horizon = cls.trajectory_steps(horizon)
         env = cls(**env_kwargs)
-        n = len(seeds)
-        if n == 0:
-            return []
+        if len(seeds) == 0:
+            return [], np.zeros((0, env.observation_space.shape[0]))
         with _one_blas_thread():
-            return cls._rollout(env, seeds, policy, horizon, nthread, on_steps or (lambda k: None))
+            lanes = cls._rollout(env, seeds, policy, horizon, nthread, on_steps or (lambda k: None))
+        return [r for lane in lanes for r in lane.result()], np.concatenate([lane.final for lane in lanes])
 
     @classmethod
-    def _rollout(cls, env, seeds, policy, horizon, nthread, on_steps):
+    def _rollout(cls, env, seeds, policy, horizon, nthread, on_steps) -> list[_Lane]:
         nthread = nthread or default_jobs()
         model = cls._batch_model(env)
         # Two lanes, each stepped by a thread of its own with half the simulation
@@ -255,7 +271,7 @@ class _FineMujoco(BatchedEnvBase):
                 futures = [pool.submit(lane.run, policy, horizon, lock, on_steps, failed) for lane in lanes]
                 for f in futures:
                     f.result()
-        return [r for lane in lanes for r in lane.result()]
+        return lanes
 
     @classmethod
     def _batch_model(cls, env):
@@ -471,6 +487,62 @@ class AntEnv(_FineMujoco, _AntV5):
                   - (cls._ctrl_cost(env, act) + contact_cost))
         terminated = ~healthy if env._terminate_when_unhealthy else np.zeros(len(reward), dtype=bool)
         return reward, terminated
+
+
+class PusherEnv(_FineMujoco, _PusherV5):
+    """Gymnasium Pusher-v5 at dt = 0.001 s, horizon 50,000 fine steps; never terminates.
+
+    Observation (23,): arm ``qpos[:7]``, ``qvel[:7]``, then the positions (m) of
+    the arm's tip, the object and the goal (``xpos`` of bodies ``tips_arm``,
+    ``object``, ``goal``).  Reward, as v5: ``reward_dist + reward_ctrl + reward_near``
+    with ``reward_near = -|object - tip| * 0.5``, ``reward_dist = -|object - goal| * 1``,
+    ``reward_ctrl = -|action|^2 * 0.1`` (weights: the kwargs ``reward_*_weight``).
+    The model integrates with Euler, so the positions ``env.step`` reads after
+    ``mj_step`` are those of the state the step started from; the batch copies out
+    the same ``xpos``.  The start state is ``env.reset(seed=s)``: the object
+    uniform in [-0.3, 0] x [-0.2, 0.2] at least 0.17 m from the goal at (0, 0).
+    :func:`object_goal_distances` gives the object-goal distance at the horizon.
+    """
+
+    _bind = ("qpos", "qvel", "xpos")
+
+    @classmethod
+    def _start(cls, env, batch, f):
+        return {name: env.model.body(name).id for name in ("tips_arm", "object", "goal")}
+
+    @classmethod
+    def _obs(cls, env, v, ctx, ids):
+        x = v["xpos"]
+        return np.concatenate([v["qpos"][:, :7], v["qvel"][:, :7], x[:, ctx["tips_arm"]], x[:, ctx["object"]],
+                               x[:, ctx["goal"]]], axis=1)
+
+    @classmethod
+    def _before(cls, env, view, ctx, ids):
+        return None
+
+    @classmethod
+    def _reward(cls, env, v, act, before, ctx, batch, ids, active):
+        x = v["xpos"]
+        reward_near = -_norms(x[:, ctx["object"]] - x[:, ctx["tips_arm"]]) * env._reward_near_weight
+        reward_dist = -_norms(x[:, ctx["object"]] - x[:, ctx["goal"]]) * env._reward_dist_weight
+        reward_ctrl = -np.square(act).sum(axis=1) * env._reward_control_weight
+        return reward_dist + reward_ctrl + reward_near, np.zeros(len(act), dtype=bool)
+
+
+def object_goal_distances(seeds, policy, *, horizon: int | None = None, **env_kwargs) -> np.ndarray:
+    """(S,) object-goal distances in metres at the horizon of Pusher episodes from each seed.
+
+    ``|object - goal|`` (3-D, as in the v5 ``reward_dist``) in the observation after the
+    last fine step of ``PusherEnv.rollout_final(seeds, policy, horizon=horizon)``.
+    The shipped policy's target is a distance <= 0.05 m.
+    """
+    _, final = PusherEnv.rollout_final(seeds, policy, horizon=horizon, **env_kwargs)
+    return _norms(final[:, 17:20] - final[:, 20:23])
+
+
+def _norms(d):
+    """Row norms of (n, 3) ``d``, each rounded as ``np.linalg.norm`` of that row alone."""
+    return np.sqrt((d[:, None, :] @ d[:, :, None])[:, 0, 0])
 
 
 def _quat_mul(a, b):
