@@ -18,7 +18,7 @@ import time
 import numpy as np
 import torch
 
-from mcquad.policies.dau.trainer import Config, Trainer
+from mcquad.dau.trainer import Config, Trainer
 
 
 def measure(env, n_envs, seconds, batch, utd, hidden):

@@ -37,7 +37,7 @@ def register(subparsers) -> None:
 
 
 def _train(args) -> int:
-    from ..policies.dau.trainer import Config, train
+    from ..dau.trainer import Config, train
 
     kw = {k: getattr(args, k) for k in ("utd", "batch", "warmup") if getattr(args, k) is not None}
     cfg = Config(env=args.env, dt=args.dt, steps=args.steps, seed=args.seed, n_envs=args.n_envs,
@@ -50,7 +50,7 @@ def _train(args) -> int:
 
 def _export(args) -> int:
     from ..policies import WEIGHTS_DIR
-    from ..policies.dau.trainer import export_npz
+    from ..dau.trainer import export_npz
 
     if not args.name.startswith("dau/") or len(args.name) <= 4:
         raise InvalidArgument(f"--name must look like dau/ENV, got {args.name!r}")

@@ -1,6 +1,6 @@
 """NumPy inference for exported DAU actors (no torch).
 
-An ``.npz`` written by :func:`mcquad.policies.dau.trainer.export_npz` holds
+An ``.npz`` written by :func:`mcquad.dau.trainer.export_npz` holds
 ``meta`` (JSON: name, env_id, env_kwargs, obs_dim, act_dim, obs_clip, ...),
 ``obs_mean``/``obs_std`` (obs_dim,), ``act_low``/``act_high`` (act_dim,) and
 the actor layers ``layerNN_weight``/``layerNN_bias`` in torch ``nn.Sequential``

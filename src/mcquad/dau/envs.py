@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ...errors import InvalidArgument
+from ..errors import InvalidArgument
 
 EVAL_TIMESTEP = 0.001  # model timestep of the paper's runs, seconds
 

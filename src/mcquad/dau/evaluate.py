@@ -4,7 +4,7 @@ One ``MjData`` per run, all sharing the v5 model with timestep 0.001 s and
 ``frame_skip=1``; the policy is called on the whole batch of live runs at every
 1 ms step and its action held for that step.  Observations, rewards and
 termination re-implement Gymnasium v5 for the five tasks vectorised over runs
-(``tests/test_dau.py`` checks them against ``env.step``); starts are the states
+(``tests/dau/test_dau.py`` checks them against ``env.step``); starts are the states
 after ``env.reset(seed=s)``.
 """
 
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ...errors import InvalidArgument
+from ..errors import InvalidArgument
 from .envs import EVAL_TIMESTEP, make_gym_env
 
 HORIZON_SECONDS = {"Swimmer-v5": 40.0}  # others: 50 s

@@ -36,7 +36,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from ...errors import DataError, InvalidArgument, OutputExists
+from ..errors import DataError, InvalidArgument, OutputExists
 from .envs import make_batch, task
 
 OBS_CLIP = 10.0

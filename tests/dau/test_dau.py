@@ -9,8 +9,8 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
-from mcquad.policies.dau import trainer as T  # noqa: E402
-from mcquad.policies.dau.envs import make_gym_env  # noqa: E402
+from mcquad.dau import trainer as T  # noqa: E402
+from mcquad.dau.envs import make_gym_env  # noqa: E402
 from mcquad.policies.mlp import load_npz  # noqa: E402
 from mcquad.errors import DataError  # noqa: E402
 
@@ -137,7 +137,7 @@ def test_resume_matches_uninterrupted_run(tmp_path, env):
     ("InvertedDoublePendulum-v5", {}, 300), ("Hopper-v5", {}, 400), ("HalfCheetah-v5", {}, 200),
     ("Swimmer-v5", {}, 200), ("Ant-v5", {"include_cfrc_ext_in_observation": False}, 300)])
 def test_batched_evaluator_matches_gymnasium(env_id, kw, steps):
-    from mcquad.policies.dau.evaluate import BatchSim
+    from mcquad.dau.evaluate import BatchSim
 
     seeds = [3, 7]
     sim = BatchSim(env_id, kw, seeds)
