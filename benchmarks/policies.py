@@ -1,10 +1,12 @@
-"""Shipped DAU policies in the paper's setting (issue 3's table).
+"""Shipped DAU policies in the paper's setting: the policy table.
 
 frame_skip=1, model timestep 0.001 s, the policy evaluated at every 1 ms step,
 horizon 50 s (Swimmer 40 s), starts ``env.reset(seed=s)`` for s = 0..N-1.
 Prints per policy: runs without termination, forward velocity (mean, std and
 5-95 % range over runs, each run's mean until it ends), mean seconds survived
-and the return in the paper's units (sum of per-1-ms-step v5 rewards).
+and the return in the paper's units (sum of per-1-ms-step v5 rewards); for
+Pusher also the runs whose object ends within 0.05 m of the goal.  The runs are
+collection's own episodes (``mcquad.dau.evaluate`` on ``mcquad.envs.mujoco``).
 
     python benchmarks/policies.py                       # all dau/* policies, 100 starts
     python benchmarks/policies.py dau/Hopper --seeds 5  # quick check
@@ -50,8 +52,9 @@ def main(argv=None):
         rows.append(row)
         print(f"{row['policy']:<28} {row['runs']:>4} {row['no_termination']:>7} {row['v_mean']:>8.3f} "
               f"{row['v_std']:>7.3f} {row['v_p5']:>7.3f}..{row['v_p95']:<6.3f} {row['mean_seconds']:>6.1f} "
-              f"{row['return_mean']:>11.0f} {row['return_std']:>9.0f} {row['wall_seconds']:>5.0f}s",
-              flush=True)
+              f"{row['return_mean']:>11.0f} {row['return_std']:>9.0f} {row['wall_seconds']:>5.0f}s"
+              + (f"  {row['within_0.05m']}/{row['runs']} within 0.05 m (mean {row['distance_mean']:.3f} m)"
+                 if "within_0.05m" in row else ""), flush=True)
     if a.json:
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=1)

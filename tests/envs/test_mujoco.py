@@ -158,30 +158,36 @@ def test_is_a_gymnasium_env_at_fine_dt(name):
     check_env(u, skip_render_check=True)
 
 
-@pytest.mark.parametrize("name", ["Hopper", "Pusher"])
-def test_final_observations_equal_gymnasium(name):
-    # the observation env.step returns after each episode's last step: at a fall, or at the horizon
+@pytest.mark.parametrize("name", ["Hopper", "Ant", "Pusher"])
+def test_episode_ends_equal_gymnasium(name):
+    # what env.step leaves after each episode's last step: at a fall, or at the horizon
     cls = env_class(f"mcquad/{name}-v0")
     policy = linear_tanh(*_policy_for(cls))
     seeds, steps = [0, 1, 2, 3], 500
-    rewards, final = cls.rollout_final(seeds, policy, horizon=steps)
-    for s, r, obs in zip(seeds, rewards, final):
-        ref, ref_obs, term, _ = gym_reference(name, s, policy, steps)
-        assert len(r) == len(ref)
-        env = gymnasium.make(f"{name}-v5", frame_skip=1, max_episode_steps=10**6)
+    ep = cls.rollout_episodes(seeds, policy, horizon=steps)
+    for a, b in zip(ep.rewards, cls.rollout_batch(seeds, policy, horizon=steps), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+    def position(d):  # what v5's forward reward differentiates
+        return d.body("torso").xpos[0] if name == "Ant" else d.qpos[0]
+
+    for j, s in enumerate(seeds):
+        env = gymnasium.make(f"{name}-v5", frame_skip=1, max_episode_steps=10**6, **cls._defaults)
         env.unwrapped.model.opt.timestep = 0.001
         o, _ = env.reset(seed=s)
-        for k in range(len(ref)):
-            o, *_ = env.step(policy(o[None])[0])
-        np.testing.assert_array_equal(obs, o)
-    if name == "Hopper":
-        assert min(len(r) for r in rewards) < steps  # falls covered
+        assert ep.x_start[j] == position(env.unwrapped.data)
+        for k in range(len(ep.rewards[j])):
+            o, _, term, _, _ = env.step(policy(o[None])[0])
+        np.testing.assert_allclose(ep.final_obs[j], o, rtol=1e-11 if name == "Ant" else 0, atol=0)
+        assert ep.x_end[j] == pytest.approx(position(env.unwrapped.data), rel=1e-12)
+        assert ep.terminated[j] == term
+    assert ep.terminated.all() if name == "Hopper" else not ep.terminated.any()  # falls / horizons covered
 
 
 def test_pusher_object_goal_distances():
     policy = linear_tanh(*_policy_for(PusherEnv))
     d = object_goal_distances([0, 4], policy, horizon=200)
-    _, final = PusherEnv.rollout_final([0, 4], policy, horizon=200)
+    final = PusherEnv.rollout_episodes([0, 4], policy, horizon=200).final_obs
     np.testing.assert_array_equal(d, [np.linalg.norm(o[17:20] - o[20:23]) for o in final])
     # at the start the object is >= 0.17 m from the goal (v5's reset), and 200 ms barely move it
     assert np.all(d > 0.15)

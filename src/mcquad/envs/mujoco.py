@@ -45,6 +45,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
+from dataclasses import dataclass
 from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
@@ -82,6 +83,24 @@ def _one_blas_thread():
 _MIN_LANE = 32  # fewest simulations worth a lane of their own
 
 
+@dataclass
+class Episodes:
+    """Batched episodes, one entry per seed (S of them).
+
+    rewards : S 1-D float64 arrays, the reward of each fine step (as ``rollout_batch``).
+    final_obs : (S, obs_dim) the observation ``env.step`` returned after each episode's last step.
+    terminated : (S,) bool, the episode ended by termination (not at the horizon).
+    x_start, x_end : (S,) the forward position (m) v5's forward reward differentiates
+        (``qpos[0]``; Ant: the torso's x) at the start and after the last step.
+    """
+
+    rewards: list
+    final_obs: np.ndarray
+    terminated: np.ndarray
+    x_start: np.ndarray
+    x_end: np.ndarray
+
+
 class _Lane:
     """A batch of simulations stepped together: obs -> policy -> ctrl, step, rewards."""
 
@@ -97,10 +116,14 @@ class _Lane:
         self.time, self.ctrl = batch.bind("time"), batch.bind("ctrl")
         batch.forward()  # derived fields at the start state, as reset's mj_forward
         self.ctx = cls._start(env, batch, self.f)
+        self.x_start = np.array(cls._position(self.f, self.ctx), dtype=np.float64)
         self.rewards = np.empty((n, horizon))  # pages of unused steps are never touched
         self.lengths = np.full(n, horizon, dtype=np.int64)
         self.act_dim = env.action_space.shape[0]
-        self.final = np.full((n, env.observation_space.shape[0]), np.nan)  # the obs each row ends in
+        # each row's end: its last observation, forward position and whether it terminated
+        self.final = np.full((n, env.observation_space.shape[0]), np.nan)
+        self.x_end = np.full(n, np.nan)
+        self.terminated = np.zeros(n, dtype=bool)
         self.active = np.arange(n)
         self.ids = None  # None = every simulation, cheaper than an index array
 
@@ -135,7 +158,8 @@ class _Lane:
                                    self.ids, self.active)
         self.rewards[self.active, k] = r
         if term.any():
-            self.final[self.active[term]] = self.cls._obs(self.env, self._view(), self.ctx, self.ids)[term]
+            self._record_end(term)
+            self.terminated[self.active[term]] = True
             self.lengths[self.active[term]] = k + 1
             self.active = self.active[~term]
             self.cls._drop(self.ctx, ~term)
@@ -162,8 +186,14 @@ class _Lane:
             failed.set()  # stops the other lane too
             raise
         if self.alive:
-            self.final[self.active] = self.cls._obs(self.env, self._view(), self.ctx, self.ids)
+            self._record_end(np.ones(len(self.active), dtype=bool))
         counter.close(len(self.lengths) * horizon)
+
+    def _record_end(self, rows):
+        """Keep the observation and forward position of the active rows ``rows`` (a mask)."""
+        view = self._view()
+        self.final[self.active[rows]] = self.cls._obs(self.env, view, self.ctx, self.ids)[rows]
+        self.x_end[self.active[rows]] = self.cls._position(view, self.ctx)[rows]
 
     def result(self):
         return [self.rewards[i, :self.lengths[i]] for i in range(len(self.lengths))]
@@ -232,25 +262,24 @@ class _FineMujoco(BatchedEnvBase):
         list of S float64 arrays, reward of each fine step; a trajectory ends at
         (and includes) its terminating step, else after ``horizon`` steps.
         """
-        return cls.rollout_final(seeds, policy, horizon=horizon, nthread=nthread, on_steps=on_steps,
-                                 **env_kwargs)[0]
+        return cls.rollout_episodes(seeds, policy, horizon=horizon, nthread=nthread, on_steps=on_steps,
+                                    **env_kwargs).rewards
 
     @classmethod
-    def rollout_final(cls, seeds, policy, *, horizon: int | None = None, nthread: int | None = None,
-                      on_steps=None, **env_kwargs) -> tuple[list[np.ndarray], np.ndarray]:
-        """:meth:`rollout_batch`'s rewards and the (S, obs_dim) observation each episode ends in.
-
-        The final observation is the one ``env.step`` returns after the episode's
-        last fine step (its terminating step, or step ``horizon``).
-        """
+    def rollout_episodes(cls, seeds, policy, *, horizon: int | None = None, nthread: int | None = None,
+                         on_steps=None, **env_kwargs) -> Episodes:
+        """:meth:`rollout_batch`'s episodes with what each ends in (:class:`Episodes`)."""
         seeds = check_seeds(seeds)
         horizon = cls.trajectory_steps(horizon)
         env = cls(**env_kwargs)
         if len(seeds) == 0:
-            return [], np.zeros((0, env.observation_space.shape[0]))
+            return Episodes([], np.zeros((0, env.observation_space.shape[0])), np.zeros(0, bool), np.zeros(0),
+                            np.zeros(0))
         with _one_blas_thread():
             lanes = cls._rollout(env, seeds, policy, horizon, nthread, on_steps or (lambda k: None))
-        return [r for lane in lanes for r in lane.result()], np.concatenate([lane.final for lane in lanes])
+        return Episodes([r for lane in lanes for r in lane.result()],
+                        *(np.concatenate([getattr(lane, k) for lane in lanes])
+                          for k in ("final", "terminated", "x_start", "x_end")))
 
     @classmethod
     def _rollout(cls, env, seeds, policy, horizon, nthread, on_steps) -> list[_Lane]:
@@ -289,6 +318,11 @@ class _FineMujoco(BatchedEnvBase):
     def _before(cls, env, view, ctx, ids):
         """What the reward needs from before the step: by default the x position."""
         return view["qpos"][:, 0].copy()
+
+    @classmethod
+    def _position(cls, view, ctx):
+        """(n,) the forward position (m) that v5's forward reward differentiates: ``qpos[0]``."""
+        return view["qpos"][:, 0]
 
     @staticmethod
     def _ctrl_cost(env, act):
@@ -431,6 +465,10 @@ class AntEnv(_FineMujoco, _AntV5):
     def _before(cls, env, view, ctx, ids):
         return ctx["xy"]
 
+    @classmethod
+    def _position(cls, view, ctx):
+        return view["xpos"][:, ctx["main"], 0]
+
     @staticmethod
     def _last_stage_state(ctx, v, qpos):
         """(qpos, qvel) of the last Runge-Kutta stage, rebuilt from its kinematics.
@@ -533,11 +571,16 @@ def object_goal_distances(seeds, policy, *, horizon: int | None = None, **env_kw
     """(S,) object-goal distances in metres at the horizon of Pusher episodes from each seed.
 
     ``|object - goal|`` (3-D, as in the v5 ``reward_dist``) in the observation after the
-    last fine step of ``PusherEnv.rollout_final(seeds, policy, horizon=horizon)``.
+    last fine step of ``PusherEnv.rollout_episodes(seeds, policy, horizon=horizon)``.
     The shipped policy's target is a distance <= 0.05 m.
     """
-    _, final = PusherEnv.rollout_final(seeds, policy, horizon=horizon, **env_kwargs)
-    return _norms(final[:, 17:20] - final[:, 20:23])
+    return object_goal_distance(PusherEnv.rollout_episodes(seeds, policy, horizon=horizon, **env_kwargs).final_obs)
+
+
+def object_goal_distance(obs) -> np.ndarray:
+    """(n,) ``|object - goal|`` in metres of (n, 23) Pusher observations."""
+    obs = np.asarray(obs, np.float64)
+    return _norms(obs[:, 17:20] - obs[:, 20:23])
 
 
 def _norms(d):
