@@ -161,7 +161,8 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
         return TrajectorySet.load(out)
     rewards = np.empty(int(offsets[-1]), dtype=dtype)  # filled chunk by chunk, each freed once copied
     for k, res in enumerate(results):
-        rewards[offsets[k * chunk_size]:offsets[min((k + 1) * chunk_size, n_starts)]] = _chunk_part(res, "rewards")
+        lo, hi = offsets[k * chunk_size], offsets[min((k + 1) * chunk_size, n_starts)]
+        rewards[lo:hi] = _chunk_part(res, "rewards")
         results[k] = None
     return TrajectorySet(rewards, offsets, seeds, dt=dt, meta=meta)
 

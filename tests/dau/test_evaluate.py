@@ -51,7 +51,8 @@ def test_evaluator_equals_collection_and_env_step(name):
         np.testing.assert_allclose(rewards[j], ref, rtol=1e-11 if name == "Ant" else 0, atol=0)
         assert res.forward_velocity[j] == pytest.approx((x1 - x0) / (len(ref) * 0.001), rel=1e-9)
         if name == "Pusher":
-            assert res.object_goal_distance[j] == pytest.approx(np.linalg.norm(o[17:20] - o[20:23]), rel=1e-15)
+            distance = np.linalg.norm(o[17:20] - o[20:23])
+            assert res.object_goal_distance[j] == pytest.approx(distance, rel=1e-15)
     row = table_row(name, res)
     assert row["runs"] == 2 and ("within_0.05m" in row) == (name == "Pusher")
 

@@ -62,7 +62,8 @@ def test_refine_1_agrees_step_for_step_with_gymnasium(ours, theirs, cls, n_actio
             ref_obs, ref_r, ref_term, _, _ = ref.step(a)
             # bit for bit: the same floating-point operations in the same order
             assert np.array_equal(obs, ref_obs)
-            assert np.array_equal(np.asarray(env.unwrapped.state, float), np.asarray(ref.unwrapped.state, float))
+            state, ref_state = (np.asarray(e.unwrapped.state, float) for e in (env, ref))
+            assert np.array_equal(state, ref_state)
             assert (r, term) == (ref_r, ref_term)
             if term:
                 n_terminated += 1

@@ -52,7 +52,8 @@ def test_horizon_and_dt():
     assert ts.dt == 0.01 and np.all(ts.lengths == 51)
 
 
-@pytest.mark.parametrize("kw", [dict(x=1), dict(dt=0), dict(T=1.0, dt=0.3), dict(sigma=-1), dict(q=float("nan"))])
+@pytest.mark.parametrize("kw", [dict(x=1), dict(dt=0), dict(T=1.0, dt=0.3), dict(sigma=-1),
+                                dict(q=float("nan"))])
 def test_bad_kwargs(kw):
     with pytest.raises(InvalidArgument):
         LQ.fine_dt(**kw)

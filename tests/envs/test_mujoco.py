@@ -221,6 +221,10 @@ def test_policy_gets_time_in_seconds():
 def test_bad_arguments():
     with pytest.raises(InvalidArgument, match="frame_skip"):
         HopperEnv(frame_skip=4)
+    with pytest.raises(InvalidArgument, match="colour"):
+        HopperEnv.fine_dt(colour="red")  # what collect() calls before any work
+    with pytest.raises(InvalidArgument, match="colour"):
+        HopperEnv.rollout_batch([0], lambda o, t: np.zeros((1, 3)), horizon=3, colour="red")
     with pytest.raises(InvalidArgument, match="expected \\(1, 3\\)"):
         HopperEnv.rollout_batch([0], lambda o, t: np.zeros((1, 2)), horizon=3)
 

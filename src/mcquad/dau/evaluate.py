@@ -54,7 +54,8 @@ def evaluate(policy, seeds=range(100), horizon_seconds=None, progress=False) -> 
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(seeds) * horizon, desc=policy.env_id, unit="step", unit_scale=True, mininterval=5)
+        bar = tqdm(total=len(seeds) * horizon, desc=policy.env_id, unit="step", unit_scale=True,
+                   mininterval=5)
     try:
         ep = cls.rollout_episodes(seeds, policy, horizon=horizon, on_steps=bar and bar.update,
                                   **policy.env_kwargs)

@@ -146,7 +146,7 @@ class LinearQuadraticEnv(BatchedEnvBase, gymnasium.Env):
                 {"t": self._steps * p["dt"]})
 
     def true_value(self, gamma: float = 1.0) -> float:
-        """The exact expected return of this env's episodes under the zero offset (see :meth:`true_value_of`)."""
+        """The exact expected return of this env's episodes under the zero offset (:meth:`true_value_of`)."""
         return self.true_value_of(gamma=gamma, horizon=self.length, **self.params)
 
     # -- protocol for collection and sweeps --------------------------------------------------
@@ -195,7 +195,8 @@ class LinearQuadraticEnv(BatchedEnvBase, gymnasium.Env):
         for i in range(L):
             act = np.asarray(policy(x.astype(np.float32).reshape(n, 1), np.full(n, i * dt)))
             if act.shape != (n, 1) or not np.all(np.abs(act) <= 1):
-                raise InvalidArgument(f"policy must return ({n}, 1) offsets in [-1, 1], got {act.dtype} {act.shape}")
+                raise InvalidArgument(f"policy must return ({n}, 1) offsets in [-1, 1], "
+                                      f"got {act.dtype} {act.shape}")
             u = -k * x + act[:, 0].astype(np.float32).astype(np.float64)
             rewards[:, i] = -(q * x * x + r * u * u)
             if i < L - 1:

@@ -14,12 +14,15 @@ usable cores) and evaluates the policy on the whole batch at every fine step.
 loads a state row into a per-thread ``MjData``, steps and saves the row back,
 but its rows are the full ``mjSTATE_INTEGRATION`` state (including
 ``qacc_warmstart``, which ``mujoco.rollout`` takes but does not return, so it
-would restart every fine step from zero) and it copies out the derived fields the v5 envs read after ``mj_step``
-(``site_xpos``, ``qfrc_constraint``, ``xpos``: for RK4 models these belong to
-the last Runge-Kutta stage, not to any state, so they cannot be rebuilt from
-states).  Hence the trajectories are bit-identical to Gymnasium's ``env.step``
-loop and rewards, observations and terminations follow from the v5 formulas,
-vectorised in NumPy over the batch.  Finished rows are dropped from the calls
+would restart every fine step from zero) and it copies out the derived fields
+the v5 envs read after ``mj_step`` (``site_xpos``, ``qfrc_constraint``,
+``xpos``: for RK4 models these belong to the last Runge-Kutta stage, not to any
+state, so they cannot be rebuilt from states).  Hence the trajectories are
+bit-identical to Gymnasium's ``env.step`` loop and rewards, observations and
+terminations follow from the v5 formulas, vectorised in NumPy over the batch:
+each class's ``_obs`` and ``_reward`` are the one definition of its task, used
+by collection (:meth:`rollout_batch`), by the DAU evaluator and the benchmarks
+(:meth:`rollout_episodes`, which also returns how each episode ends).  Finished rows are dropped from the calls
 (no physics is spent on them) and only rewards are kept.  Batches of 64 or
 more run as two lanes, each stepped by its own thread with half the simulation
 threads: while one lane steps (``Batch.step`` releases the GIL) the policy
@@ -211,10 +214,14 @@ class _FineMujoco(BatchedEnvBase):
 
     def __init__(self, **kwargs):
         if kwargs.get("frame_skip", 1) != 1:
-            raise InvalidArgument(f"frame_skip is fixed to 1 in {type(self).__name__}, got {kwargs['frame_skip']!r}")
+            raise InvalidArgument(f"frame_skip is fixed to 1 in {type(self).__name__}, "
+                                  f"got {kwargs['frame_skip']!r}")
         kwargs.pop("frame_skip", None)
         kwargs = {**self._defaults, **kwargs}
-        super().__init__(frame_skip=1, **kwargs)
+        try:
+            super().__init__(frame_skip=1, **kwargs)
+        except (TypeError, OSError) as e:  # an unknown kwarg, a missing model file
+            raise InvalidArgument(f"bad env arguments for {type(self).__name__}: {e}") from None
         utils.EzPickle.__init__(self, **kwargs)
         self.model.opt.timestep = FINE_DT
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
@@ -232,7 +239,9 @@ class _FineMujoco(BatchedEnvBase):
     # -- batched simulator ------------------------------------------------------------
     @classmethod
     def fine_dt(cls, **env_kwargs) -> float:
-        """Seconds per fine step (0.001)."""
+        """Seconds per fine step (0.001); InvalidArgument for kwargs the v5 env does not take."""
+        if env_kwargs:
+            cls(**env_kwargs)
         return FINE_DT
 
     @classmethod
@@ -404,7 +413,8 @@ class HopperEnv(_FineMujoco, _HopperV5):
         alo, ahi = env._healthy_angle_range
         healthy = (np.all((lo < state) & (state < hi), axis=1) & (zlo < z) & (z < zhi)
                    & (alo < angle) & (angle < ahi))
-        reward = (env._forward_reward_weight * x_velocity + healthy * env._healthy_reward) - cls._ctrl_cost(env, act)
+        reward = ((env._forward_reward_weight * x_velocity + healthy * env._healthy_reward)
+                  - cls._ctrl_cost(env, act))
         terminated = ~healthy if env._terminate_when_unhealthy else np.zeros(len(reward), dtype=bool)
         return reward, terminated
 
@@ -436,7 +446,8 @@ class AntEnv(_FineMujoco, _AntV5):
         m = env.model
         free = m.jnt_type == mujoco.mjtJoint.mjJNT_FREE
         hinge = m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE
-        if not (free | hinge).all() or free.sum() != 1 or m.jnt_bodyid[free][0] != 1 or (m.body_jntnum > 1).any():
+        if (not (free | hinge).all() or free.sum() != 1 or m.jnt_bodyid[free][0] != 1
+                or (m.body_jntnum > 1).any()):
             raise InvalidArgument("AntEnv's contact forces need one free root joint and hinges, one per body")
         body = m.jnt_bodyid[hinge]
         ctx = {"main": m.body(env._main_body).id, "xy": None, "cfrc": np.zeros_like(f["cfrc_ext"]),
@@ -574,7 +585,8 @@ def object_goal_distances(seeds, policy, *, horizon: int | None = None, **env_kw
     last fine step of ``PusherEnv.rollout_episodes(seeds, policy, horizon=horizon)``.
     The shipped policy's target is a distance <= 0.05 m.
     """
-    return object_goal_distance(PusherEnv.rollout_episodes(seeds, policy, horizon=horizon, **env_kwargs).final_obs)
+    episodes = PusherEnv.rollout_episodes(seeds, policy, horizon=horizon, **env_kwargs)
+    return object_goal_distance(episodes.final_obs)
 
 
 def object_goal_distance(obs) -> np.ndarray:
