@@ -14,7 +14,10 @@ For each MuJoCo env, side by side in one run, over the same reset states:
 - ``whole``: the same with the policy's matrix products taken over the whole
   batch at once (``MLPPolicy(rows=None)``, batch-variant) instead of the
   batch-invariant fixed 16-row blocks ``collect`` uses; ``inv`` = collect / whole,
-  the throughput cost of batch invariance.
+  the throughput cost of batch invariance.  On a loaded machine the wall
+  rates are noisy; the first table isolates the policy: CPU microseconds per
+  forward of the shipped policy on one BLAS thread (as in collection) at 1,
+  10 and 250 rows (a lane of a 500-start chunk), blocked vs whole-batch.
 
 Hopper and Ant run with ``terminate_when_unhealthy=False`` so that falls do
 not shrink the batch and both sides step the same number of simulations.  Then the
@@ -22,6 +25,7 @@ peak RSS of ``mcquad.collect.collect`` in fresh processes at two horizons,
 extrapolated linearly to 1,000 starts x 50,000 steps.
 
     python benchmarks/collect.py [--starts 500] [--steps 400] [--repeat 3] [--envs Hopper Ant ...]
+    python benchmarks/collect.py --forward-only   # the policy-forward table alone
 """
 
 from __future__ import annotations
@@ -98,6 +102,37 @@ def make_policy(name, env, width=None, rows=ROWS):
     return MLPPolicy.random(env.observation_space.shape[0], env.action_space.shape[0], width=width, rows=rows)
 
 
+def forward_cpu_us(policy, n, calls=200, rounds=5):
+    """Best-of-rounds CPU microseconds of one ``policy`` call on ``n`` rows, one BLAS thread."""
+    from threadpoolctl import threadpool_limits
+
+    obs = np.random.default_rng(0).normal(size=(n, policy.obs_dim))
+    best = np.inf
+    with threadpool_limits(1, user_api="blas"):
+        for _ in range(rounds):
+            t = time.process_time()
+            for _ in range(calls):
+                policy(obs)
+            best = min(best, (time.process_time() - t) / calls * 1e6)
+    return best
+
+
+def forward_table(names, width=None, sizes=(1, 10, 250)):
+    print("policy forward, CPU us per call (one BLAS thread, best of 5 x 200): blocked (collect) / whole-batch")
+    print(f"{'env':<24}" + "".join(f"{f'{n} rows':>18}" for n in sizes))
+    for name in names:
+        env = env_cls(name)(**NO_TERMINATION.get(name, {}))
+        cells = [f"{forward_cpu_us(make_policy(name, env, width), n):.0f} / "
+                 f"{forward_cpu_us(make_policy(name, env, width, rows=None), n):.0f}" for n in sizes]
+        print(f"{name:<24}" + "".join(f"{c:>18}" for c in cells), flush=True)
+
+
+def env_cls(name):
+    from mcquad.envs import env_class
+
+    return env_class(f"mcquad/{name}-v0")
+
+
 def collection(cls, name, seeds, steps, kwargs, nthread, width=None, rows=ROWS):
     env = cls(**kwargs)
     policy = make_policy(name, env, width, rows)
@@ -148,6 +183,7 @@ def main(argv=None):
     p.add_argument("--rss-env", default="Ant", help="env of the peak-RSS measurement ('' to skip)")
     p.add_argument("--rss-starts", type=int, default=1000)
     p.add_argument("--rss-steps", type=int, nargs=2, default=[300, 1200])
+    p.add_argument("--forward-only", action="store_true", help="only the policy-forward table")
     p.add_argument("--rss-child", nargs=3, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.rss_child:
@@ -157,6 +193,9 @@ def main(argv=None):
     from mcquad.envs import env_class
 
     nthread = args.threads or default_jobs()
+    forward_table(args.envs, args.width)
+    if args.forward_only:
+        return
     seeds = np.arange(args.starts)
     what = "the shipped dau/ENV policy" if args.width is None else f"a random 2x{args.width} MLP"
     print(f"policy: {what}; {args.starts} starts x {args.steps} fine steps, {nthread} threads, "
