@@ -1,4 +1,4 @@
-"""DAU trainer and NumPy export (the evaluator: tests/dau/test_evaluate.py)."""
+"""DAU trainer and NumPy export (the evaluator: tests/dau/test_dau_evaluate.py)."""
 
 import csv
 import subprocess
