@@ -85,3 +85,14 @@ def test_check_seeds(bad):
     with pytest.raises(InvalidArgument, match="seeds"):
         check_seeds(bad)
     assert check_seeds([]).dtype == np.int64 and list(check_seeds(np.array([3, 1], np.uint8))) == [3, 1]
+
+
+def test_an_env_without_a_horizon_needs_one():
+    from mcquad.envs import BatchedEnvBase
+
+    class NoHorizon(BatchedEnvBase):
+        horizon = None
+
+    with pytest.raises(InvalidArgument, match="pass horizon"):
+        NoHorizon.trajectory_steps()
+    assert NoHorizon.trajectory_steps(12) == 12

@@ -99,8 +99,10 @@ class BatchedEnvBase:
 
     @classmethod
     def trajectory_steps(cls, horizon: int | None = None, **env_kwargs) -> int:
-        """``horizon`` if given, else the class's ``horizon``."""
+        """``horizon`` if given, else the class's ``horizon`` (InvalidArgument if it has none)."""
         horizon = check_horizon(horizon)
+        if horizon is None and getattr(cls, "horizon", None) is None:
+            raise InvalidArgument(f"{cls.__name__} has no horizon of its own: pass horizon (fine steps)")
         return cls.horizon if horizon is None else horizon
 
     @classmethod
