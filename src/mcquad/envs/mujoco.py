@@ -14,12 +14,15 @@ usable cores) and evaluates the policy on the whole batch at every fine step.
 loads a state row into a per-thread ``MjData``, steps and saves the row back,
 but its rows are the full ``mjSTATE_INTEGRATION`` state (including
 ``qacc_warmstart``, which ``mujoco.rollout`` takes but does not return, so it
-would restart every fine step from zero) and it copies out the derived fields the v5 envs read after ``mj_step``
-(``site_xpos``, ``qfrc_constraint``, ``xpos``: for RK4 models these belong to
-the last Runge-Kutta stage, not to any state, so they cannot be rebuilt from
-states).  Hence the trajectories are bit-identical to Gymnasium's ``env.step``
-loop and rewards, observations and terminations follow from the v5 formulas,
-vectorised in NumPy over the batch.  Finished rows are dropped from the calls
+would restart every fine step from zero) and it copies out the derived fields
+the v5 envs read after ``mj_step`` (``site_xpos``, ``qfrc_constraint``,
+``xpos``: for RK4 models these belong to the last Runge-Kutta stage, not to any
+state, so they cannot be rebuilt from states).  Hence the trajectories are
+bit-identical to Gymnasium's ``env.step`` loop and rewards, observations and
+terminations follow from the v5 formulas, vectorised in NumPy over the batch:
+each class's ``_obs`` and ``_reward`` are the one definition of its task, used
+by collection (:meth:`rollout_batch`), by the DAU evaluator and the benchmarks
+(:meth:`rollout_episodes`, which also returns how each episode ends).  Finished rows are dropped from the calls
 (no physics is spent on them) and only rewards are kept.  Batches of 64 or
 more run as two lanes, each stepped by its own thread with half the simulation
 threads: while one lane steps (``Batch.step`` releases the GIL) the policy
@@ -45,6 +48,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
+from dataclasses import dataclass
 from concurrent.futures import ThreadPoolExecutor
 
 import mujoco
@@ -55,10 +59,12 @@ from gymnasium.envs.mujoco.ant_v5 import AntEnv as _AntV5
 from gymnasium.envs.mujoco.half_cheetah_v5 import HalfCheetahEnv as _HalfCheetahV5
 from gymnasium.envs.mujoco.hopper_v5 import HopperEnv as _HopperV5
 from gymnasium.envs.mujoco.inverted_double_pendulum_v5 import InvertedDoublePendulumEnv as _IDPV5
+from gymnasium.envs.mujoco.pusher_v5 import PusherEnv as _PusherV5
 from gymnasium.envs.mujoco.swimmer_v5 import SwimmerEnv as _SwimmerV5
 
 from ..engines import default_jobs
 from ..errors import InvalidArgument
+from .protocol import BatchedEnvBase, StepCounter, check_seeds
 
 FINE_DT = 0.001
 _STATE = int(mujoco.mjtState.mjSTATE_INTEGRATION)
@@ -80,6 +86,24 @@ def _one_blas_thread():
 _MIN_LANE = 32  # fewest simulations worth a lane of their own
 
 
+@dataclass
+class Episodes:
+    """Batched episodes, one entry per seed (S of them).
+
+    rewards : S 1-D float64 arrays, the reward of each fine step (as ``rollout_batch``).
+    final_obs : (S, obs_dim) the observation ``env.step`` returned after each episode's last step.
+    terminated : (S,) bool, the episode ended by termination (not at the horizon).
+    x_start, x_end : (S,) the forward position (m) v5's forward reward differentiates
+        (``qpos[0]``; Ant: the torso's x) at the start and after the last step.
+    """
+
+    rewards: list
+    final_obs: np.ndarray
+    terminated: np.ndarray
+    x_start: np.ndarray
+    x_end: np.ndarray
+
+
 class _Lane:
     """A batch of simulations stepped together: obs -> policy -> ctrl, step, rewards."""
 
@@ -95,9 +119,14 @@ class _Lane:
         self.time, self.ctrl = batch.bind("time"), batch.bind("ctrl")
         batch.forward()  # derived fields at the start state, as reset's mj_forward
         self.ctx = cls._start(env, batch, self.f)
+        self.x_start = np.array(cls._position(self.f, self.ctx), dtype=np.float64)
         self.rewards = np.empty((n, horizon))  # pages of unused steps are never touched
         self.lengths = np.full(n, horizon, dtype=np.int64)
         self.act_dim = env.action_space.shape[0]
+        # each row's end: its last observation, forward position and whether it terminated
+        self.final = np.full((n, env.observation_space.shape[0]), np.nan)
+        self.x_end = np.full(n, np.nan)
+        self.terminated = np.zeros(n, dtype=bool)
         self.active = np.arange(n)
         self.ids = None  # None = every simulation, cheaper than an index array
 
@@ -132,6 +161,8 @@ class _Lane:
                                    self.ids, self.active)
         self.rewards[self.active, k] = r
         if term.any():
+            self._record_end(term)
+            self.terminated[self.active[term]] = True
             self.lengths[self.active[term]] = k + 1
             self.active = self.active[~term]
             self.cls._drop(self.ctx, ~term)
@@ -141,7 +172,11 @@ class _Lane:
     def run(self, policy, horizon, lock, on_steps, failed, every=250):
         """Step until every row is finished or ``failed`` (an Event) is set; report
         progress every ``every`` fine steps; set ``failed`` on an error."""
-        n, reported = len(self.lengths), 0
+        def report(k):
+            with lock:
+                on_steps(k)
+
+        counter = StepCounter(report, len(self.lengths), every)
         try:
             for k in range(horizon):
                 with lock:
@@ -149,21 +184,25 @@ class _Lane:
                 self.step()
                 if not self.finish(k) or failed.is_set():
                     break
-                if k % every == every - 1:
-                    with lock:
-                        on_steps(n * every)
-                    reported += n * every
+                counter.tick(k)
         except BaseException:
             failed.set()  # stops the other lane too
             raise
-        with lock:
-            on_steps(n * horizon - reported)
+        if self.alive:
+            self._record_end(np.ones(len(self.active), dtype=bool))
+        counter.close(len(self.lengths) * horizon)
+
+    def _record_end(self, rows):
+        """Keep the observation and forward position of the active rows ``rows`` (a mask)."""
+        view = self._view()
+        self.final[self.active[rows]] = self.cls._obs(self.env, view, self.ctx, self.ids)[rows]
+        self.x_end[self.active[rows]] = self.cls._position(view, self.ctx)[rows]
 
     def result(self):
         return [self.rewards[i, :self.lengths[i]] for i in range(len(self.lengths))]
 
 
-class _FineMujoco:
+class _FineMujoco(BatchedEnvBase):
     """Mixin turning a Gymnasium v5 MuJoCo env into its dt = 0.001 version."""
 
     horizon = 50_000
@@ -175,10 +214,14 @@ class _FineMujoco:
 
     def __init__(self, **kwargs):
         if kwargs.get("frame_skip", 1) != 1:
-            raise InvalidArgument(f"frame_skip is fixed to 1 in {type(self).__name__}, got {kwargs['frame_skip']!r}")
+            raise InvalidArgument(f"frame_skip is fixed to 1 in {type(self).__name__}, "
+                                  f"got {kwargs['frame_skip']!r}")
         kwargs.pop("frame_skip", None)
         kwargs = {**self._defaults, **kwargs}
-        super().__init__(frame_skip=1, **kwargs)
+        try:
+            super().__init__(frame_skip=1, **kwargs)
+        except (TypeError, OSError) as e:  # an unknown kwarg, a missing model file
+            raise InvalidArgument(f"bad env arguments for {type(self).__name__}: {e}") from None
         utils.EzPickle.__init__(self, **kwargs)
         self.model.opt.timestep = FINE_DT
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / self.dt))}
@@ -196,7 +239,9 @@ class _FineMujoco:
     # -- batched simulator ------------------------------------------------------------
     @classmethod
     def fine_dt(cls, **env_kwargs) -> float:
-        """Seconds per fine step (0.001)."""
+        """Seconds per fine step (0.001); InvalidArgument for kwargs the v5 env does not take."""
+        if env_kwargs:
+            cls(**env_kwargs)
         return FINE_DT
 
     @classmethod
@@ -226,19 +271,27 @@ class _FineMujoco:
         list of S float64 arrays, reward of each fine step; a trajectory ends at
         (and includes) its terminating step, else after ``horizon`` steps.
         """
-        seeds = np.asarray(seeds, dtype=np.int64).reshape(-1)
-        horizon = cls.horizon if horizon is None else int(horizon)
-        if horizon < 1:
-            raise InvalidArgument(f"horizon must be a positive integer, got {horizon!r}")
-        env = cls(**env_kwargs)
-        n = len(seeds)
-        if n == 0:
-            return []
-        with _one_blas_thread():
-            return cls._rollout(env, seeds, policy, horizon, nthread, on_steps or (lambda k: None))
+        return cls.rollout_episodes(seeds, policy, horizon=horizon, nthread=nthread, on_steps=on_steps,
+                                    **env_kwargs).rewards
 
     @classmethod
-    def _rollout(cls, env, seeds, policy, horizon, nthread, on_steps):
+    def rollout_episodes(cls, seeds, policy, *, horizon: int | None = None, nthread: int | None = None,
+                         on_steps=None, **env_kwargs) -> Episodes:
+        """:meth:`rollout_batch`'s episodes with what each ends in (:class:`Episodes`)."""
+        seeds = check_seeds(seeds)
+        horizon = cls.trajectory_steps(horizon)
+        env = cls(**env_kwargs)
+        if len(seeds) == 0:
+            return Episodes([], np.zeros((0, env.observation_space.shape[0])), np.zeros(0, bool), np.zeros(0),
+                            np.zeros(0))
+        with _one_blas_thread():
+            lanes = cls._rollout(env, seeds, policy, horizon, nthread, on_steps or (lambda k: None))
+        return Episodes([r for lane in lanes for r in lane.result()],
+                        *(np.concatenate([getattr(lane, k) for lane in lanes])
+                          for k in ("final", "terminated", "x_start", "x_end")))
+
+    @classmethod
+    def _rollout(cls, env, seeds, policy, horizon, nthread, on_steps) -> list[_Lane]:
         nthread = nthread or default_jobs()
         model = cls._batch_model(env)
         # Two lanes, each stepped by a thread of its own with half the simulation
@@ -256,7 +309,7 @@ class _FineMujoco:
                 futures = [pool.submit(lane.run, policy, horizon, lock, on_steps, failed) for lane in lanes]
                 for f in futures:
                     f.result()
-        return [r for lane in lanes for r in lane.result()]
+        return lanes
 
     @classmethod
     def _batch_model(cls, env):
@@ -274,6 +327,11 @@ class _FineMujoco:
     def _before(cls, env, view, ctx, ids):
         """What the reward needs from before the step: by default the x position."""
         return view["qpos"][:, 0].copy()
+
+    @classmethod
+    def _position(cls, view, ctx):
+        """(n,) the forward position (m) that v5's forward reward differentiates: ``qpos[0]``."""
+        return view["qpos"][:, 0]
 
     @staticmethod
     def _ctrl_cost(env, act):
@@ -355,7 +413,8 @@ class HopperEnv(_FineMujoco, _HopperV5):
         alo, ahi = env._healthy_angle_range
         healthy = (np.all((lo < state) & (state < hi), axis=1) & (zlo < z) & (z < zhi)
                    & (alo < angle) & (angle < ahi))
-        reward = (env._forward_reward_weight * x_velocity + healthy * env._healthy_reward) - cls._ctrl_cost(env, act)
+        reward = ((env._forward_reward_weight * x_velocity + healthy * env._healthy_reward)
+                  - cls._ctrl_cost(env, act))
         terminated = ~healthy if env._terminate_when_unhealthy else np.zeros(len(reward), dtype=bool)
         return reward, terminated
 
@@ -387,7 +446,8 @@ class AntEnv(_FineMujoco, _AntV5):
         m = env.model
         free = m.jnt_type == mujoco.mjtJoint.mjJNT_FREE
         hinge = m.jnt_type == mujoco.mjtJoint.mjJNT_HINGE
-        if not (free | hinge).all() or free.sum() != 1 or m.jnt_bodyid[free][0] != 1 or (m.body_jntnum > 1).any():
+        if (not (free | hinge).all() or free.sum() != 1 or m.jnt_bodyid[free][0] != 1
+                or (m.body_jntnum > 1).any()):
             raise InvalidArgument("AntEnv's contact forces need one free root joint and hinges, one per body")
         body = m.jnt_bodyid[hinge]
         ctx = {"main": m.body(env._main_body).id, "xy": None, "cfrc": np.zeros_like(f["cfrc_ext"]),
@@ -415,6 +475,10 @@ class AntEnv(_FineMujoco, _AntV5):
     @classmethod
     def _before(cls, env, view, ctx, ids):
         return ctx["xy"]
+
+    @classmethod
+    def _position(cls, view, ctx):
+        return view["xpos"][:, ctx["main"], 0]
 
     @staticmethod
     def _last_stage_state(ctx, v, qpos):
@@ -472,6 +536,68 @@ class AntEnv(_FineMujoco, _AntV5):
                   - (cls._ctrl_cost(env, act) + contact_cost))
         terminated = ~healthy if env._terminate_when_unhealthy else np.zeros(len(reward), dtype=bool)
         return reward, terminated
+
+
+class PusherEnv(_FineMujoco, _PusherV5):
+    """Gymnasium Pusher-v5 at dt = 0.001 s, horizon 50,000 fine steps; never terminates.
+
+    Observation (23,): arm ``qpos[:7]``, ``qvel[:7]``, then the positions (m) of
+    the arm's tip, the object and the goal (``xpos`` of bodies ``tips_arm``,
+    ``object``, ``goal``).  Reward, as v5: ``reward_dist + reward_ctrl + reward_near``
+    with ``reward_near = -|object - tip| * 0.5``, ``reward_dist = -|object - goal| * 1``,
+    ``reward_ctrl = -|action|^2 * 0.1`` (weights: the kwargs ``reward_*_weight``).
+    The model integrates with Euler, so the positions ``env.step`` reads after
+    ``mj_step`` are those of the state the step started from; the batch copies out
+    the same ``xpos``.  The start state is ``env.reset(seed=s)``: the object
+    uniform in [-0.3, 0] x [-0.2, 0.2] at least 0.17 m from the goal at (0, 0).
+    :func:`object_goal_distances` gives the object-goal distance at the horizon.
+    """
+
+    _bind = ("qpos", "qvel", "xpos")
+
+    @classmethod
+    def _start(cls, env, batch, f):
+        return {name: env.model.body(name).id for name in ("tips_arm", "object", "goal")}
+
+    @classmethod
+    def _obs(cls, env, v, ctx, ids):
+        x = v["xpos"]
+        return np.concatenate([v["qpos"][:, :7], v["qvel"][:, :7], x[:, ctx["tips_arm"]], x[:, ctx["object"]],
+                               x[:, ctx["goal"]]], axis=1)
+
+    @classmethod
+    def _before(cls, env, view, ctx, ids):
+        return None
+
+    @classmethod
+    def _reward(cls, env, v, act, before, ctx, batch, ids, active):
+        x = v["xpos"]
+        reward_near = -_norms(x[:, ctx["object"]] - x[:, ctx["tips_arm"]]) * env._reward_near_weight
+        reward_dist = -_norms(x[:, ctx["object"]] - x[:, ctx["goal"]]) * env._reward_dist_weight
+        reward_ctrl = -np.square(act).sum(axis=1) * env._reward_control_weight
+        return reward_dist + reward_ctrl + reward_near, np.zeros(len(act), dtype=bool)
+
+
+def object_goal_distances(seeds, policy, *, horizon: int | None = None, **env_kwargs) -> np.ndarray:
+    """(S,) object-goal distances in metres at the horizon of Pusher episodes from each seed.
+
+    ``|object - goal|`` (3-D, as in the v5 ``reward_dist``) in the observation after the
+    last fine step of ``PusherEnv.rollout_episodes(seeds, policy, horizon=horizon)``.
+    The shipped policy's target is a distance <= 0.05 m.
+    """
+    episodes = PusherEnv.rollout_episodes(seeds, policy, horizon=horizon, **env_kwargs)
+    return object_goal_distance(episodes.final_obs)
+
+
+def object_goal_distance(obs) -> np.ndarray:
+    """(n,) ``|object - goal|`` in metres of (n, 23) Pusher observations."""
+    obs = np.asarray(obs, np.float64)
+    return _norms(obs[:, 17:20] - obs[:, 20:23])
+
+
+def _norms(d):
+    """Row norms of (n, 3) ``d``, each rounded as ``np.linalg.norm`` of that row alone."""
+    return np.sqrt((d[:, None, :] @ d[:, :, None])[:, 0, 0])
 
 
 def _quat_mul(a, b):

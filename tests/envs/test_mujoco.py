@@ -1,17 +1,20 @@
 """MuJoCo envs at dt = 0.001: batched collection against Gymnasium's own env.step."""
 
-import gymnasium
-import numpy as np
 import pytest
-from gymnasium.utils.env_checker import check_env
 
-import mcquad.envs  # noqa: F401  (registers the ids)
-from mcquad.envs import env_class
-from mcquad.envs.mujoco import AntEnv, HopperEnv, SwimmerEnv
-from mcquad.errors import InvalidArgument
+pytest.importorskip("mujoco", reason="the MuJoCo envs need the mujoco extra")
 
-NAMES = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant"]
-EXACT = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah"]
+import gymnasium  # noqa: E402
+import numpy as np  # noqa: E402
+from gymnasium.utils.env_checker import check_env  # noqa: E402
+
+import mcquad.envs  # noqa: E402, F401  (registers the ids)
+from mcquad.envs import check_batched_env, env_class  # noqa: E402
+from mcquad.envs.mujoco import AntEnv, HopperEnv, PusherEnv, SwimmerEnv, object_goal_distances  # noqa: E402
+from mcquad.errors import InvalidArgument  # noqa: E402
+
+NAMES = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant", "Pusher"]
+EXACT = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Pusher"]
 
 
 def linear_tanh(obs_dim, act_dim, seed=1, scale=0.5, record=None):
@@ -72,16 +75,25 @@ def test_rewards_observations_terminations_equal_gymnasium(name):
         np.testing.assert_array_equal(batch_obs[i], ref_obs)
 
 
+# Ant's contact forces come from the rebuilt last RK4 stage (module docstring of
+# mcquad.envs.mujoco), which rounds at ~1e-15: its rewards agree with env.step to
+# 1e-11 relative (measured: 1.5e-13 worst over 36k steps); the others exactly.
+RTOL = {"Ant": 1e-11}
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_batched_env_protocol(name):
+    # bit for bit against the Env's own step (Ant: to RTOL), batch invariant, seeds/horizon/progress
+    cls = env_class(f"mcquad/{name}-v0")
+    check_batched_env(cls, seeds=range(10), horizon=150, rtol=RTOL.get(name, 0.0))
+
+
 def test_terminations_do_occur_and_compaction_keeps_rows_apart():
     # A Hopper under a random policy falls at different steps from each start:
     # the finished rows are dropped from the batch while the others go on.
-    seeds = list(range(6))
-    policy = linear_tanh(*_policy_for(HopperEnv))
-    out = HopperEnv.rollout_batch(seeds, policy, horizon=600)
+    out = check_batched_env(HopperEnv, linear_tanh(*_policy_for(HopperEnv)), seeds=range(6), horizon=600)
     lengths = [len(r) for r in out]
     assert max(lengths) < 600 and len(set(lengths)) > 1
-    for s, r in zip(seeds, out):
-        np.testing.assert_array_equal(r, HopperEnv.rollout_batch([s], policy, horizon=600)[0])
 
 
 @pytest.mark.parametrize("n", [6, 70])  # one lane, two lanes
@@ -103,17 +115,6 @@ def test_two_lanes_equal_small_batches(name):
     small = [r for i in range(0, 70, 10) for r in cls.rollout_batch(seeds[i:i + 10], policy, horizon=400)]
     assert len(set(len(r) for r in both)) > 1  # rows finish at different steps
     for a, b in zip(both, small, strict=True):
-        np.testing.assert_array_equal(a, b)
-
-
-@pytest.mark.parametrize("name", ["InvertedDoublePendulum", "HalfCheetah", "Ant"])
-def test_batched_equals_one_at_a_time(name):
-    cls = env_class(f"mcquad/{name}-v0")
-    seeds = [3, 4, 7, 8]
-    policy = linear_tanh(*_policy_for(cls))
-    batched = cls.rollout_batch(seeds, policy, horizon=250)
-    single = [cls.rollout_batch([s], policy, horizon=250, nthread=1)[0] for s in seeds]
-    for a, b in zip(batched, single):
         np.testing.assert_array_equal(a, b)
 
 
@@ -157,6 +158,42 @@ def test_is_a_gymnasium_env_at_fine_dt(name):
     check_env(u, skip_render_check=True)
 
 
+@pytest.mark.parametrize("name", ["Hopper", "Ant", "Pusher"])
+def test_episode_ends_equal_gymnasium(name):
+    # what env.step leaves after each episode's last step: at a fall, or at the horizon
+    cls = env_class(f"mcquad/{name}-v0")
+    policy = linear_tanh(*_policy_for(cls))
+    seeds, steps = [0, 1, 2, 3], 500
+    ep = cls.rollout_episodes(seeds, policy, horizon=steps)
+    for a, b in zip(ep.rewards, cls.rollout_batch(seeds, policy, horizon=steps), strict=True):
+        np.testing.assert_array_equal(a, b)
+
+    def position(d):  # what v5's forward reward differentiates
+        return d.body("torso").xpos[0] if name == "Ant" else d.qpos[0]
+
+    for j, s in enumerate(seeds):
+        env = gymnasium.make(f"{name}-v5", frame_skip=1, max_episode_steps=10**6, **cls._defaults)
+        env.unwrapped.model.opt.timestep = 0.001
+        o, _ = env.reset(seed=s)
+        assert ep.x_start[j] == position(env.unwrapped.data)
+        for k in range(len(ep.rewards[j])):
+            o, _, term, _, _ = env.step(policy(o[None])[0])
+        np.testing.assert_allclose(ep.final_obs[j], o, rtol=1e-11 if name == "Ant" else 0, atol=0)
+        assert ep.x_end[j] == pytest.approx(position(env.unwrapped.data), rel=1e-12)
+        assert ep.terminated[j] == term
+    assert ep.terminated.all() if name == "Hopper" else not ep.terminated.any()  # falls / horizons covered
+
+
+def test_pusher_object_goal_distances():
+    policy = linear_tanh(*_policy_for(PusherEnv))
+    d = object_goal_distances([0, 4], policy, horizon=200)
+    final = PusherEnv.rollout_episodes([0, 4], policy, horizon=200).final_obs
+    np.testing.assert_array_equal(d, [np.linalg.norm(o[17:20] - o[20:23]) for o in final])
+    # at the start the object is >= 0.17 m from the goal (v5's reset), and 200 ms barely move it
+    assert np.all(d > 0.15)
+    assert PusherEnv.horizon == 50_000 and PusherEnv().observation_space.shape == (23,)
+
+
 def test_ant_observation_default_excludes_contact_forces():
     assert AntEnv().observation_space.shape == (27,)
     assert AntEnv(include_cfrc_ext_in_observation=True).observation_space.shape == (105,)
@@ -184,11 +221,12 @@ def test_policy_gets_time_in_seconds():
 def test_bad_arguments():
     with pytest.raises(InvalidArgument, match="frame_skip"):
         HopperEnv(frame_skip=4)
-    with pytest.raises(InvalidArgument, match="horizon"):
-        HopperEnv.rollout_batch([0], lambda o, t: o[:, :3] * 0, horizon=0)
+    with pytest.raises(InvalidArgument, match="colour"):
+        HopperEnv.fine_dt(colour="red")  # what collect() calls before any work
+    with pytest.raises(InvalidArgument, match="colour"):
+        HopperEnv.rollout_batch([0], lambda o, t: np.zeros((1, 3)), horizon=3, colour="red")
     with pytest.raises(InvalidArgument, match="expected \\(1, 3\\)"):
         HopperEnv.rollout_batch([0], lambda o, t: np.zeros((1, 2)), horizon=3)
-    assert HopperEnv.rollout_batch([], lambda o, t: o) == []
 
 
 def test_a_failing_lane_stops_both():
@@ -213,22 +251,35 @@ def test_collect_stores_the_batched_rewards():
         np.testing.assert_array_equal(ts[i], r.astype(np.float32))
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_shipped_dau_policy_if_present(name):
+def _shipped(name):
     from mcquad import policies
 
     if f"dau/{name}" not in policies.available():
         pytest.skip(f"dau/{name} weights not shipped yet")
-    mlp = policies.load(f"dau/{name}")
+    return policies.load(f"dau/{name}")
 
-    def policy(obs, t=None):
-        # A BLAS matmul may round a row differently in a batch than alone, and contact
-        # dynamics amplify that; row by row, batch and reference see identical actions.
-        return np.concatenate([mlp(obs[i:i + 1]) for i in range(len(obs))])
 
+@pytest.mark.parametrize("name", NAMES)
+def test_shipped_dau_policy_is_batch_invariant_and_equals_env_step(name):
+    # The MLP's forward is batch invariant (mcquad.policies.mlp), so a start alone, in a
+    # batch of 10 and stepped through the Env see identical actions and trajectories.
     cls = env_class(f"mcquad/{name}-v0")
-    out = cls.rollout_batch([0, 1], policy, horizon=300)
-    for s, r in zip([0, 1], out):
-        ref, _, _, _ = gym_reference(name, s, policy, 300, **cls._defaults)
-        assert len(r) == len(ref)
-        np.testing.assert_allclose(r, ref, rtol=1e-9, atol=1e-12)
+    check_batched_env(cls, _shipped(name), seeds=range(10), horizon=300, rtol=RTOL.get(name, 0.0))
+
+
+@pytest.mark.parametrize("name", ["HalfCheetah", "Ant"])
+def test_growing_n_starts_keeps_earlier_trajectories(name):
+    # Ant's contact dynamics turn a last-bit difference in an action into different
+    # trajectories within 1,500 steps; so does HalfCheetah's, at a smaller scale.
+    from mcquad.collect import collect
+
+    env_id, policy = f"mcquad/{name}-v0", f"dau/{name}"
+    _shipped(name)
+    kw = dict(horizon=1500, engine="serial", progress=False)
+    alone = collect(env_id, policy, 1, seed0=11, **kw)
+    small = collect(env_id, policy, 3, seed0=11, **kw)
+    large = collect(env_id, policy, 12, seed0=2, chunk_size=5, **kw)
+    np.testing.assert_array_equal(small[0], alone[0])
+    np.testing.assert_array_equal(large[9], alone[0])
+    for i in range(3):
+        np.testing.assert_array_equal(large[9 + i], small[i])
