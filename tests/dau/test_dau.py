@@ -1,6 +1,7 @@
 """DAU trainer, NumPy export and the batched paper-setting evaluator."""
 
 import csv
+import json
 import subprocess
 import sys
 
@@ -81,8 +82,9 @@ def test_short_training_improves_the_return(tmp_path):
     before = tr.evaluate()[0]
     tr.run()
     after = tr.evaluate()[0]
-    # return per second of the double integrator: initial actor ~ -0.4, good controllers ~ -0.1
-    assert after > before + 0.1, (before, after)
+    # return per second of the single integrator x' = u: u = 0 scores -E[x0^2] = -1/3, pushing
+    # the wrong way below -1 (the untrained actor, here), pushing x to 0 about -0.05
+    assert before < -1 and after > -0.2, (before, after)
     rows = list(csv.DictReader(open(tmp_path / "run" / "log.csv")))
     assert len(rows) == 5 and set(T.CSV_FIELDS) <= set(rows[0])
     assert (tmp_path / "run" / "curves.png").stat().st_size > 1000
@@ -102,7 +104,7 @@ def test_export_round_trip_and_load_without_torch(tmp_path):
     want = tr.envs.low + (u + 1) / 2 * (tr.envs.high - tr.envs.low)
     np.testing.assert_allclose(pol(obs), want, atol=1e-5)
     code = ("import sys, mcquad.policies as P, mcquad.policies.mlp as M; "
-            f"P.load('dau/InvertedDoublePendulum') if 'dau/InvertedDoublePendulum' in P.available() else None; "
+            "n = 'dau/InvertedDoublePendulum'; P.load(n) if n in P.available() else None; "
             f"p = M.load_npz({str(npz)!r}); p(p.mean[None]); "
             "assert 'torch' not in sys.modules, 'torch imported'")
     subprocess.run([sys.executable, "-c", code], check=True)
@@ -126,8 +128,12 @@ def test_resume_matches_uninterrupted_run(tmp_path, env):
     part = T.train(T.Config(steps=400, **kw), tmp_path / "b", resume=True, quiet=True)
     for k, v in full.agent.state_dict().items():
         assert torch.equal(v, part.agent.state_dict()[k]), k
-    strip = lambda p: [{k: r[k] for k in r if "per_s" not in k and k != "wall_seconds"}
-                       for r in csv.DictReader(open(p))]
+    np.testing.assert_array_equal(full.envs.obs, part.envs.obs)
+
+    def strip(p):
+        return [{k: r[k] for k in r if "per_s" not in k and k != "wall_seconds"}
+                for r in csv.DictReader(open(p))]
+
     assert strip(tmp_path / "a" / "log.csv") == strip(tmp_path / "b" / "log.csv")
     with pytest.raises(ValueError, match="out"):
         T.Trainer(T.Config(steps=400, **kw), tmp_path / "a")
@@ -203,3 +209,81 @@ def test_resume_from_committed_checkpoint_refills_replay(tmp_path):
     assert (shipped / "last.pt").is_file() and (shipped / "replay.pt").is_file()
     with pytest.raises(DataError, match="no checkpoint"):
         T.Trainer(T.Config(steps=10, **kw), tmp_path / "empty", resume=True)
+
+
+def test_train_envs_are_gymnasium_envs_autoreset_on_the_same_step():
+    """The vector env equals n Gymnasium envs stepped one by one from seeds seed+i, each reset
+    (without a seed) on the step its episode ends; next_obs is that episode's real last
+    observation; time-limit truncation is reported apart from termination."""
+    import dataclasses
+
+    from mcquad.dau.envs import TrainEnvs, task
+
+    t = dataclasses.replace(task("Hopper"), max_episode_seconds=0.4)  # 50 steps of 8 ms
+    vec = TrainEnvs(t, 3, seed=5)
+    ref = [make_gym_env("Hopper-v5", {}, 8, 50) for _ in range(3)]
+    obs = np.stack([e.reset(seed=5 + i)[0] for i, e in enumerate(ref)])
+    np.testing.assert_array_equal(vec.obs, obs)
+    rng, seen = np.random.default_rng(0), np.zeros(2, int)
+    for _ in range(200):
+        a = rng.uniform(-1, 1, (3, 3))
+        s2, r, te, tr, nxt = vec.step(a)
+        for i, e in enumerate(ref):
+            o, ri, tei, tri, _ = e.step(a[i])  # Hopper's action box is [-1, 1]
+            np.testing.assert_array_equal(s2[i], o)
+            assert (r[i], te[i], tr[i]) == (ri, tei, tri)
+            np.testing.assert_array_equal(nxt[i], e.reset()[0] if tei or tri else o)
+        seen += te.sum(), tr.sum()
+    assert seen.min() > 0, seen  # both kinds of episode end happened
+
+
+def test_replay_holds_real_transitions_and_truncation_is_not_terminal(tmp_path):
+    # the single integrator's s' is s + clip(a) dt for every stored transition, also the last
+    # of each episode (a reset observation there would break it); it only truncates, so d = 0
+    tr = T.train(linear_cfg(steps=500, n_envs=2, warmup=500, log_every=10**6, eval_every=10**6),
+                 tmp_path / "run", quiet=True)
+    b = tr.buffer
+    assert b.n == 500 and tr.envs.max_steps == 100 and len(tr.done_returns) == 4
+    np.testing.assert_allclose(b.s2, b.s + np.clip(b.a, -1, 1) * 0.05, atol=1e-6)
+    assert not b.d.any()
+
+
+def test_resume_restarts_envs_it_cannot_restore(tmp_path, capsys):
+    """A checkpoint whose env state does not fit (here: another simulator state size) resumes
+    with every env reset from restart_seed(seed, t) + i and its episode and noise at zero."""
+    from mcquad.dau.envs import make_batch
+
+    kw = dict(n_envs=2, warmup=60, batch=16, hidden=16, log_every=100, eval_every=10**6,
+              ckpt_every=200, eval_episodes=2)
+    T.train(linear_cfg(steps=200, seed=3, **kw), tmp_path / "run", quiet=True)
+    ck = torch.load(tmp_path / "run" / "last.pt", weights_only=True)
+    state = T._unjson(json.loads(ck["envs"]))
+    state["physics"] = [np.zeros(5) for _ in state["physics"]]
+    ck["envs"] = json.dumps(T._jsonable(state))
+    torch.save(ck, tmp_path / "run" / "last.pt")
+    tr = T.Trainer(linear_cfg(steps=300, **kw), tmp_path / "run", resume=True)
+    seed = T.restart_seed(3, 200)
+    assert f"new episodes from seed {seed}" in capsys.readouterr().err
+    np.testing.assert_array_equal(tr.envs.obs, make_batch("Linear", 2, seed).obs)
+    assert not tr.noise.any() and not tr.ep_len.any() and tr.t == 200
+    assert seed != T.restart_seed(3, 400) and seed != T.restart_seed(4, 200)
+    tr.run()
+    assert tr.t == 300
+
+
+@pytest.mark.parametrize("env", ["InvertedDoublePendulum", "Hopper"])
+def test_committed_checkpoint_resumes_with_its_env_state(tmp_path, env):
+    """checkpoints/dau/<Env>/best.pt, written by the batch these envs replaced, resumes with the
+    envs in the state it saved."""
+    from pathlib import Path
+
+    src = Path(__file__).parents[2] / "checkpoints" / "dau" / env / "best.pt"
+    (tmp_path / "best.pt").write_bytes(src.read_bytes())
+    ck = torch.load(src, weights_only=True)
+    saved = T._unjson(json.loads(ck["envs"]))
+    tr = T.Trainer(T.Config(steps=ck["t"] + 80), tmp_path, resume=True, quiet=True)
+    np.testing.assert_array_equal(tr.envs.obs, saved["obs"])
+    np.testing.assert_array_equal(tr.envs.get_state()["physics"], saved["physics"])
+    assert [e.get_wrapper_attr("_elapsed_steps") for e in tr.envs.envs] == saved["elapsed"]
+    tr.run()
+    assert tr.t == ck["t"] + 80 and tr.buffer.n == 80 and tr.updates == ck["updates"]

@@ -24,7 +24,9 @@ def register(subparsers) -> None:
     p.add_argument("--hidden", type=int, default=None)
     p.add_argument("--warmup", type=int, default=None)
     p.add_argument("--out", required=True, type=Path)
-    p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt (with replay.pt), else OUT/best.pt (refilling the replay buffer)")
+    p.add_argument("--resume", action="store_true",
+                   help="continue from OUT/last.pt (with replay.pt), else OUT/best.pt "
+                   "(refilling the replay buffer)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 

@@ -1,10 +1,11 @@
-"""Environments for DAU training, NumPy only.
+"""Environments for DAU training, NumPy + Gymnasium only (no torch).
 
 A *task* is one of the five MuJoCo tasks of the paper (or ``"Linear"``, a tiny
-batched linear system used by the tests).  Training always uses the model
+double integrator used by the tests).  Training always uses the model
 timestep of the evaluation (0.001 s) with ``frame_skip = round(dt / 0.001)``, so
 the only difference between training and evaluation is how long an action is
-held.
+held.  The training envs are a :class:`gymnasium.vector.SyncVectorEnv` that
+resets an env on the step its episode ends (:class:`TrainEnvs`).
 
 Reward convention: the Gymnasium v5 per-step reward of these tasks is already a
 rate (forward velocity, a constant per-step healthy bonus, control costs not
@@ -17,7 +18,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import gymnasium
 import numpy as np
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from gymnasium.wrappers import TimeLimit
 
 from ..errors import InvalidArgument
 
@@ -58,123 +63,146 @@ def task(name: str) -> Task:
 def make_gym_env(env_id: str, env_kwargs: dict, frame_skip: int, max_episode_steps: int,
                  timestep: float = EVAL_TIMESTEP):
     """A Gymnasium v5 env with the given model timestep (seconds) and frame skip."""
-    import gymnasium
-
     env = gymnasium.make(env_id, frame_skip=frame_skip, max_episode_steps=max_episode_steps,
                          **env_kwargs)
     env.unwrapped.model.opt.timestep = timestep
     return env
 
 
-class GymBatch:
-    """``n`` Gymnasium MuJoCo envs stepped together, autoreset on the same step.
+class LinearEnv(gymnasium.Env):
+    """A single integrator, a fast sanity task for the tests.
+
+    State x with x' = u (u in [-1, 1]); reward rate ``-(x**2 + 0.01 u**2)`` at the
+    state a step starts from; x0 ~ U(-1, 1); u held over ``dt`` seconds; never
+    terminates.  Good policies push x to 0 within a second (return rate about
+    -0.05 over 5 s); a policy pushing the wrong way scores below -1.
+    """
+
+    def __init__(self, dt: float):
+        self.dt = float(dt)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (1,), np.float64)
+        self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float64)
+        self.state = np.zeros(1)
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.state = self.np_random.uniform(-1, 1, 1)
+        return self.state.copy(), {}
+
+    def step(self, action):
+        u = np.clip(np.asarray(action, np.float64), -1, 1)
+        r = float(-(self.state[0] ** 2 + 0.01 * u[0] ** 2))
+        self.state = self.state + u * self.dt
+        return self.state.copy(), r, False, False, {}
+
+
+class TrainEnvs:
+    """``n`` envs of a task in a :class:`gymnasium.vector.SyncVectorEnv`, autoreset on the same step.
+
+    Env ``i`` starts from ``reset(seed=seed + i)``; an env whose episode ends
+    (termination, or truncation after ``max_episode_seconds``) is reset in the same
+    ``step`` without a seed, continuing its own generator.
 
     ``step(actions (n, act_dim) in [-1, 1])`` returns ``(next_obs, reward,
-    terminated, truncated, obs)``: ``next_obs`` is the observation the
-    transition ended in (before any reset) and ``obs`` the one to act on next.
+    terminated, truncated, obs)``, each ``(n, ...)``: ``next_obs`` is the
+    observation the transition ended in (the real final observation of an ended
+    episode), ``obs`` the one to act on next (the reset observation there).  Only
+    ``terminated`` ends the return; a truncation is not terminal.
     """
 
     def __init__(self, task_: Task, n: int, seed: int, dt: float | None = None):
         dt = task_.dt if dt is None else dt
-        self.frame_skip = max(1, round(dt / EVAL_TIMESTEP))
-        self.dt = self.frame_skip * EVAL_TIMESTEP
+        linear = task_.env_id == "Linear"
+        self.frame_skip = 1 if linear else max(1, round(dt / EVAL_TIMESTEP))
+        self.dt = dt if linear else self.frame_skip * EVAL_TIMESTEP
         self.max_steps = max(1, round(task_.max_episode_seconds / self.dt))
-        self.envs = [make_gym_env(task_.env_id, task_.env_kwargs, self.frame_skip, self.max_steps)
-                     for _ in range(n)]
-        space = self.envs[0].action_space
+        if linear:
+            def make():
+                return TimeLimit(LinearEnv(self.dt), self.max_steps)
+        else:
+            def make():
+                return make_gym_env(task_.env_id, task_.env_kwargs, self.frame_skip, self.max_steps)
+        self.vec = SyncVectorEnv([make] * n, copy=False, autoreset_mode=AutoresetMode.SAME_STEP)
+        self.envs = self.vec.envs
+        space = self.vec.single_action_space
         self.low, self.high = space.low.astype(np.float64), space.high.astype(np.float64)
-        self.obs_dim = self.envs[0].observation_space.shape[0]
+        self.obs_dim = self.vec.single_observation_space.shape[0]
         self.act_dim = space.shape[0]
-        self.obs = np.stack([e.reset(seed=seed + i)[0] for i, e in enumerate(self.envs)])
+        self.reset(seed)
+
+    def reset(self, seed: int) -> None:
+        """Start every env afresh, env ``i`` from ``reset(seed=seed + i)``."""
+        self.obs = self.vec.reset(seed=int(seed))[0].astype(np.float64)
 
     def step(self, actions: np.ndarray):
         a = self.low + (np.asarray(actions, np.float64) + 1.0) * 0.5 * (self.high - self.low)
-        n = len(self.envs)
-        next_obs = np.empty_like(self.obs)
-        rew, term, trunc = np.empty(n), np.zeros(n, bool), np.zeros(n, bool)
-        for i, env in enumerate(self.envs):
-            o, r, te, tr, _ = env.step(a[i])
-            next_obs[i], rew[i], term[i], trunc[i] = o, r, te, tr
-            if te or tr:
-                o, _ = env.reset()
-            self.obs[i] = o
-        return next_obs, rew, term, trunc, self.obs.copy()
+        obs, rew, term, trunc, info = self.vec.step(a)  # obs: the vector env's own buffer
+        self.obs = np.array(obs, np.float64)  # a new array each step, never written in place
+        next_obs = self.obs
+        if (term | trunc).any():
+            next_obs = self.obs.copy()
+            for i in np.flatnonzero(term | trunc):
+                next_obs[i] = info["final_obs"][i]
+        return next_obs, rew, term, trunc, self.obs
 
+    # -- state for exact resumption ------------------------------------------------
     def get_state(self) -> dict:
-        """Everything needed to continue bit-for-bit (numbers and arrays only)."""
-        import mujoco
-
-        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        """Everything needed to continue bit for bit (numbers and arrays only)."""
         out = {"obs": self.obs.copy(), "physics": [], "rng": [], "elapsed": []}
         for env in self.envs:
-            u = env.unwrapped
-            s = np.empty(mujoco.mj_stateSize(u.model, spec))
-            mujoco.mj_getState(u.model, u.data, s, spec)
-            out["physics"].append(s)
-            out["rng"].append(u.np_random.bit_generator.state)
+            out["physics"].append(_physics(env.unwrapped))
+            out["rng"].append(env.unwrapped.np_random.bit_generator.state)
             out["elapsed"].append(env.get_wrapper_attr("_elapsed_steps"))
         return out
 
-    def set_state(self, state: dict) -> None:
-        import mujoco
-
-        spec = mujoco.mjtState.mjSTATE_INTEGRATION
-        self.obs = np.array(state["obs"], dtype=self.obs.dtype)
-        for env, s, rng, el in zip(self.envs, state["physics"], state["rng"], state["elapsed"]):
-            u = env.unwrapped
-            mujoco.mj_setState(u.model, u.data, np.asarray(s, np.float64), spec)
-            mujoco.mj_forward(u.model, u.data)
-            u.np_random.bit_generator.state = rng
-            env.set_wrapper_attr("_elapsed_steps", int(el))
-
-
-class LinearBatch:
-    """Batched double integrator, a fast sanity task for the tests.
-
-    State (x, v) with x' = v, v' = u (u in [-1, 1]); reward rate
-    ``-(x**2 + 0.1 v**2 + 0.01 u**2)``; episodes of ``max_episode_seconds`` with
-    x0 ~ U(-1, 1), v0 = 0; exact discretisation with u held over ``dt``.
-    """
-
-    def __init__(self, task_: Task, n: int, seed: int, dt: float | None = None):
-        self.dt = task_.dt if dt is None else dt
-        self.frame_skip = 1
-        self.max_steps = max(1, round(task_.max_episode_seconds / self.dt))
-        self.obs_dim, self.act_dim = 2, 1
-        self.low, self.high = -np.ones(1), np.ones(1)
-        self.rng = np.random.default_rng(seed)
-        self.obs = np.zeros((n, 2))
-        self.elapsed = np.zeros(n, int)
-        self._reset(np.ones(n, bool))
-
-    def _reset(self, mask):
-        self.obs[mask, 0] = self.rng.uniform(-1, 1, mask.sum())
-        self.obs[mask, 1] = 0.0
-        self.elapsed[mask] = 0
-
-    def step(self, actions):
-        u = np.clip(np.asarray(actions, np.float64)[:, 0], -1, 1)
-        x, v, dt = self.obs[:, 0], self.obs[:, 1], self.dt
-        rew = -(x**2 + 0.1 * v**2 + 0.01 * u**2)
-        next_obs = np.stack([x + v * dt + 0.5 * u * dt**2, v + u * dt], 1)
-        self.elapsed += 1
-        trunc = self.elapsed >= self.max_steps
-        term = np.zeros_like(trunc)
-        self.obs = next_obs.copy()
-        self._reset(trunc)
-        return next_obs, rew, term, trunc, self.obs.copy()
-
-    def get_state(self):
-        return {"obs": self.obs.copy(), "elapsed": self.elapsed.copy(),
-                "rng": self.rng.bit_generator.state}
-
-    def set_state(self, state):
-        self.obs = np.array(state["obs"], np.float64)
-        self.elapsed = np.array(state["elapsed"], int)
-        self.rng.bit_generator.state = state["rng"]
+    def restore(self, state) -> bool:
+        """Set the state :meth:`get_state` returned; False (envs unchanged) when it does
+        not fit these envs (another number of envs, another MuJoCo state size, a
+        format of older code)."""
+        try:
+            obs = np.array(state["obs"], np.float64)
+            physics = [np.asarray(s, np.float64) for s in state["physics"]]
+            rngs, elapsed = list(state["rng"]), [int(e) for e in state["elapsed"]]
+        except (KeyError, TypeError, ValueError):
+            return False
+        n = len(self.envs)
+        fits = (obs.shape == (n, self.obs_dim) and len(physics) == len(rngs) == len(elapsed) == n
+                and all(p.shape == _physics(e.unwrapped).shape for p, e in zip(physics, self.envs))
+                and all(isinstance(r, dict) and r.get("bit_generator") ==
+                        e.unwrapped.np_random.bit_generator.state["bit_generator"]
+                        for r, e in zip(rngs, self.envs)))
+        if not fits:
+            return False
+        for env, p, rng, el in zip(self.envs, physics, rngs, elapsed):
+            _set_physics(env.unwrapped, p)
+            env.unwrapped.np_random.bit_generator.state = rng
+            env.set_wrapper_attr("_elapsed_steps", el)
+        self.obs = obs
+        return True
 
 
-def make_batch(name: str, n: int, seed: int, dt: float | None = None):
-    """A batch of ``n`` envs for task ``name`` with training step ``dt`` seconds."""
-    t = task(name)
-    return (LinearBatch if t.env_id == "Linear" else GymBatch)(t, n, seed, dt)
+def _physics(u) -> np.ndarray:
+    """The simulator state of an unwrapped env: MuJoCo's integration state, else ``u.state``."""
+    if isinstance(u, LinearEnv):
+        return u.state.copy()
+    import mujoco
+
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    s = np.empty(mujoco.mj_stateSize(u.model, spec))
+    mujoco.mj_getState(u.model, u.data, s, spec)
+    return s
+
+
+def _set_physics(u, s: np.ndarray) -> None:
+    if isinstance(u, LinearEnv):
+        u.state = s.copy()
+        return
+    import mujoco
+
+    mujoco.mj_setState(u.model, u.data, s, mujoco.mjtState.mjSTATE_INTEGRATION)
+    mujoco.mj_forward(u.model, u.data)
+
+
+def make_batch(name: str, n: int, seed: int, dt: float | None = None) -> TrainEnvs:
+    """The ``n`` training envs of task ``name`` with control step ``dt`` seconds."""
+    return TrainEnvs(task(name), n, seed, dt)

@@ -16,7 +16,7 @@ import mujoco
 import numpy as np
 
 from ..errors import InvalidArgument
-from .envs import EVAL_TIMESTEP, make_gym_env
+from .envs import make_gym_env
 
 HORIZON_SECONDS = {"Swimmer-v5": 40.0}  # others: 50 s
 

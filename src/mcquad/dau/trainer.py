@@ -12,7 +12,7 @@ Structure, per REFERENCE.md "DAU" (Tallec, Blier & Ollivier 2019):
 * Ornstein-Uhlenbeck exploration X <- X (1 - theta dt) + sigma sqrt(dt) N(0, 1),
   coherent in physical time, reset to 0 at each episode start;
 * Linear -> LayerNorm -> ReLU MLPs; a replay buffer; ``n_envs`` envs stepped
-  together.
+  together by Gymnasium's vector API (:class:`.envs.TrainEnvs`).
 
 Deviations from pure DAU, to learn within hours on one core: V' is a Polyak
 copy of V (``tau`` per update; ``tau=1`` gives plain DAU), the per-second
@@ -28,8 +28,9 @@ import csv
 import json
 import math
 import os
+import sys
 import time
-from dataclasses import asdict, dataclass, fields
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -222,7 +223,14 @@ def resume_point(out) -> tuple[Path, bool]:
     checkpoint without its buffer (``last.pt`` alone, or ``best.pt`` alone as
     committed under ``checkpoints/dau/<Env>/``) continues from its weights,
     optimiser and normalisation and refills the buffer with the policy's own
-    exploring transitions before updating again."""
+    exploring transitions before updating again.
+
+    The envs continue from the state the checkpoint saved (MuJoCo integration
+    state, generators, episode clocks of each env).  Where that state does not
+    fit the envs built here (a MuJoCo whose state size differs, a checkpoint
+    format these envs cannot read), every env starts a new episode instead, env
+    ``i`` from ``reset(seed=restart_seed(seed, t) + i)`` with zero exploration
+    noise: deterministic, but not the path an uninterrupted run would take."""
     out = Path(out)
     last, best = out / "last.pt", out / "best.pt"
     if last.is_file():
@@ -281,7 +289,8 @@ class Trainer:
 
     def _explore(self, obs):
         c, dt = self.cfg, self.dt
-        self.noise = self.noise * (1 - c.theta * dt) + c.sigma * math.sqrt(dt) * self.rng.standard_normal(self.noise.shape)
+        kick = c.sigma * math.sqrt(dt) * self.rng.standard_normal(self.noise.shape)
+        self.noise = self.noise * (1 - c.theta * dt) + kick
         if self.t < c.warmup:
             return self.rng.uniform(-1, 1, self.noise.shape)
         return np.clip(self.act(obs) + self.noise, -1, 1)
@@ -290,9 +299,8 @@ class Trainer:
     def update(self):
         c, b = self.cfg, self.buffer
         idx = self.rng.integers(0, b.n, c.batch)
-        f = lambda x: torch.as_tensor(x, dtype=torch.float32)
-        s, s2 = f(self.norm(b.s[idx])), f(self.norm(b.s2[idx]))
-        a, r, d = f(b.a[idx]), f(b.r[idx]), f(b.d[idx])
+        s, s2, a, r, d = (torch.as_tensor(x, dtype=torch.float32) for x in
+                          (self.norm(b.s[idx]), self.norm(b.s2[idx]), b.a[idx], b.r[idx], b.d[idx]))
         loss_c = self.agent.critic_loss(s, a, r, d, s2)
         self.opt_critic.zero_grad()
         loss_c.backward()
@@ -422,6 +430,15 @@ class Trainer:
         plt.close(fig)
 
     # -- checkpoints -------------------------------------------------------------
+    def _restart_envs(self):
+        """New episodes in every env, env i from ``reset(seed=restart_seed(seed, t) + i)``."""
+        self.envs.reset(restart_seed(self.cfg.seed, self.t))
+        self.noise[:], self.ep_ret[:], self.ep_len[:] = 0.0, 0.0, 0
+        if not self.quiet:
+            print(f"resume: the saved env state does not fit these envs; new episodes from seed "
+                  f"{restart_seed(self.cfg.seed, self.t)} (from seed {self.cfg.seed}, step {self.t})",
+                  file=sys.stderr)
+
     def _save(self, path, replay):
         ck = {"config": asdict(self.cfg), "dt": self.dt, "obs_dim": self.envs.obs_dim,
               "act_dim": self.envs.act_dim, "low": torch.from_numpy(self.envs.low.copy()),
@@ -429,7 +446,8 @@ class Trainer:
               "agent": self.agent.state_dict(), "norm": self.norm.state(),
               "opt_actor": self.opt_actor.state_dict(), "opt_critic": self.opt_critic.state_dict(),
               "t": self.t, "updates": self.updates, "credit": self.credit,
-              "sim_seconds": self.sim_seconds, "best": self.best, "best_metric": "horizon_rate", "last_eval": list(self.last_eval),
+              "sim_seconds": self.sim_seconds, "best": self.best, "best_metric": "horizon_rate",
+              "last_eval": list(self.last_eval),
               "done_returns": [float(x) for x in self.done_returns[-100:]],
               "done_lengths": [float(x) for x in self.done_lengths[-100:]],
               "n_done": len(self.done_returns), "losses": [list(x) for x in self.losses],
@@ -461,7 +479,9 @@ class Trainer:
         self.ep_len = ck["ep_len"].numpy().copy()
         self.rng.bit_generator.state = json.loads(ck["rng"])
         torch.set_rng_state(ck["torch_rng"])
-        self.envs.set_state(_unjson(json.loads(ck["envs"])))
+        envs = _unjson(json.loads(ck["envs"])) if "envs" in ck else None
+        if not self.envs.restore(envs):
+            self._restart_envs()
         if with_replay:
             self.buffer.load(torch.load(self.out / "replay.pt", weights_only=True))
         else:  # refill with the policy's own exploring transitions before updating
@@ -474,6 +494,11 @@ class Trainer:
                 w = csv.DictWriter(f, CSV_FIELDS)
                 w.writeheader()
                 w.writerows(r for r in rows if int(r["step"]) <= self.t)
+
+
+def restart_seed(seed: int, t: int) -> int:
+    """The reset seed of envs whose saved state cannot be restored, from (run seed, transitions)."""
+    return int(np.random.SeedSequence([seed, t]).generate_state(1)[0])
 
 
 def _jsonable(x):
