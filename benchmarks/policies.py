@@ -1,10 +1,11 @@
-"""Shipped DAU policies in the paper's setting (issue 3's table).
+"""Shipped DAU policies in the paper's setting (the README's table).
 
 frame_skip=1, model timestep 0.001 s, the policy evaluated at every 1 ms step,
 horizon 50 s (Swimmer 40 s), starts ``env.reset(seed=s)`` for s = 0..N-1.
 Prints per policy: runs without termination, forward velocity (mean, std and
 5-95 % range over runs, each run's mean until it ends), mean seconds survived
-and the return in the paper's units (sum of per-1-ms-step v5 rewards).
+and the return in the paper's units (sum of per-1-ms-step v5 rewards); for
+Pusher also the runs that end with the object within 5 cm of the goal.
 
     python benchmarks/policies.py                       # all dau/* policies, 100 starts
     python benchmarks/policies.py dau/Hopper --seeds 5  # quick check
@@ -41,16 +42,18 @@ def main(argv=None):
     policies = [load(n) for n in names] + [load_npz(f, name=f) for f in a.npz]
     rows = []
     head = (f"{'policy':<28} {'runs':>4} {'no term':>7} {'v mean':>8} {'v std':>7} "
-            f"{'v 5-95%':>15} {'secs':>6} {'return':>11} {'ret std':>9} {'wall':>6}")
+            f"{'v 5-95%':>15} {'secs':>6} {'return':>11} {'ret std':>9} {'<=5cm':>5} {'wall':>6}")
     print(head)
     for pol in policies:
         t0 = time.perf_counter()
         row = table_row(pol.name, evaluate(pol, range(a.seeds), a.horizon, progress=a.progress))
         row["wall_seconds"] = time.perf_counter() - t0
         rows.append(row)
+        at_goal = row["within_5cm"] if pol.env_id.startswith("Pusher") else "-"  # object-goal at the end
         print(f"{row['policy']:<28} {row['runs']:>4} {row['no_termination']:>7} {row['v_mean']:>8.3f} "
               f"{row['v_std']:>7.3f} {row['v_p5']:>7.3f}..{row['v_p95']:<6.3f} {row['mean_seconds']:>6.1f} "
-              f"{row['return_mean']:>11.0f} {row['return_std']:>9.0f} {row['wall_seconds']:>5.0f}s",
+              f"{row['return_mean']:>11.0f} {row['return_std']:>9.0f} {at_goal:>5} "
+              f"{row['wall_seconds']:>5.0f}s",
               flush=True)
     if a.json:
         with open(a.json, "w") as f:

@@ -141,7 +141,8 @@ def test_resume_matches_uninterrupted_run(tmp_path, env):
 
 @pytest.mark.parametrize("env_id,kw,steps", [
     ("InvertedDoublePendulum-v5", {}, 300), ("Hopper-v5", {}, 400), ("HalfCheetah-v5", {}, 200),
-    ("Swimmer-v5", {}, 200), ("Ant-v5", {"include_cfrc_ext_in_observation": False}, 300)])
+    ("Swimmer-v5", {}, 200), ("Ant-v5", {"include_cfrc_ext_in_observation": False}, 300),
+    ("Pusher-v5", {}, 300)])
 def test_batched_evaluator_matches_gymnasium(env_id, kw, steps):
     from mcquad.dau.evaluate import BatchSim
 
@@ -287,3 +288,27 @@ def test_committed_checkpoint_resumes_with_its_env_state(tmp_path, env):
     assert [e.get_wrapper_attr("_elapsed_steps") for e in tr.envs.envs] == saved["elapsed"]
     tr.run()
     assert tr.t == ck["t"] + 80 and tr.buffer.n == 80 and tr.updates == ck["updates"]
+
+
+def test_pusher_trains_exports_and_loads_by_name(tmp_path, monkeypatch):
+    """train-dau Pusher: Gymnasium's Pusher-v5 at model timestep 0.001 s, 20 steps held (0.02 s),
+    10 s episodes; its export loads as dau/Pusher once the weights are there, and only then."""
+    import mcquad.policies as P
+    from mcquad.cli import main
+
+    out = tmp_path / "run"
+    assert main(["train-dau", "Pusher", "--steps", "120", "--n-envs", "2", "--warmup", "40",
+                 "--batch", "16", "--hidden", "16", "--out", str(out), "--quiet"]) == 0
+    tr = T.Trainer(T.Config(steps=120), out, resume=True, quiet=True)
+    u = tr.envs.envs[0].unwrapped
+    assert (u.spec.id, u.model.opt.timestep, u.frame_skip, tr.dt, tr.envs.max_steps) == (
+        "Pusher-v5", 0.001, 20, 0.02, 500)
+    assert (tr.cfg.gamma, tr.cfg.lr) == (0.8, 0.015)
+    monkeypatch.setattr(P, "WEIGHTS_DIR", tmp_path / "weights")
+    assert "dau/Pusher" not in P.available()
+    assert main(["export-policy", str(out / "last.pt"), "--name", "dau/Pusher"]) == 0
+    assert "dau/Pusher" in P.available()
+    pol = P.load("dau/Pusher")
+    assert (pol.env_id, pol.obs_dim, pol.act_dim, pol.meta["train_dt"]) == ("Pusher-v5", 23, 7, 0.02)
+    a = pol(tr.envs.obs)
+    assert a.shape == (2, 7) and np.all(np.abs(a) <= 2)

@@ -10,7 +10,7 @@ from ..errors import InvalidArgument
 def register(subparsers) -> None:
     p = subparsers.add_parser("train-dau", help="train a DAU policy on a MuJoCo task",
                               description="Deep Advantage Updating on ENV (InvertedDoublePendulum, "
-                              "Swimmer, Hopper, HalfCheetah, Ant or their -v5 ids). Writes log.csv, "
+                              "Swimmer, Hopper, HalfCheetah, Ant, Pusher or their -v5 ids). Writes log.csv, "
                               "curves.png, last.pt/replay.pt (resume) and best.pt into --out.")
     p.add_argument("env")
     p.add_argument("--dt", type=float, default=None, help="control step in seconds (task default)")

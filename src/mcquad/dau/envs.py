@@ -1,17 +1,19 @@
 """Environments for DAU training, NumPy + Gymnasium only (no torch).
 
-A *task* is one of the five MuJoCo tasks of the paper (or ``"Linear"``, a tiny
-double integrator used by the tests).  Training always uses the model
-timestep of the evaluation (0.001 s) with ``frame_skip = round(dt / 0.001)``, so
-the only difference between training and evaluation is how long an action is
-held.  The training envs are a :class:`gymnasium.vector.SyncVectorEnv` that
-resets an env on the step its episode ends (:class:`TrainEnvs`).
+A *task* is one of the five MuJoCo tasks of the paper, Pusher (in the
+authors' data), or ``"Linear"``, a tiny single integrator used by the tests.
+Training always uses the model timestep of the evaluation (0.001 s) with
+``frame_skip = round(dt / 0.001)``, so the only difference between training
+and evaluation is how long an action is held.  The training envs are a
+:class:`gymnasium.vector.SyncVectorEnv` that resets an env on the step its
+episode ends (:class:`TrainEnvs`).
 
-Reward convention: the Gymnasium v5 per-step reward of these tasks is already a
-rate (forward velocity, a constant per-step healthy bonus, control costs not
-multiplied by dt), and it barely depends on ``frame_skip``.  DAU uses it as the
-reward rate ``r`` (per second, in units of "v5 reward per step"), so a return in
-the paper's units (sum of per-1 ms-step rewards) is ``1000 * integral r dt``.
+Reward convention: the Gymnasium v5 per-step reward of these tasks is already
+a rate (forward velocity, a constant per-step healthy bonus, Pusher's
+distances, control costs not multiplied by dt), and it barely depends on
+``frame_skip``.  DAU uses it as the reward rate ``r`` (per second, in units
+of "v5 reward per step"), so a return in the paper's units (sum of per-1-ms
+step rewards) is ``1000 * integral r dt``.
 """
 
 from __future__ import annotations
@@ -48,6 +50,10 @@ TASKS = {
     "Hopper": Task("Hopper-v5", dt=0.008, gamma=0.5, lr=0.0375, max_episode_seconds=8.0),
     "HalfCheetah": Task("HalfCheetah-v5", dt=0.02, gamma=0.8),
     "Ant": Task("Ant-v5", {"include_cfrc_ext_in_observation": False}, dt=0.02, gamma=0.8),
+    # Gymnasium's own Pusher steps 0.05 s for 5 s episodes, usually trained at gamma 0.99 per
+    # step = 0.82 per second; here 0.02 s steps and 10 s episodes, so that episodes also show
+    # the object held at the goal (the evaluation runs 50 s).
+    "Pusher": Task("Pusher-v5", dt=0.02, gamma=0.8, max_episode_seconds=10.0),
     "Linear": Task("Linear", dt=0.05, gamma=0.5, lr=0.02, hidden=32, max_episode_seconds=5.0),
 }
 

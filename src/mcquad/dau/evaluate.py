@@ -3,7 +3,7 @@
 One ``MjData`` per run, all sharing the v5 model with timestep 0.001 s and
 ``frame_skip=1``; the policy is called on the whole batch of live runs at every
 1 ms step and its action held for that step.  Observations, rewards and
-termination re-implement Gymnasium v5 for the five tasks vectorised over runs
+termination re-implement Gymnasium v5 for the six tasks vectorised over runs
 (``tests/dau/test_dau.py`` checks them against ``env.step``); starts are the states
 after ``env.reset(seed=s)``.
 """
@@ -23,7 +23,7 @@ HORIZON_SECONDS = {"Swimmer-v5": 40.0}  # others: 50 s
 
 def _spec(env_id):
     base = env_id.split("-v")[0]
-    if base not in ("InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant"):
+    if base not in ("InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant", "Pusher"):
         raise InvalidArgument(f"no batched evaluator for {env_id!r}")
     return base
 
@@ -56,15 +56,27 @@ class BatchSim:
         return np.array([d[i].qpos for i in idx]), np.array([d[i].qvel for i in idx])
 
     def forward_x(self, idx):
-        """x used by the v5 forward reward, (len(idx),)."""
+        """x used by the v5 forward reward, (len(idx),); Pusher: the object's x."""
+        if self.kind == "Pusher":
+            return np.array([self.datas[i].body("object").xpos[0] for i in idx])
         if self.kind == "Ant":
             b = self.u._main_body
             return np.array([self.datas[i].body(b).xpos[0] for i in idx])
         return np.array([self.datas[i].qpos[0] for i in idx])
 
+    def _com(self, idx, body):
+        return np.array([self.datas[i].body(body).xpos for i in idx])
+
+    def object_goal_distance(self, idx):
+        """Pusher: distance from the object to the goal, (len(idx),) metres."""
+        return np.linalg.norm(self._com(idx, "object") - self._com(idx, "goal"), axis=1)
+
     def obs(self, idx):
         qpos, qvel = self._q(idx)
         k = self.kind
+        if k == "Pusher":
+            return np.concatenate([qpos[:, :7], qvel[:, :7], self._com(idx, "tips_arm"),
+                                   self._com(idx, "object"), self._com(idx, "goal")], 1)
         if k == "InvertedDoublePendulum":
             fc = np.array([self.datas[i].qfrc_constraint[0] for i in idx])[:, None]
             return np.concatenate([qpos[:, :1], np.sin(qpos[:, 1:]), np.cos(qpos[:, 1:]),
@@ -90,6 +102,11 @@ class BatchSim:
             r = (u._healthy_reward * ~term - (0.01 * x**2 + (y - 2) ** 2)
                  - (1e-3 * qvel[:, 1] ** 2 + 5e-3 * qvel[:, 2] ** 2))
             return r, term
+        if k == "Pusher":
+            near = np.linalg.norm(self._com(idx, "object") - self._com(idx, "tips_arm"), axis=1)
+            r = (-u._reward_near_weight * near - u._reward_dist_weight * self.object_goal_distance(idx)
+                 - u._reward_control_weight * np.sum(np.square(action), 1))
+            return r, np.zeros(len(idx), bool)
         vx = (self.forward_x(idx) - x_before) / self.dt
         ctrl = u._ctrl_cost_weight * np.sum(np.square(action), 1)
         if k in ("HalfCheetah", "Swimmer"):
@@ -131,8 +148,9 @@ class Result:
     seeds: np.ndarray
     survived_seconds: np.ndarray
     terminated: np.ndarray
-    forward_velocity: np.ndarray  # mean over the run until termination, m/s
+    forward_velocity: np.ndarray  # mean over the run until termination, m/s (Pusher: the object's)
     ret: np.ndarray  # sum of per-1-ms-step v5 rewards (the paper's units)
+    final_distance: np.ndarray  # Pusher: object-goal distance at the end, m (others NaN)
 
 
 def evaluate(policy, seeds=range(100), horizon_seconds=None, progress=False) -> Result:
@@ -169,7 +187,8 @@ def evaluate(policy, seeds=range(100), horizon_seconds=None, progress=False) -> 
         alive[idx[term]] = False
     x1 = sim.forward_x(range(n))
     secs = steps * sim.dt
-    return Result(seeds, secs, ~alive, (x1 - x0) / secs, ret)
+    dist = sim.object_goal_distance(range(n)) if sim.kind == "Pusher" else np.full(n, np.nan)
+    return Result(seeds, secs, ~alive, (x1 - x0) / secs, ret, dist)
 
 
 def table_row(name: str, res: Result) -> dict:
@@ -180,4 +199,6 @@ def table_row(name: str, res: Result) -> dict:
             "v_p5": float(np.percentile(v, 5)), "v_p95": float(np.percentile(v, 95)),
             "mean_seconds": float(res.survived_seconds.mean()),
             "return_mean": float(res.ret.mean()),
-            "return_std": float(res.ret.std(ddof=1)) if len(v) > 1 else 0.0}
+            "return_std": float(res.ret.std(ddof=1)) if len(v) > 1 else 0.0,
+            "final_distance_mean": float(res.final_distance.mean()),
+            "within_5cm": int((res.final_distance <= 0.05).sum())}
