@@ -38,13 +38,24 @@ def register(subparsers) -> None:
     e.set_defaults(func=_export)
 
 
-def _train(args) -> int:
-    from ..dau.trainer import Config, train
+def _trainer():
+    """:mod:`mcquad.dau.trainer`, or one line saying how to install torch."""
+    try:
+        from ..dau import trainer
+    except ImportError as e:
+        if (e.name or "").split(".")[0] != "torch":
+            raise
+        raise InvalidArgument("needs torch (the train extra): install a CPU build of torch, then "
+                              "pip install 'mcquad[train]'") from None
+    return trainer
 
+
+def _train(args) -> int:
+    T = _trainer()
     kw = {k: getattr(args, k) for k in ("utd", "batch", "warmup") if getattr(args, k) is not None}
-    cfg = Config(env=args.env, dt=args.dt, steps=args.steps, seed=args.seed, n_envs=args.n_envs,
-                 gamma=args.gamma, lr=args.lr, hidden=args.hidden, **kw)
-    tr = train(cfg, args.out, resume=args.resume, quiet=args.quiet)
+    cfg = T.Config(env=args.env, dt=args.dt, steps=args.steps, seed=args.seed, n_envs=args.n_envs,
+                   gamma=args.gamma, lr=args.lr, hidden=args.hidden, **kw)
+    tr = T.train(cfg, args.out, resume=args.resume, quiet=args.quiet)
     print(f"trained {tr.t} transitions, {tr.updates} updates; best eval return rate {tr.best:.4g}; "
           f"checkpoints in {args.out}")
     return 0
@@ -52,12 +63,12 @@ def _train(args) -> int:
 
 def _export(args) -> int:
     from ..policies import WEIGHTS_DIR
-    from ..dau.trainer import export_npz
 
+    T = _trainer()
     if not args.name.startswith("dau/") or len(args.name) <= 4:
         raise InvalidArgument(f"--name must look like dau/ENV, got {args.name!r}")
     if not args.checkpoint.is_file():
         raise InvalidArgument(f"checkpoint {args.checkpoint} does not exist")
     out = args.out or WEIGHTS_DIR / f"{args.name[4:]}.npz"
-    print(export_npz(args.checkpoint, args.name, out))
+    print(T.export_npz(args.checkpoint, args.name, out))
     return 0
