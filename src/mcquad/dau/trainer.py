@@ -434,10 +434,9 @@ class Trainer:
         """New episodes in every env, env i from ``reset(seed=restart_seed(seed, t) + i)``."""
         self.envs.reset(restart_seed(self.cfg.seed, self.t))
         self.noise[:], self.ep_ret[:], self.ep_len[:] = 0.0, 0.0, 0
-        if not self.quiet:
-            print(f"resume: the saved env state does not fit these envs; new episodes from seed "
-                  f"{restart_seed(self.cfg.seed, self.t)} (from seed {self.cfg.seed}, step {self.t})",
-                  file=sys.stderr)
+        print(f"resume: the saved env state does not fit these envs; new episodes from seed "
+              f"{restart_seed(self.cfg.seed, self.t)} (from seed {self.cfg.seed}, step {self.t})",
+              file=sys.stderr)
 
     def _save(self, path, replay):
         ck = {"config": asdict(self.cfg), "dt": self.dt, "obs_dim": self.envs.obs_dim,
