@@ -192,7 +192,7 @@ def evaluate(policy, seeds=range(100), horizon_seconds=None, progress=False) -> 
 
 
 def table_row(name: str, res: Result) -> dict:
-    """The issue's table entries for one policy."""
+    """One row of the README's policy table (survival, velocity, return; Pusher: final distance)."""
     v = res.forward_velocity
     return {"policy": name, "runs": len(v), "no_termination": int((~res.terminated).sum()),
             "v_mean": float(v.mean()), "v_std": float(v.std(ddof=1)) if len(v) > 1 else 0.0,

@@ -1,6 +1,7 @@
 """DAU trainer (PyTorch, CPU).
 
-Structure, per REFERENCE.md "DAU" (Tallec, Blier & Ollivier 2019):
+Structure of Deep Advantage Updating (Tallec, Blier & Ollivier 2019, "Making Deep
+Q-learning methods robust to time discretization"):
 
 * Q(s, a) = V(s) + dt * A(s, a) with A(s, a) = Abar(s, a) - Abar(s, pi(s)), so
   A(s, pi(s)) = 0 exactly;
