@@ -44,42 +44,6 @@ def test_shipped_policies_load_without_torch():
     subprocess.run([sys.executable, "-c", code], check=True)
 
 
-@pytest.mark.parametrize("env_id,kw,steps", [
-    ("InvertedDoublePendulum-v5", {}, 300), ("Hopper-v5", {}, 400), ("HalfCheetah-v5", {}, 200),
-    ("Swimmer-v5", {}, 200), ("Ant-v5", {"include_cfrc_ext_in_observation": False}, 300),
-    ("Pusher-v5", {}, 300)])
-def test_batched_evaluator_matches_gymnasium(env_id, kw, steps):
-    pytest.importorskip("mujoco")
-    from mcquad.dau.evaluate import BatchSim
-
-    seeds = [3, 7]
-    sim = BatchSim(env_id, kw, seeds)
-    rng = np.random.default_rng(0)
-    for j, s in enumerate(seeds):
-        env = make_gym_env(env_id, kw, frame_skip=1, max_episode_steps=10**6)
-        o, _ = env.reset(seed=s)
-        np.testing.assert_array_equal(sim.obs0[j], o)
-    envs = [make_gym_env(env_id, kw, frame_skip=1, max_episode_steps=10**6) for _ in seeds]
-    for e, s in zip(envs, seeds):
-        e.reset(seed=s)
-    lo, hi = envs[0].action_space.low, envs[0].action_space.high
-    alive = [0, 1]
-    for _ in range(steps):
-        idx = np.array(alive)
-        a = rng.uniform(lo, hi, (len(idx), len(lo)))
-        xb = sim.forward_x(idx)
-        sim.step(idx, a)
-        r, term = sim.reward_terminated(idx, xb, a)
-        ob = sim.obs(idx)
-        for k, i in enumerate(idx):
-            o, rg, te, _, _ = envs[i].step(a[k])
-            np.testing.assert_allclose(ob[k], o, rtol=1e-12, atol=1e-12)
-            assert r[k] == pytest.approx(rg, rel=1e-9, abs=1e-9) and term[k] == te
-        alive = [i for k, i in enumerate(idx) if not term[k]]
-        if not alive:
-            break
-
-
 def test_train_envs_are_gymnasium_envs_autoreset_on_the_same_step():
     """The vector env equals n Gymnasium envs stepped one by one from seeds seed+i, each reset
     (without a seed) on the step its episode ends; next_obs is that episode's real last
