@@ -178,9 +178,9 @@ def _job(item: dict) -> str:
             tr = budgeted_trials(vals, costs, budget, gens)
             hh, mp, choice = h_hat, mean_points, [""] * item["trials"]
         else:
-            tr, extra = method.trials(ts, value, budget, gens, dt=ts.dt, gamma=item["gamma"], **options)
-            hh, mp = extra.get("h_hat", np.nan), extra.get("mean_points", np.nan)
-            choice = extra.get("choice", [""] * item["trials"])  # what a self-tuning method picked, per trial
+            res = method.trials(ts, value, budget, gens, dt=ts.dt, gamma=item["gamma"], **options)
+            tr, hh, mp = res.trials, np.nan, res.mean_points  # ĥ is a per-start notion
+            choice = res.choice or [""] * item["trials"]  # what a self-tuning method picked, per trial
         for t in range(item["trials"]):
             rows.append((k, budget, t, tr.estimate[t], tr.n_trajectories[t], tr.points_used[t], hh, mp, choice[t]))
     df = pd.DataFrame(rows, columns=["budget_multiplier", "budget", "trial", "estimate", "n_trajectories",
@@ -191,7 +191,7 @@ def _job(item: dict) -> str:
     df.insert(3, "method_name", item["method_name"])
     df.insert(4, "rule", options.get("rule", "trapezoid"))
     df.insert(5, "accept", options.get("accept", ""))
-    df.insert(6, "param_name", method.param)
+    df.insert(6, "param_name", method.parameter)
     df.insert(7, "param", float(value))
     df["true_value"] = item["true_value"]
     df["abs_error"] = (df["estimate"] - df["true_value"]).abs()

@@ -1,4 +1,4 @@
-"""Sweep methods beyond the paper: global, causal, shared schedule, auto; reward-noise sets."""
+"""Sweep methods: the registry, global, causal, shared schedule, mlmc, auto; reward-noise sets."""
 
 import numpy as np
 import pandas as pd
@@ -7,9 +7,9 @@ import pytest
 from mcquad import quadrature as q
 from mcquad.errors import InvalidArgument
 from mcquad.estimator import trial_generators
-from mcquad.experiments import auto
-from mcquad.experiments.methods import get_method
-from mcquad.experiments.methods_extra import mlmc_trials, schedule_from_pilots, shared_trials
+from mcquad.experiments.methods import METHODS, get_method
+from mcquad.experiments.methods.mlmc import mlmc_trials
+from mcquad.experiments.methods.shared import schedule_from_pilots, shared_trials
 from mcquad.experiments.runner import _job, env_data, true_value
 from mcquad.experiments.spec import EnvSpec
 from mcquad.trajectories import TrajectorySet
@@ -46,7 +46,7 @@ def test_schedule_from_pilots():
 @pytest.mark.parametrize("name, value", [("shared", 9), ("shared", 33), ("mlmc", 3), ("mlmc", 9), ("auto", 0.2),
                                          ("auto", 0.5)])
 def test_budget_never_exceeded(ts, name, value, budget):
-    tr, extra = get_method(name).trials(ts, value, budget, trial_generators(6, 1, name, budget), dt=1.0, gamma=1.0)
+    tr = get_method(name).trials(ts, value, budget, trial_generators(6, 1, name, budget), dt=1.0, gamma=1.0).trials
     assert np.all(tr.points_used <= budget)
     assert np.all(tr.feasible == np.isfinite(tr.estimate))
     assert np.all(tr.points_used[tr.feasible] > 0)
@@ -57,16 +57,18 @@ def test_shared_charges_its_pilot(ts):
     gens = trial_generators(5, 2)
     # each pilot trajectory costs 2n points (global adaptive within 2n), so 4 pilots cost 72
     pilot_cost = pilot * 2 * n
-    tr, extra = shared_trials(ts, n, pilot_cost, gens, dt=1.0, gamma=1.0, pilot=pilot)
-    assert extra["pilot_points"] == pilot_cost
+    res = shared_trials(ts, n, pilot_cost, gens, dt=1.0, gamma=1.0, pilot=pilot)
+    tr = res.trials
+    assert res.details["pilot_points"] == pilot_cost
     assert np.all(tr.n_trajectories == pilot) and np.all(tr.points_used == pilot_cost)  # nothing left
-    tr, _ = shared_trials(ts, n, pilot_cost - 1, trial_generators(5, 2), dt=1.0, gamma=1.0, pilot=pilot)
+    tr = shared_trials(ts, n, pilot_cost - 1, trial_generators(5, 2), dt=1.0, gamma=1.0, pilot=pilot).trials
     assert not tr.feasible.any() and np.all(tr.points_used == 0)  # the pilot alone does not fit
-    tr, extra = shared_trials(ts, n, 1000, trial_generators(5, 2), dt=1.0, gamma=1.0, pilot=pilot)
+    res = shared_trials(ts, n, 1000, trial_generators(5, 2), dt=1.0, gamma=1.0, pilot=pilot)
+    tr = res.trials
     later = (tr.points_used - pilot_cost) / (tr.n_trajectories - pilot)
     assert np.all(later <= n + 1) and 1000 - tr.points_used.max() < n + 2  # the rest is spent
-    assert extra["schedule_points"] <= n + 1
-    assert extra["mean_points"] == pytest.approx(np.mean(tr.points_used / tr.n_trajectories))  # pilot included
+    assert res.details["schedule_points"] <= n + 1
+    assert res.mean_points == pytest.approx(np.mean(tr.points_used / tr.n_trajectories))  # pilot included
 
 
 def test_mlmc_has_the_fine_levels_bias(ts):
@@ -74,14 +76,15 @@ def test_mlmc_has_the_fine_levels_bias(ts):
     # while its coarse level alone (3 points) is far off
     v = q.full_many(ts).mean()
     T = 300
-    tr, extra = mlmc_trials(ts, 3, 3000, trial_generators(T, 4), dt=1.0, gamma=1.0, fine_points=1000,
-                            fine_fraction=0.4)
+    res = mlmc_trials(ts, 3, 3000, trial_generators(T, 4), dt=1.0, gamma=1.0, fine_points=1000,
+                      fine_fraction=0.4)
+    tr = res.trials
     assert tr.feasible.all() and np.all(tr.points_used <= 3000)
     se = tr.estimate.std(ddof=1) / np.sqrt(T)
     assert abs(tr.estimate.mean() - v) < 4 * se
     coarse, _ = q.global_adaptive_many(ts, max_points=3)
     assert abs(coarse.mean() - v) > 20 * se
-    assert extra["coarse_points"] == 3 and extra["mean_points"] > 3  # fine trajectories cost more
+    assert res.details["coarse_points"] == 3 and res.mean_points > 3  # fine trajectories cost more
 
 
 def test_shared_rejects_bad_options(ts):
@@ -90,8 +93,9 @@ def test_shared_rejects_bad_options(ts):
 
 
 def test_auto_reports_its_choice_and_beats_a_poor_fixed_choice(ts):
-    tr, extra = auto.auto_trials(ts, 0.2, 3000, trial_generators(8, 3), dt=1.0, gamma=1.0)
-    assert len(extra["choice"]) == 8 and all(isinstance(c, str) and c for c in extra["choice"])
+    res = get_method("auto").trials(ts, 0.2, 3000, trial_generators(8, 3), dt=1.0, gamma=1.0)
+    tr = res.trials
+    assert len(res.choice) == 8 and all(isinstance(c, str) and c for c in res.choice)
     v = q.full_many(ts).mean()
     auto_err = np.abs(tr.estimate - v).mean()
     # uniform h = 200 on these trajectories misses the fall at the end: a large bias
@@ -117,7 +121,7 @@ def test_auto_never_reads_the_true_value(ts, tmp_path):
 
 def test_auto_rejects_bad_fraction(ts):
     with pytest.raises(InvalidArgument, match="pilot_fraction"):
-        auto.auto_trials(ts, 1.5, 100, trial_generators(1, 0), dt=1.0, gamma=1.0)
+        get_method("auto").trials(ts, 1.5, 100, trial_generators(1, 0), dt=1.0, gamma=1.0)
 
 
 def test_reward_noise_set(tmp_path):
@@ -133,3 +137,67 @@ def test_reward_noise_set(tmp_path):
     assert np.array_equal(TrajectorySet.load(path).rewards, noisy.rewards)
     # the value is the noise-free one
     assert true_value(env, noisy, 1.0) == float(np.mean(q.full_many(clean, dt=clean.dt)))
+
+
+def test_registry_declares_kinds_and_properties():
+    kinds = {name: m.kind for name, m in METHODS.items()}
+    assert kinds == {"uniform": "per_start", "adaptive": "per_start", "global": "per_start", "causal": "per_start",
+                     "shared": "budgeted", "mlmc": "budgeted", "auto": "budgeted"}
+    assert [n for n, m in METHODS.items() if m.paper] == ["uniform", "adaptive"]
+    assert [n for n, m in METHODS.items() if m.tuned] == ["auto"]
+    assert not METHODS["uniform"].adaptive and METHODS["adaptive"].adaptive
+    with pytest.raises(InvalidArgument, match="unknown method 'trapz'"):
+        get_method("trapz")
+
+
+def test_auto_draws_its_candidates_from_the_methods_it_is_given(ts):
+    from mcquad.experiments.methods.auto import auto_method
+    from mcquad.experiments.methods.base import Method
+    from mcquad.experiments.methods.per_start import GLOBAL, UNIFORM
+    from mcquad.experiments.schema import integer
+
+    calls = []
+
+    def every_kth(trajectories, k, *, dt, gamma):  # a new per-start method: uniform under another name
+        calls.append(k)
+        return q.uniform_many(trajectories, int(k), dt=dt, gamma=gamma)
+
+    new = Method("every-kth", "k", integer(min=1), per_start=every_kth, auto_grid=lambda L, s: [({}, [8, 32])])
+    res = auto_method([new], uniform=UNIFORM, global_=GLOBAL).trials(ts, 0.2, 3000, trial_generators(4, 3),
+                                                                     dt=1.0, gamma=1.0)
+    assert set(calls) >= {8, 32}
+    picked = {c.split()[0] for c in res.choice}
+    assert picked <= {"every-kth", "mlmc", "uniform"}  # uniform: Zhang et al.'s step h*, mlmc: two levels
+    assert not any(c.startswith(("adaptive", "global")) for c in res.choice)
+
+
+def test_experiments_has_no_import_cycle():
+    import ast
+    from pathlib import Path
+
+    import mcquad.experiments as pkg
+
+    root = Path(pkg.__file__).parent
+    mods = {".".join(p.relative_to(root).with_suffix("").parts).removesuffix(".__init__").removesuffix("__init__"):
+            p for p in root.rglob("*.py")}
+    graph = {}
+    for name, path in mods.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        edges = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level:
+                base = package.split(".") if package else []
+                base = base[:len(base) - (node.level - 1)] if node.level > 1 else base
+                target = ".".join(base + ([node.module] if node.module else []))
+                for alias in node.names:  # `from . import x` names a module
+                    sub = f"{target}.{alias.name}".lstrip(".")
+                    edges.add(sub if sub in mods else target)
+        graph[name] = edges & set(mods)
+
+    def visit(n, stack):
+        assert n not in stack, f"import cycle: {' -> '.join(stack + [n])}"
+        for m in graph.get(n, ()):
+            visit(m, stack + [n])
+
+    for n in graph:
+        visit(n, [])

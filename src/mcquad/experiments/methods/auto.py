@@ -11,11 +11,12 @@ Each trial, with its own generator:
    noise of the std the probes measured (:func:`_probe_noise`: one- against two-step
    differences, robust, blind to random-walk roughness), so that noisy rewards look
    noisy to the candidates.
-3. **Estimated MSE per candidate**: uniform h over powers of two (trapezoid and
-   Simpson), Zhang et al.'s ``h* = (σ² L̄ / (2 C_a B'))^(1/3)`` with ``C_a`` fitted from
-   the uniform candidates' bias² / h², adaptive tolerances relative to the pilot's mean
-   |return| and global adaptive point budgets (each with both rules), and the two-level Monte Carlo of
-   :func:`.methods_extra.mlmc_trials` (coarse levels ``MLMC_COARSE``, its MSE from the
+3. **Estimated MSE per candidate**: every registered per-start method that declares an
+   ``auto_grid`` (uniform h over powers of two, adaptive tolerances relative to the pilot's mean
+   |return|, global adaptive point budgets; each with the trapezoid and Simpson rules),
+   Zhang et al.'s ``h* = (σ² L̄ / (2 C_a B'))^(1/3)`` with ``C_a`` fitted from
+   the uniform candidates' bias² / h², and the two-level Monte Carlo of
+   :func:`.mlmc.mlmc_trials` (coarse levels ``MLMC_COARSE``, its MSE from the
    fine level's bias and the coarse and fine-minus-coarse variances on the surrogates).
    Each runs on the surrogates; its
    errors ``e`` there give the bias (as the upper bound ``|mean e| + z·se``, so that
@@ -28,63 +29,59 @@ Each trial, with its own generator:
 
 The true value is never an input: ``auto_trials`` sees only the trajectories,
 the budget and the generators.  The choice of each trial is returned in
-``extra["choice"]`` (one string per trial) and shown in the compare report.
+``MethodResult.choice`` (one string per trial) and shown in the compare report.
 """
+
 
 from __future__ import annotations
 
+import functools
 from collections import Counter
+from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-from .. import quadrature as quad
-from ..errors import InvalidArgument
-from ..estimator import Trials
-from .methods import Method, register_method
-from .methods_extra import _pilot, _spend, mlmc_trials, points_per_trajectory
+from ... import quadrature as quad
+from ...errors import InvalidArgument
+from ...estimator import Trials
+from .. import schema
+from .base import Method, MethodResult
+from .mlmc import MLMC, mlmc_trials
+from .pilots import observe_pilots, points_per_trajectory, spend
 
-# The two-level candidate (see methods_extra.mlmc_trials): Simpson global adaptive at both levels.
-MLMC = {"fine_points": 49, "fine_fraction": 0.4, "rule": "simpson"}
+# The two-level candidate (see mlmc.mlmc_trials): Simpson global adaptive at both levels.
+MLMC_OPTIONS = {"fine_points": 49, "fine_fraction": 0.4, "rule": "simpson"}
 MLMC_COARSE = (3, 5, 9, 13, 17)
 
 
-def candidates(mean_length: float, scale: float) -> list[tuple[str, float]]:
-    """Candidate (family, parameter) pairs for trajectories of ``mean_length`` samples.
+@dataclass(frozen=True)
+class Candidate:
+    """A per-start method with fixed options, as ``auto`` tries it (its parameter varies)."""
 
-    ``scale`` (the pilot's mean |return|) sets the tolerances' units.
+    method: Method
+    options: tuple = ()  # sorted (name, value) pairs
+
+    def run(self, param, trajectories, *, dt: float, gamma: float):
+        """``(values (S,), n_points (S,))`` of this candidate at ``param`` on S trajectories."""
+        return self.method.per_start(trajectories, param, dt=dt, gamma=gamma, **dict(self.options))
+
+    def label(self, param) -> str:
+        return self.method.label(param, dict(self.options))
+
+
+def candidates(methods: Sequence[Method], mean_length: float, scale: float) -> list[tuple[Candidate, float]]:
+    """``(candidate, parameter)`` pairs from every method of ``methods`` that declares an ``auto_grid``.
+
+    ``mean_length``: the trajectories' mean number of samples; ``scale`` (the pilot's mean
+    |return|) sets the tolerances' units.
     """
-    L = max(float(mean_length), 2.0)
-    hs = [2 ** k for k in range(0, int(np.log2(L)) + 1)]
-    out = [("uniform", h) for h in hs]
-    out += [("uniform-simpson", h) for h in hs if h >= 2]
-    s = max(scale, 1e-300)
-    for family in ("adaptive", "adaptive-simpson"):
-        out += [(family, s * 2.0 ** -k) for k in range(-4, 26, 2)]
-    for family in ("global", "global-simpson"):
-        out += [(family, m) for m in (2 ** k + 1 for k in range(1, 13)) if m <= L]
+    out = []
+    for m in methods:
+        for options, values in (m.auto_grid(mean_length, scale) if m.auto_grid else ()):
+            c = Candidate(m, tuple(sorted(options.items())))
+            out += [(c, v) for v in values]
     return out
-
-
-def run_candidate(family: str, param: float, trajectories, *, dt: float, gamma: float):
-    """``(values (S,), n_points (S,))`` of one candidate on S trajectories."""
-    if family == "uniform":
-        return quad.uniform_many(trajectories, int(param), dt=dt, gamma=gamma)
-    if family == "uniform-simpson":
-        return quad.uniform_many(trajectories, int(param), dt=dt, gamma=gamma, rule="simpson")
-    if family == "adaptive":
-        return quad.adaptive_many(trajectories, float(param), dt=dt, gamma=gamma)
-    if family == "adaptive-simpson":
-        return quad.adaptive_many(trajectories, float(param), dt=dt, gamma=gamma, rule="simpson")
-    if family == "global":
-        return quad.global_adaptive_many(trajectories, max_points=int(param), dt=dt, gamma=gamma)
-    if family == "global-simpson":
-        return quad.global_adaptive_many(trajectories, max_points=int(param), dt=dt, gamma=gamma, rule="simpson")
-    raise InvalidArgument(f"unknown auto candidate family {family!r}")
-
-
-def _label(family: str, param: float) -> str:
-    name = "h" if family.startswith("uniform") else "tol" if family.startswith("adaptive") else "max_points"
-    return f"{family} {name}={param:.4g}"
 
 
 def _probe_noise(ts, starts, probes: int, generator) -> tuple[float, int]:
@@ -126,45 +123,50 @@ def _surrogates(ts, starts, pivots, noise: float, generator) -> list[np.ndarray]
     return out
 
 
-def _error_stats(family, param, surrogates, ref, *, dt, gamma):
+def _error_stats(candidate: Candidate, param, surrogates, ref, *, dt, gamma):
     """On the surrogates: ``(mean error, its standard error, error variance, mean points)``."""
-    v, n = run_candidate(family, param, surrogates, dt=dt, gamma=gamma)
+    v, n = candidate.run(param, surrogates, dt=dt, gamma=gamma)
     e = v - ref
     var = float(np.var(e, ddof=1)) if len(e) > 1 else 0.0
     return float(np.mean(e)), float(np.sqrt(var / len(e))), var, float(np.mean(n))
 
 
 def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: float, gamma: float,
-           z: float = 1.0):
-    """The candidate with the smallest estimated MSE: ``(family, param, keep_pilot, rows)``.
+           methods: Sequence[Method], uniform: Method, global_: Method, z: float = 1.0):
+    """The candidate with the smallest estimated MSE: ``(candidate, param, keep_pilot, rows)``.
 
+    ``methods`` give the candidates (:func:`candidates`); ``uniform`` is the method Zhang et al.'s
+    step ``h*`` is tried with (trapezoid), ``global_`` the pilot's own method (trapezoid) and, with
+    Simpson, both levels of the two-level candidate (whose candidate is ``Candidate(MLMC)``).
     The bias enters as an upper confidence bound ``|mean error| + z * its standard error``,
     so that a candidate whose few pilot errors happen to cancel does not win by luck.
     The pilot's own returns (global adaptive within ``pilot_points``) count among the M
     trajectories of a candidate unless their expected squared error is larger than the
     candidate's (noisy rewards, where global adaptive chases the noise).
-    Rows are ``(family, param, bias, bias_se, error_var, points, M, keep_pilot, mse)``.
+    Rows are ``(candidate, param, bias, bias_se, error_var, points, M, keep_pilot, mse)``.
     """
     ref = quad.full_many(surrogates, dt=dt, gamma=gamma)
     n_pilot = len(surrogates)
     mean_len = float(np.mean([len(r) for r in surrogates]))
-    pb, _, pvar, _ = _error_stats("global", pilot_points, surrogates, ref, dt=dt, gamma=gamma)
+    pilot_method, uni = Candidate(global_), Candidate(uniform)
+    pb, _, pvar, _ = _error_stats(pilot_method, pilot_points, surrogates, ref, dt=dt, gamma=gamma)
     rows = []
 
-    def score(family, param):
-        b, se, var, nbar = _error_stats(family, param, surrogates, ref, dt=dt, gamma=gamma)
+    def score(candidate, param):
+        b, se, var, nbar = _error_stats(candidate, param, surrogates, ref, dt=dt, gamma=gamma)
         keep = pb * pb + pvar <= b * b + var
         m = (n_pilot if keep else 0) + (remaining // nbar if remaining >= nbar else 0)
         mse = (abs(b) + z * se) ** 2 + (sigma2 + var) / m if m else np.inf
-        rows.append((family, param, b, se, var, nbar, m, keep, mse))
+        rows.append((candidate, param, b, se, var, nbar, m, keep, mse))
 
-    for family, param in candidates(mean_len, float(np.mean(np.abs(ref)))):
-        score(family, param)
-    F, frac = MLMC["fine_points"], MLMC["fine_fraction"]
-    vf, nf = run_candidate("global-simpson", F, surrogates, dt=dt, gamma=gamma)  # one fine level for every m
+    for candidate, param in candidates(methods, mean_len, float(np.mean(np.abs(ref)))):
+        score(candidate, param)
+    F, frac = MLMC_OPTIONS["fine_points"], MLMC_OPTIONS["fine_fraction"]
+    level = Candidate(global_, (("rule", MLMC_OPTIONS["rule"]),))
+    vf, nf = level.run(F, surrogates, dt=dt, gamma=gamma)  # one fine level for every m
     ef = vf - ref
     for m in MLMC_COARSE:  # two levels: coarse returns for the variance, fine-minus-coarse for the bias
-        vc, nc = run_candidate("global-simpson", m, surrogates, dt=dt, gamma=gamma)
+        vc, nc = level.run(m, surrogates, dt=dt, gamma=gamma)
         d = vf - vc
         n_c, n_f = (1 - frac) * remaining // float(np.mean(nc)), frac * remaining // float(np.mean(nf))
         if n_c < 1 or n_f < 1 or len(d) < 2:
@@ -172,29 +174,33 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
         b, se = float(np.mean(ef)), float(np.std(ef, ddof=1) / np.sqrt(len(ef)))
         mse = (abs(b) + z * se) ** 2 + (sigma2 + float(np.var(vc - ref, ddof=1))) / n_c \
             + float(np.var(d, ddof=1)) / n_f
-        rows.append(("mlmc", m, b, se, float(np.var(d, ddof=1)), float(np.mean(nc)), n_c + n_f, False, mse))
+        rows.append((Candidate(MLMC), m, b, se, float(np.var(d, ddof=1)), float(np.mean(nc)), n_c + n_f, False,
+                     mse))
     # Zhang et al.: uniform MSE ≈ C_a h² + σ² n(h) / B', so h* = (σ² L̄ / (2 C_a B'))^(1/3)
-    u = [(p, b) for f, p, b, *_ in rows if f == "uniform" and p > 1 and b != 0]
+    u = [(p, b) for c, p, b, *_ in rows if c == uni and p > 1 and b != 0]
     if u and remaining > 0:
         c_a = float(np.median([b * b / (p * p) for p, b in u]))
         h_star = (max(sigma2, 1e-300) * mean_len / (2 * c_a * remaining)) ** (1 / 3)
         h_star = int(np.clip(round(h_star), 1, max(1, mean_len - 1)))
-        score("uniform", h_star)
+        score(uni, h_star)
     best = min(rows, key=lambda r: r[-1])
     return best[0], best[1], best[7], rows
 
 
-def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, probes=4, max_pilot_points=257,
-                max_pilots=64, z=1.0):
+def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: Sequence[Method],
+                uniform: Method, global_: Method, pilot=8, probes=4, max_pilot_points=257, max_pilots=64,
+                z=1.0) -> MethodResult:
     """Budget-aware ``auto`` trials (see the module docstring).
 
     pilot_fraction : share of B the pilot's adaptive observations may use (0 < f < 1).
+    methods, uniform, global_ : the candidate methods and the roles of :func:`choose` (the
+        registry binds them; a spec cannot set them).
     pilot : least pilot start states per trial (>= 2, for a variance); each is observed within
     ``min(pilot_fraction * B / pilot, max_pilot_points, L̄ / 8)`` points, and the pilot's share of the
     budget buys more of them (up to ``max_pilots``) when that cap binds.  probes : noise-probe triples each.
-    Returns ``(Trials, {"choice": [str per trial], "choice_counts": {str: trials},
-    "mean_points": all points charged per trajectory used, "chosen_points": the chosen
-    method's points per trajectory (mlmc: its coarse level)})``.
+    ``choice`` names each trial's pick (``"uniform-simpson h=16"``, ``"infeasible"``); ``details``:
+    ``choice_counts`` ({choice: trials}) and ``chosen_points`` (the chosen method's points per
+    trajectory; mlmc: its coarse level).
     """
     f = float(pilot_fraction)
     if not 0 < f < 1 or int(pilot) < 2:
@@ -211,7 +217,7 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, p
         per = int(np.clip(f * budget // pilot, 3, cap))
         n_pilot = int(np.clip(f * budget // per, pilot, max(pilot, max_pilots)))
         starts = np.concatenate([first, g.integers(0, len(ts), size=n_pilot - pilot)])
-        starts, pvals, pivs, cost = _pilot(ts, starts, per, dt=dt, gamma=gamma, rule="trapezoid")
+        starts, pvals, pivs, cost = observe_pilots(ts, starts, per, dt=dt, gamma=gamma, rule="trapezoid")
         noise, probe_cost = _probe_noise(ts, starts, int(probes), g)
         cost += probe_cost
         if cost > budget:
@@ -219,33 +225,43 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, pilot=8, p
             continue
         sur = _surrogates(ts, starts, pivs, noise, g)
         sigma2 = float(np.var(pvals, ddof=1))
-        family, param, keep, _ = choose(sur, per, budget - cost, sigma2, dt=dt, gamma=gamma, z=z)
-        if family == "mlmc":
-            tr, _ = mlmc_trials(ts, param, budget - cost, [g], dt=dt, gamma=gamma, _memo=mlmc_memo, **MLMC)
+        cand, param, keep, _ = choose(sur, per, budget - cost, sigma2, dt=dt, gamma=gamma, methods=methods,
+                                      uniform=uniform, global_=global_, z=z)
+        if cand.method is MLMC:
+            tr = mlmc_trials(ts, param, budget - cost, [g], dt=dt, gamma=gamma, _memo=mlmc_memo,
+                             **MLMC_OPTIONS).trials
             if not tr.feasible[0]:
                 choices.append("infeasible")
                 continue
             est[t], m_used[t], pts[t] = tr.estimate[0], tr.n_trajectories[0], cost + tr.points_used[0]
-            choices.append(_label(family, param))
+            choices.append(cand.label(param))
             points.append(float(param))
             continue
-        key = (family, param)
+        key = (cand, param)
         if key not in cache:
-            cache[key] = run_candidate(family, param, ts, dt=dt, gamma=gamma)
+            cache[key] = cand.run(param, ts, dt=dt, gamma=gamma)
         vals, costs = cache[key]
-        total, m, used = _spend(vals, costs, budget - cost, g)
+        total, m, used = spend(vals, costs, budget - cost, g)
         k = n_pilot if keep else 0
         if k + m == 0:
             choices.append("infeasible")
             continue
         est[t] = ((pvals.sum() if keep else 0.0) + total) / (k + m)
         m_used[t], pts[t] = k + m, cost + used
-        choices.append(_label(family, param))
+        choices.append(cand.label(param))
         points.append(float(np.mean(costs)))
     tr = Trials(est, m_used, pts)
-    extra = {"choice": choices, "mean_points": points_per_trajectory(tr), "choice_counts": dict(Counter(choices)),
-             "chosen_points": float(np.mean(points)) if points else np.nan}
-    return tr, extra
+    return MethodResult(tr, points_per_trajectory(tr), tuple(choices),
+                        details={"choice_counts": dict(Counter(choices)),
+                                 "chosen_points": float(np.mean(points)) if points else np.nan})
 
 
-register_method(Method("auto", "pilot_fraction", trials=auto_trials))
+def auto_method(methods: Sequence[Method], *, uniform: Method, global_: Method) -> Method:
+    """The ``auto`` method choosing among ``methods`` (the registry's per-start methods)."""
+    return Method("auto", "pilot_fraction", schema.number(min=0.0, max=1.0, min_open=True, max_open=True,
+                                                          to_float=False),
+                  trials=functools.partial(auto_trials, methods=tuple(methods), uniform=uniform, global_=global_),
+                  options={"pilot": schema.integer(min=2), "probes": schema.integer(min=0),
+                           "max_pilot_points": schema.integer(min=3), "max_pilots": schema.integer(min=1),
+                           "z": schema.number(min=0.0)},
+                  adaptive=True, tuned=True)
