@@ -76,8 +76,9 @@ def test_spec_grids():
     spec = load_spec("figure1")
     assert spec.trials == 100 and spec.budget_multipliers == (1, 2, 5, 10, 20, 40)
     assert [e.n_starts for e in spec.envs] == [100, 100]
-    grid = parse_spec({"env": [], "method": [{"name": "uniform", "grid": {"base": 2, "k_start": 4, "k_stop": 47,
-                                                                         "k_div": 4, "floor": True}}]})
+    env = {"id": "mcquad/CartPole-v0", "policy": "cartpole/drop", "n_starts": 2, "budget_base": 10}
+    grid = parse_spec({"env": [env], "method": [{"name": "uniform", "grid": {"base": 2, "k_start": 4, "k_stop": 47,
+                                                                            "k_div": 4, "floor": True}}]})
     hs = grid.methods[0].values
     assert len(hs) == 41 and hs[0] == 2 and hs[-1] == 3444
 

@@ -106,19 +106,23 @@ def list_of(item: Check, *, non_empty: bool = True) -> Check:
     return check
 
 
-def check_keys(data: Mapping, known: Mapping[str, Check], where: str, *, required=()) -> dict:
-    """Check every key of ``data`` against ``known``: unknown keys and missing required ones fail.
+def check_keys(data: Mapping, known: Mapping[str, Check], where: str, *, path: str = "", required=()) -> dict:
+    """Check every key of the table ``data`` against ``known``; unknown and missing required keys fail.
 
+    where : the file (or spec) the table comes from; path : the table's place in it (``"env[0]"``).
     Returns ``{key: checked value}`` for the keys present.
     """
-    for k in required:
-        if k not in data:
-            raise InvalidArgument(f"{where}: missing the key {k!r}")
-    out = {}
-    for k, v in data.items():
+    def at(k):
+        return f"{path}.{k}" if path else k
+
+    if not isinstance(data, Mapping):
+        _fail(f"{where}: {path or 'the spec'}", "must be a table", data)
+    for k in data:  # first: a misspelled key explains a missing one
         if k not in known:
             close = difflib.get_close_matches(str(k), list(known), n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else f" (known: {', '.join(sorted(known))})"
-            raise InvalidArgument(f"{where}: unknown key {k!r}{hint}")
-        out[k] = known[k](v, f"{where}.{k}" if where else k)
-    return out
+            hint = f" (did you mean {at(close[0])!r}?)" if close else f" (known: {', '.join(sorted(known))})"
+            raise InvalidArgument(f"{where}: unknown key {at(k)!r}{hint}")
+    for k in required:
+        if k not in data:
+            raise InvalidArgument(f"{where}: missing the key {at(k)!r}")
+    return {k: known[k](v, f"{where}: {at(k)}") for k, v in data.items()}

@@ -10,6 +10,14 @@ geometric ``grid = {base = 2, k_start = -6, k_stop = 24, k_div = 2, floor = fals
 meaning ``base ** (k / k_div)`` for integer k in ``[k_start, k_stop]``
 (with ``floor = true`` the values are floored and de-duplicated, the paper's
 ``h = floor(2^(k/4))``).
+
+Every spec is checked against its schema when loaded, both as written and with its
+``quick`` overrides: an unknown key, a value of the wrong type or out of range, an
+unknown method, option or parameter value, a duplicate env or method label, or a
+label or name that is not a plain file name is one :class:`InvalidArgument` line
+naming the file and the key, raised before anything is collected or written.  The
+schema is :data:`TOP_KEYS`, :data:`ENV_KEYS`, :data:`GRID_KEYS` and each method's
+declared options; the defaults are the dataclass defaults below, and nowhere else.
 """
 
 from __future__ import annotations
@@ -17,11 +25,17 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 
 from ..errors import InvalidArgument
+from ..envs import env_ids
+from . import schema
+from .methods import METHODS, get_method
+
+TRUTHS = ("fine-grid", "exact")
+REPORTS = ("sweep", "figure1", "figure2", "compare")
 
 
 @dataclass(frozen=True)
@@ -39,6 +53,9 @@ class EnvSpec:
     smoothing_degree: int | None = None  # None: raw rewards
     reward_noise: float = 0.0  # std of Gaussian observation noise added to rewards (0: none)
     truth: str = "fine-grid"  # or "exact" for envs with a closed-form value
+    smooth_rewards: bool = False  # the rewards are smooth (the compare report's smooth-reward target applies)
+    paper_h_hat: tuple | None = None  # the paper's printed ĥ(ε) at the spec's paper_tolerances
+    paper_true_value: float | None = None  # the true value the paper printed for its policy
 
 
 @dataclass(frozen=True)
@@ -50,22 +67,59 @@ class MethodSpec:
     label: str
     options: dict = field(default_factory=dict)  # e.g. rule, accept
 
+    @property
+    def method(self):
+        """The registered :class:`~.methods.Method`."""
+        return get_method(self.name)
+
 
 @dataclass(frozen=True)
 class SweepSpec:
     name: str
     envs: tuple[EnvSpec, ...]
     methods: tuple[MethodSpec, ...]
-    budget_multipliers: tuple[int, ...]
-    trials: int
+    budget_multipliers: tuple[int, ...] = (1,)
+    trials: int = 10
     seed: int = 0
     gamma: float = 1.0
     title: str = ""
+    report: str = "sweep"  # which report render() writes: one of REPORTS
+    skip_missing_policies: bool = False  # reproduce leaves out envs whose policy is not shipped
+    paper_tolerances: tuple | None = None  # the tolerances at which the paper printed ĥ(ε)
     raw: dict = field(default_factory=dict, compare=False, repr=False)
 
     def budgets(self, env: EnvSpec) -> list[int]:
         """The budgets B = budget_base * K of ``env``."""
         return [env.budget_base * k for k in self.budget_multipliers]
+
+
+_NAME = schema.path_component()
+_POSITIVE = schema.integer(min=1)
+
+ENV_KEYS = {
+    "id": schema.choice(env_ids),
+    "label": _NAME, "policy": schema.string(), "n_starts": _POSITIVE, "budget_base": _POSITIVE,
+    "env_kwargs": schema.table(), "seed0": schema.integer(min=0), "horizon": _POSITIVE,
+    "smoothing_degree": _POSITIVE, "reward_noise": schema.number(min=0.0), "truth": schema.choice(TRUTHS),
+    "smooth_rewards": schema.boolean(),
+    "paper_h_hat": schema.list_of(schema.number(min=0.0, to_float=False)),
+    "paper_true_value": schema.number(to_float=False),
+    "quick": schema.table(),
+}
+_ENV_REQUIRED = ("id", "policy", "n_starts", "budget_base")
+
+TOP_KEYS = {
+    "name": _NAME, "title": schema.string(), "seed": schema.integer(min=0), "trials": _POSITIVE,
+    "budget_multipliers": schema.list_of(_POSITIVE), "gamma": schema.number(min=0.0, max=1.0, min_open=True),
+    "report": schema.choice(REPORTS), "skip_missing_policies": schema.boolean(),
+    "paper_tolerances": schema.list_of(schema.number(min=0.0, to_float=False)),
+    "env": schema.list_of(schema.table()), "method": schema.list_of(schema.table()), "quick": schema.table(),
+}
+
+GRID_KEYS = {"base": schema.number(min=0.0, min_open=True, to_float=False), "k_start": schema.integer(),
+             "k_stop": schema.integer(), "k_div": _POSITIVE, "floor": schema.boolean()}
+_GRID_DEFAULTS = {"base": 2, "k_div": 1, "floor": False}
+_METHOD_KEYS = ("name", "label", "values", "grid")
 
 
 def shipped_specs() -> list[str]:
@@ -74,20 +128,49 @@ def shipped_specs() -> list[str]:
                   if p.name.endswith(".toml"))
 
 
-def _grid(method: dict, where: str) -> tuple:
-    if "values" in method:
-        values = method["values"]
-        if not isinstance(values, list) or not values:
-            raise InvalidArgument(f"{where}: values must be a non-empty list")
-        return tuple(values)
-    g = method.get("grid")
-    if not isinstance(g, dict):
-        raise InvalidArgument(f"{where}: give values = [...] or grid = {{...}}")
-    base, k0, k1, div = g.get("base", 2), g["k_start"], g["k_stop"], g.get("k_div", 1)
-    vals = [base ** (k / div) for k in range(k0, k1 + 1)]
-    if g.get("floor", False):
+def _grid(g: dict, where: str, path: str) -> tuple:
+    g = {**_GRID_DEFAULTS, **schema.check_keys(g, GRID_KEYS, where, path=path, required=("k_start", "k_stop"))}
+    vals = [g["base"] ** (k / g["k_div"]) for k in range(g["k_start"], g["k_stop"] + 1)]
+    if g["floor"]:
         vals = sorted({math.floor(v) for v in vals})
+    if not vals:
+        raise InvalidArgument(f"{where}: {path} gives no values (k_stop < k_start)")
     return tuple(vals)
+
+
+def _method(m: dict, where: str, path: str) -> MethodSpec:
+    if not isinstance(m, dict) or "name" not in m:
+        raise InvalidArgument(f"{where}: missing the key {path + '.name'!r}")
+    method = get_method(schema.choice(lambda: tuple(METHODS))(m["name"], f"{where}: {path}.name"))
+    known = {"name": schema.string(), "label": _NAME, "values": schema.list_of(method.check_value),
+             "grid": schema.table(), **method.options}
+    checked = schema.check_keys(m, known, where, path=path)
+    if ("values" in m) == ("grid" in m):
+        raise InvalidArgument(f"{where}: {path}: give exactly one of values = [...] and grid = {{...}}")
+    if "values" in m:
+        values = checked["values"]
+    else:
+        values = _grid(checked["grid"], where, f"{path}.grid")
+        for i, v in enumerate(values):
+            method.check_value(v, f"{where}: {path}.grid, value {i}")
+    options = {k: v for k, v in m.items() if k not in _METHOD_KEYS}  # as written: the jobs see these
+    label = m.get("label", m["name"] if not options.get("accept") else f"{m['name']}-{options['accept']}")
+    _NAME(label, f"{where}: {path}.label")
+    return MethodSpec(name=m["name"], values=values, label=label, options=options)
+
+
+def _env(e: dict, where: str, path: str) -> EnvSpec:
+    checked = schema.check_keys(e, ENV_KEYS, where, path=path, required=_ENV_REQUIRED)
+    checked.pop("quick", None)
+    if "label" not in checked:
+        checked["label"] = _NAME(checked["id"].split("/")[-1].split("-")[0], f"{where}: {path}.label (from id)")
+    if checked.get("truth") == "exact":
+        from ..envs import env_class
+
+        if not hasattr(env_class(checked["id"]), "true_value_of"):
+            raise InvalidArgument(f"{where}: {path}.truth: 'exact' needs an env with a closed-form value; "
+                                  f"{checked['id']!r} has none")
+    return EnvSpec(**checked)
 
 
 def _merge(base: dict, override: dict) -> dict:
@@ -97,42 +180,53 @@ def _merge(base: dict, override: dict) -> dict:
     return out
 
 
-def parse_spec(data: dict, *, quick: bool = False, name: str = "sweep") -> SweepSpec:
-    """Build a :class:`SweepSpec` from a TOML table (``quick`` applies the quick overrides)."""
-    raw = copy.deepcopy(data)
+def _unique(labels: list[str], what: str, where: str) -> None:
+    seen = set()
+    for label in labels:
+        if label in seen:
+            raise InvalidArgument(f"{where}: two {what} are labelled {label!r}; give each a distinct label")
+        seen.add(label)
+
+
+def _build(data: dict, *, quick: bool, name: str, where: str) -> SweepSpec:
+    top = schema.check_keys(data, TOP_KEYS, where, required=("env", "method"))
     if quick:
-        data = _merge({k: v for k, v in data.items() if k != "quick"}, data.get("quick", {}))
-    try:
-        envs = []
-        for i, e in enumerate(data["env"]):
-            if quick and "quick" in e:
-                e = _merge(e, e["quick"])
-            envs.append(EnvSpec(
-                id=e["id"], label=e.get("label", e["id"].split("/")[-1].split("-")[0]),
-                policy=e["policy"], n_starts=int(e["n_starts"]), budget_base=int(e["budget_base"]),
-                env_kwargs=dict(e.get("env_kwargs", {})), seed0=int(e.get("seed0", 0)),
-                horizon=e.get("horizon"), smoothing_degree=e.get("smoothing_degree"),
-                reward_noise=float(e.get("reward_noise", 0.0)), truth=e.get("truth", "fine-grid")))
-        methods = []
-        for i, m in enumerate(data["method"]):
-            options = {k: v for k, v in m.items() if k not in ("name", "values", "grid", "label")}
-            label = m.get("label", m["name"] if not options.get("accept") else f"{m['name']}-{options['accept']}")
-            methods.append(MethodSpec(name=m["name"], values=_grid(m, f"method {m['name']!r}"),
-                                      label=label, options=options))
-    except KeyError as e:
-        raise InvalidArgument(f"sweep spec {name!r} is missing the key {e.args[0]!r}") from None
-    labels = [m.label for m in methods]
-    if len(set(labels)) != len(labels):
-        raise InvalidArgument(f"sweep spec {name!r}: method labels must be unique, got {labels}")
-    spec = SweepSpec(name=data.get("name", name), envs=tuple(envs), methods=tuple(methods),
-                     budget_multipliers=tuple(int(k) for k in data.get("budget_multipliers", [1])),
-                     trials=int(data.get("trials", 10)), seed=int(data.get("seed", 0)),
-                     gamma=float(data.get("gamma", 1.0)), title=data.get("title", ""), raw=raw)
-    if spec.trials < 1:
-        raise InvalidArgument(f"trials must be >= 1, got {spec.trials}")
-    if any(k < 1 for k in spec.budget_multipliers) or any(e.budget_base < 1 for e in spec.envs):
-        raise InvalidArgument("budgets must be positive")
+        data = _merge({k: v for k, v in data.items() if k != "quick"}, top.get("quick", {}))
+        where = f"{where} (quick)"
+        top = schema.check_keys(data, {k: c for k, c in TOP_KEYS.items() if k != "quick"}, where,
+                                required=("env", "method"))
+    envs = []
+    for i, e in enumerate(top["env"]):
+        if quick and "quick" in e:
+            schema.check_keys(e["quick"], {k: c for k, c in ENV_KEYS.items() if k != "quick"}, where,
+                              path=f"env[{i}].quick")
+            e = _merge(e, e["quick"])
+        envs.append(_env(e, where, f"env[{i}]"))
+    methods = [_method(m, where, f"method[{i}]") for i, m in enumerate(top["method"])]
+    _unique([e.label for e in envs], "envs", where)
+    _unique([m.label for m in methods], "methods", where)
+    tols = top.get("paper_tolerances")
+    for i, e in enumerate(envs):
+        if e.paper_h_hat is not None and (tols is None or len(e.paper_h_hat) != len(tols)):
+            raise InvalidArgument(f"{where}: env[{i}].paper_h_hat needs one value per paper_tolerances entry")
+    given = {k: v for k, v in top.items() if k in {f.name for f in fields(SweepSpec)}}
+    spec = SweepSpec(**{"name": name, **given, "envs": tuple(envs), "methods": tuple(methods)})
+    _NAME(spec.name, f"{where}: name")
     return spec
+
+
+def parse_spec(data: dict, *, quick: bool = False, name: str = "sweep", source: str | None = None) -> SweepSpec:
+    """Build a :class:`SweepSpec` from a TOML table (``quick`` applies the quick overrides).
+
+    Both the spec as written and its quick version are checked, whichever is asked for, so a
+    mistake in either is reported at once; ``source`` (the file) prefixes every message.
+    """
+    where = source or f"sweep spec {name!r}"
+    raw = copy.deepcopy(data)
+    written = _build(data, quick=False, name=name, where=where)
+    reduced = _build(data, quick=True, name=name, where=where)
+    spec = reduced if quick else written
+    return SweepSpec(**{**{f.name: getattr(spec, f.name) for f in fields(SweepSpec)}, "raw": raw})
 
 
 def load_spec(name_or_path, *, quick: bool = False) -> SweepSpec:
@@ -141,16 +235,20 @@ def load_spec(name_or_path, *, quick: bool = False) -> SweepSpec:
     if p.suffix == ".toml" or p.exists():
         if not p.is_file():
             raise InvalidArgument(f"no sweep spec file {str(p)!r}")
-        text = p.read_text()
-        name = p.stem
+        try:
+            text = p.read_text()
+        except (OSError, UnicodeDecodeError) as e:
+            raise InvalidArgument(f"cannot read the sweep spec {str(p)!r}: {e}") from None
+        name, source = p.stem, str(p)
     else:
         name = str(name_or_path)
         f = resources.files(__package__).joinpath("specs", f"{name}.toml")
         if not f.is_file():
             raise InvalidArgument(f"unknown sweep spec {name!r}; shipped: {', '.join(shipped_specs())}")
         text = f.read_text()
+        source = f"{name}.toml"
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
-        raise InvalidArgument(f"sweep spec {name!r} is not valid TOML: {e}") from None
-    return parse_spec(data, quick=quick, name=name)
+        raise InvalidArgument(f"{source}: not valid TOML: {e}") from None
+    return parse_spec(data, quick=quick, name=name, source=source)

@@ -1,0 +1,151 @@
+"""Sweep specs are checked against their schema when loaded: every mistake is one line naming file and key."""
+
+import dataclasses
+
+import pytest
+
+from mcquad.cli import main
+from mcquad.errors import InvalidArgument
+from mcquad.experiments.spec import EnvSpec, SweepSpec, load_spec, parse_spec
+
+BASE = """\
+name = "t"
+trials = 3
+budget_multipliers = [1, 2]
+
+[[env]]
+id = "mcquad/CartPole-v0"
+label = "CartPole"
+policy = "cartpole/drop"
+n_starts = 4
+budget_base = 300
+env_kwargs = { refine = 2 }
+
+[[method]]
+name = "uniform"
+values = [1, 4]
+
+[[method]]
+name = "adaptive"
+accept = "fine"
+values = [0, 0.5]
+"""
+
+ENV2 = """
+[[env]]
+id = "mcquad/CartPole-v0"
+policy = "cartpole/drop"
+n_starts = 4
+budget_base = 300
+"""
+
+
+def _edit(old: str, new: str, text: str = BASE) -> str:
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+# (what is wrong, the spec's text, what the message must say besides the file name)
+BAD = [
+    ("misspelled top key", _edit("trials = 3", "trails = 3"), "unknown key 'trails' (did you mean 'trials'?)"),
+    ("misspelled env key", _edit("n_starts = 4", "n_starts = 4\nhorizn = 100"), "unknown key 'env[0].horizn'"),
+    ("string for an int", _edit("trials = 3", 'trials = "three"'), "trials: must be an integer"),
+    ("string for a table", _edit("env_kwargs = { refine = 2 }", 'env_kwargs = "refine=20"'),
+     "env[0].env_kwargs: must be a table"),
+    ("boolean among numbers", _edit("[1, 2]", "[1, true]"), "budget_multipliers[1]: must be an integer"),
+    ("boolean for a float", _edit("n_starts = 4", "n_starts = 4\nreward_noise = true"),
+     "env[0].reward_noise: must be a finite number"),
+    ("float for an int", _edit("n_starts = 4", "n_starts = 5.9"), "env[0].n_starts: must be an integer"),
+    ("non-integer budget_base", _edit("budget_base = 300", "budget_base = 300.5"),
+     "env[0].budget_base: must be an integer"),
+    ("unknown truth", _edit("n_starts = 4", 'n_starts = 4\ntruth = "exakt"'), "env[0].truth: must be one of"),
+    ("exact truth without one", _edit("n_starts = 4", 'n_starts = 4\ntruth = "exact"'),
+     "env[0].truth: 'exact' needs an env with a closed-form value"),
+    ("negative noise", _edit("n_starts = 4", "n_starts = 4\nreward_noise = -0.1"),
+     "env[0].reward_noise: must be >= 0"),
+    ("unknown env", _edit("mcquad/CartPole-v0", "mcquad/CartPol-v0"), "env[0].id: must be one of"),
+    ("misspelled method option", _edit('accept = "fine"', 'acept = "fine"'),
+     "unknown key 'method[1].acept' (did you mean 'method[1].accept'?)"),
+    ("bad option value", _edit('accept = "fine"', 'accept = "coarsest"'), "method[1].accept: must be one of"),
+    ("unknown rule", _edit('accept = "fine"', 'rule = "simsons"'), "method[1].rule: must be one of"),
+    ("unknown method", _edit('name = "uniform"', 'name = "unifrom"'), "method[0].name: must be one of"),
+    ("bad parameter", _edit("values = [1, 4]", "values = [0, 4]"), "method[0].values[0]: must be >= 1"),
+    ("fractional h", _edit("values = [1, 4]", "values = [1, 8.7]"), "method[0].values[1]: must be an integer"),
+    ("bad grid parameter", _edit("values = [1, 4]", "grid = { k_start = -2, k_stop = 2 }"),
+     "method[0].grid, value 0: must be an integer"),
+    ("grid typo", _edit("values = [1, 4]", "grid = { k_start = 0, k_stopp = 2 }"),
+     "unknown key 'method[0].grid.k_stopp'"),
+    ("values and grid", _edit("values = [1, 4]", "values = [1]\ngrid = { k_start = 0, k_stop = 2 }"),
+     "method[0]: give exactly one of values"),
+    ("gamma above 1", _edit("trials = 3", "trials = 3\ngamma = 1.5"), "gamma: must be <= 1"),
+    ("gamma 0", _edit("trials = 3", "trials = 3\ngamma = 0"), "gamma: must be > 0"),
+    ("same id, no label", BASE + ENV2 + "env_kwargs = { refine = 3 }\n" + ENV2,
+     "two envs are labelled 'CartPole'"),
+    ("duplicate label", _edit('label = "CartPole"', 'label = "C"') + ENV2 + 'label = "C"\n', "labelled 'C'"),
+    ("duplicate method label", BASE + '\n[[method]]\nname = "uniform"\nvalues = [2]\n', "labelled 'uniform'"),
+    ("label with ..", _edit('label = "CartPole"', 'label = "../up"'), "env[0].label: must be a non-empty name"),
+    ("empty label", _edit('label = "CartPole"', 'label = ""'), "env[0].label: must be a non-empty name"),
+    ("label with NUL", _edit('label = "CartPole"', 'label = "a\\u0000b"'), "env[0].label"),
+    ("method label with /", _edit('accept = "fine"', 'accept = "fine"\nlabel = "a/b"'), "method[1].label"),
+    ("name ..", _edit('name = "t"', 'name = ".."'), "name: must be a non-empty name"),
+    ("quick typo, caught without --quick", BASE + "\n[quick]\ntrails = 2\n", "(quick): unknown key 'trails'"),
+    ("quick env typo", _edit("env_kwargs = { refine = 2 }", "env_kwargs = { refine = 2 }\nquick = { n_start = 2 }"),
+     "unknown key 'env[0].quick.n_start'"),
+    ("mlmc option out of range", BASE + '\n[[method]]\nname = "mlmc"\nfine_fraction = 1.5\nvalues = [3]\n',
+     "method[2].fine_fraction: must be < 1"),
+    ("auto parameter out of range", BASE + '\n[[method]]\nname = "auto"\nvalues = [1.2]\n',
+     "method[2].values[0]: must be < 1"),
+    ("no env", "\n".join(line for line in BASE.splitlines() if "env" not in line and "CartPole" not in line
+                         and "n_starts" not in line and "budget_base" not in line and "policy" not in line),
+     "missing the key 'env'"),
+]
+
+
+@pytest.mark.parametrize("what, text, message", BAD, ids=[b[0] for b in BAD])
+def test_a_bad_spec_is_one_line_naming_file_and_key(tmp_path, what, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(InvalidArgument) as e:
+        load_spec(path)
+    msg = str(e.value)
+    assert msg.startswith(str(path)) and message in msg and "\n" not in msg, msg
+
+
+def test_bad_spec_fails_before_anything_is_written(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(_edit('accept = "fine"', 'acept = "fine"'))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--quiet", "--engine", "serial"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "acept" in err and str(path) in err
+    assert not out.exists()
+
+
+def test_the_good_spec_and_its_defaults(tmp_path):
+    path = tmp_path / "good.toml"
+    path.write_text(BASE.replace("trials = 3\n", "").replace("budget_multipliers = [1, 2]\n", ""))
+    spec = load_spec(path)
+    defaults = {f.name: f.default for f in dataclasses.fields(SweepSpec)}
+    assert spec.trials == defaults["trials"] and spec.budget_multipliers == defaults["budget_multipliers"]
+    assert spec.gamma == defaults["gamma"] and spec.report == "sweep" and spec.name == "t"
+    env = spec.envs[0]
+    env_defaults = {f.name: f.default for f in dataclasses.fields(EnvSpec)}
+    assert (env.seed0, env.truth, env.reward_noise) == (env_defaults["seed0"], env_defaults["truth"],
+                                                        env_defaults["reward_noise"])
+    assert [m.label for m in spec.methods] == ["uniform", "adaptive-fine"]
+    assert spec.methods[1].options == {"accept": "fine"}
+
+
+def test_same_id_with_distinct_labels_is_fine():
+    spec = parse_spec({"env": [dict(id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=2, budget_base=9,
+                                    label=f"C{k}", env_kwargs={"refine": k}) for k in (1, 2)],
+                       "method": [{"name": "uniform", "values": [1]}]})
+    assert [e.label for e in spec.envs] == ["C1", "C2"]
+
+
+def test_shipped_specs_load_in_both_versions():
+    from mcquad.experiments.spec import shipped_specs
+
+    for name in shipped_specs():
+        for quick in (False, True):
+            assert load_spec(name, quick=quick).name == name
