@@ -69,8 +69,54 @@ def test_report(run):
     assert text.count("### Targets") == n_envs and text.count("### What auto chose") == n_envs
     assert "auto within 1.5×" in text and "Best new method ≤ 0.5×" in text
     rows = pd.read_csv(out / "compare.csv")
-    uni = rows[rows["method"] == "uniform"]
-    assert np.allclose(uni["ratio_uniform"], 1.0)
     assert rows["mean_points"].notna().all()  # points per trajectory for every method
-    best = rows.groupby(["env", "budget"])["ratio_oracle"].min()
-    assert (best <= 1.0 + 1e-12).all()
+
+
+def _oracle_best(df):
+    """Straight from the trials: per (env, budget, method) the smallest mean |error| over the
+    parameters whose every trial was feasible."""
+    cells = df.groupby(["env", "budget", "method", "param"]).agg(err=("abs_error", "mean"), ok=("feasible", "all"))
+    return cells[cells["ok"]].groupby(["env", "budget", "method"])["err"].min()
+
+
+def test_compare_ratios_match_the_trials(run):
+    out, df, _ = run
+    best = _oracle_best(df)
+    rows = pd.read_csv(out / "compare.csv").set_index(["env", "budget", "method"])
+    assert set(rows.index) == set(best.index)
+    assert np.allclose(rows["mean_abs_error"], best.reindex(rows.index), rtol=1e-12, atol=0)
+    by = best.unstack("method")
+    uniform = by["uniform"]
+    adaptive = by[["adaptive", "adaptive-coarse"]].min(axis=1)
+    oracle = by.drop(columns=["auto"]).min(axis=1)
+    for col, base in (("ratio_uniform", uniform), ("ratio_adaptive", adaptive), ("ratio_oracle", oracle)):
+        expect = best / base.reindex(best.index.droplevel("method")).to_numpy()
+        assert np.allclose(rows[col], expect.reindex(rows.index), rtol=1e-12, atol=0, equal_nan=True), col
+
+
+def test_roles_come_from_declared_properties(run):
+    from mcquad.experiments.render import roles
+
+    _, df, _ = run
+    r = roles(df)
+    assert r.paper == ("uniform", "adaptive", "adaptive-coarse") and r.paper_uniform == ("uniform",)
+    assert r.paper_adaptive == ("adaptive", "adaptive-coarse") and r.tuned == ("auto",)
+    assert r.budgeted == ("shared", "mlmc", "auto")
+    assert set(r.adaptive) == set(r.labels) - {"uniform", "uniform-simpson"}
+
+
+def test_the_report_follows_the_declared_kind_not_the_name(run, tmp_path):
+    import shutil
+
+    from mcquad.experiments.render import render
+
+    out, _, manifest = run
+    for kind, name in (("compare", "mine"), ("sweep", "compare-mine")):
+        d = tmp_path / kind
+        d.mkdir()
+        shutil.copy(out / "results.parquet", d)
+        (d / "manifest.json").write_text(json.dumps({**manifest, "report": kind, "name": name}))
+        render(d, n_boot=50)
+        text = (d / "report.md").read_text()
+        assert ("### Targets" in text) == (kind == "compare")
+        assert (d / ("compare.png" if kind == "compare" else "compare-mine.png")).is_file()

@@ -81,7 +81,7 @@ values = [0.125, 1, 16]
 
 
 def test_large_h_compares_only_cells_at_large_steps():
-    from mcquad.experiments.report import large_h
+    from mcquad.experiments.stats import large_h
 
     rows = [  # env, method, param_name, param, budget, h_hat, mean log10 error, infeasible
         ("E", "uniform", "h", 100, 10, 100, 0.0, 0), ("E", "uniform", "h", 600, 10, 600, 2.0, 0),
@@ -93,7 +93,7 @@ def test_large_h_compares_only_cells_at_large_steps():
     ]
     s = pd.DataFrame(rows, columns=["env", "method", "param_name", "param", "budget", "h_hat",
                                     "mean_log10_error", "n_infeasible"])
-    t = large_h(s, "E", h_min=500).set_index("budget")
+    t = large_h(s, "E", uniform=["uniform"], adaptive=["adaptive"], h_min=500).set_index("budget")
     assert t.loc[10, "uniform"] == 2.5 and t.loc[10, "adaptive"] == 1.0  # h=100, ĥ=200, ĥ=5000 and infeasible left out
     assert (t.loc[10, "n_uniform"], t.loc[10, "n_adaptive"]) == (2, 1)
     assert list(t["adaptive_lower"]) == [True, False]

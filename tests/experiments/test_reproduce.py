@@ -42,11 +42,23 @@ def test_outputs(quick_run):
         assert s["return_min"] <= s["true_value"] <= s["return_max"]
 
 
-def test_report_mentions_every_env_and_the_claim(quick_run):
+def test_report_states_the_figure1_claim_as_the_trials_give_it(quick_run):
     text = (quick_run / "report.md").read_text()
+    df = pd.read_parquet(quick_run / "results.parquet")
+    first = df[df["budget_multiplier"] == df["budget_multiplier"].min()]
     for env in ("CartPole", "MountainCar"):
         assert f"## {env}" in text
-    assert "Figure-1 claim" in text
+        # straight from the trials: a cell with an infeasible trial counts as an infinite error
+        cells = first[first["env"] == env].groupby(["method", "param"]).agg(
+            err=("abs_error", "mean"), ok=("feasible", "all"))
+        err = cells["err"].where(cells["ok"], np.inf)
+        worst_adaptive = err.loc["adaptive"][lambda e: e.index > 0].max()
+        best_uniform = err.loc["uniform"][lambda e: e.index > 1].min()
+        verdict = "holds" if worst_adaptive < best_uniform else "does not hold"
+        section = text.split(f"## {env}")[1].split("\n## ")[0]
+        line = next(x for x in section.splitlines() if x.startswith("Paper's Figure-1 claim"))
+        assert line.endswith(f": {verdict}."), line
+        assert f"{worst_adaptive:.3g}" in line and f"{best_uniform:.3g}" in line
 
 
 def test_adaptive_needs_three_points_on_constant_rewards(quick_run):

@@ -60,7 +60,7 @@ def _reproduce(args) -> int:
     from ..experiments.spec import load_spec
 
     spec = load_spec(args.name, quick=args.quick)
-    if spec.name.startswith("compare"):  # envs whose policy is not shipped (DAU weights) are left out
+    if spec.skip_missing_policies:  # envs whose policy is not shipped (DAU weights) are left out
         from ..policies import available
 
         dropped = [e.label for e in spec.envs if e.policy not in available()]

@@ -1,26 +1,51 @@
-"""Turn a finished sweep directory into figures and ``report.md``."""
+"""Turn a finished sweep directory into figures and ``report.md``.
+
+What is written depends on the run's declared report kind (the spec's ``report``, recorded in
+the manifest) and on the declared properties of its methods (:class:`.methods.Method`):
+``paper`` methods with the trapezoid rule are the paper's uniform and adaptive baselines,
+``adaptive`` ones are plotted at ĥ, ``tuned`` ones have no oracle-best parameter.
+"""
 
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 from pathlib import Path
 
 import pandas as pd
 
 from .. import plotting
 from ..errors import DataError
-from . import report
+from . import figures, stats, tables
+from .methods import get_method
 
-# The paper's printed ĥ(ε) (REFERENCE.md), fine steps, at ε = 0.125 / 1 / 16 / 256 / 4096.
-PAPER_H_HAT = {
-    "Hopper": (40, 110, 435, 2084, 7774),
-    "Swimmer": (52, 148, 606, 2331, 19923),
-    "Ant": (25, 72, 285, 1196, 5157),
-    "HalfCheetah": (15, 42, 169, 678, 2725),
-    "InvertedDoublePendulum": (241, 948, 7042, 24833, 25000),
-}
-PAPER_TOLS = (0.125, 1.0, 16.0, 256.0, 4096.0)
-PAPER_TRUE_VALUE = {"Swimmer": 14139, "Hopper": 59060, "Ant": 124009, "HalfCheetah": 269098}
+
+@dataclass(frozen=True)
+class Roles:
+    """The method labels of a run, in run order, grouped by their methods' declared properties."""
+
+    labels: tuple[str, ...]
+    adaptive: tuple[str, ...]  # observations depend on the rewards (plotted at ĥ)
+    paper: tuple[str, ...]  # the paper's methods, with the trapezoid rule
+    paper_uniform: tuple[str, ...]  # ... that observe uniformly
+    paper_adaptive: tuple[str, ...]  # ... that observe adaptively
+    tuned: tuple[str, ...]  # self-tuning: no oracle-best parameter
+    budgeted: tuple[str, ...]  # budget-aware: their points include a pilot
+
+
+def roles(df: pd.DataFrame) -> Roles:
+    """The :class:`Roles` of the methods in the results table ``df`` (columns method, method_name, rule)."""
+    rows = df.drop_duplicates("method")[["method", "method_name", "rule"]].itertuples(index=False)
+    props = [(label, get_method(name), rule == "trapezoid") for label, name, rule in rows]
+
+    def where(test):
+        return tuple(label for label, m, trapezoid in props if test(m, trapezoid))
+
+    return Roles(labels=where(lambda m, t: True), adaptive=where(lambda m, t: m.adaptive),
+                 paper=where(lambda m, t: m.paper and t),
+                 paper_uniform=where(lambda m, t: m.paper and t and not m.adaptive),
+                 paper_adaptive=where(lambda m, t: m.paper and t and m.adaptive),
+                 tuned=where(lambda m, t: m.tuned), budgeted=where(lambda m, t: m.kind == "budgeted"))
 
 
 def _revisions(manifest: dict) -> str:
@@ -40,41 +65,24 @@ def load_run(out) -> tuple[pd.DataFrame, dict]:
         raise DataError(f"cannot read the sweep in {str(out)!r}: {e}") from None
 
 
-def _env_section(manifest: dict) -> str:
-    lines = ["| env | starts | true value v | return range | return std | length range | truth |",
-             "|---|---|---|---|---|---|---|"]
-    for env, s in manifest["envs"].items():
-        lines.append(f"| {env} | {s['n_starts']} | {report.fmt(s['true_value'])} | "
-                     f"{report.fmt(s['return_min'])} … {report.fmt(s['return_max'])} | {report.fmt(s['return_std'])} | "
-                     f"{s['length_min']:,} … {s['length_max']:,} | {s['truth']} |")
-    return "\n".join(lines)
-
-
-def h_hat_table(summary: pd.DataFrame, env: str) -> str:
-    """Our ĥ(ε) next to the paper's, at the paper's printed tolerances."""
-    s = summary[(summary["env"] == env) & summary["method"].str.startswith("adaptive")]
-    ours = s.groupby("param")["h_hat"].first()
-    paper = PAPER_H_HAT.get(env.split("-")[0])
-    lines = ["| ε | ĥ(ε) ours | ĥ(ε) paper |", "|---|---|---|"]
-    for k, tol in enumerate(PAPER_TOLS):
-        o = ours.get(tol)
-        lines.append(f"| {tol:g} | {report.fmt(o) if o is not None else '–'} | {paper[k] if paper else '–'} |")
-    return "\n".join(lines)
+def _and(names) -> str:
+    names = list(names)
+    return ", ".join(names[:-1]) + f" and {names[-1]}" if len(names) > 1 else "".join(names)
 
 
 def render(out, *, n_boot: int = 2000) -> dict:
     """Write the figure (PNG + PDF) and ``report.md`` for the sweep in ``out``; returns the paths."""
     out = Path(out)
     df, manifest = load_run(out)
-    summary = report.summarise(df, n_boot=n_boot)
+    summary = stats.summarise(df, n_boot=n_boot)
     summary.to_csv(out / "summary.csv", index=False)
-    envs = list(manifest["envs"])
-    name = manifest["name"]
-    if name.startswith("compare"):
+    kind = manifest.get("report", "sweep")
+    if kind == "compare":
         return render_compare(out, df, manifest, summary)
-    stem = "figure2" if name.startswith("figure2") else "figure1" if name.startswith("figure1") else name
-    fig = plotting.figure2(summary, envs) if stem == "figure2" else plotting.figure1(summary, envs)
-    paths = plotting.save(fig, out, stem)
+    envs, name, r = list(manifest["envs"]), manifest["name"], roles(df)
+    stem = name if kind == "sweep" else kind
+    make = figures.figure2 if kind == "figure2" else figures.figure1
+    paths = plotting.save(make(summary, envs, adaptive=r.adaptive), out, stem)
     n_inf = int((~df["feasible"]).sum())
     md = [f"# {manifest.get('title') or name}", "",
           f"Sweep `{name}`{' (quick)' if manifest.get('quick') else ''}: {len(df):,} trials, "
@@ -83,82 +91,67 @@ def render(out, *, n_boot: int = 2000) -> dict:
           f"data {manifest['seconds']['data']:.1f} s, sweep {manifest['seconds']['sweep']:.1f} s.", "",
           f"![{stem}]({stem}.png)", "", "## Environments", "",
           "Returns are in fine steps (dt = 1 per fine step) unless the env says otherwise.", "",
-          _env_section(manifest), ""]
+          tables.env_table(manifest["envs"]), ""]
     for env in envs:
+        facts = manifest["envs"][env]
         md += [f"## {env}", "", "### Best parameter of each method, per budget", "",
-               report.winners_table(summary, env), ""]
-        if stem == "figure1":
-            ok, text = report.paper_claim_figure1(summary, env)
-            md += [f"Paper's Figure-1 claim at the smallest budget: {text}.", ""]
-        if stem == "figure2":
-            md += ["### ĥ(ε), ours and the paper's", "", h_hat_table(summary, env), "",
-                   "### Large h: mean log10 error over the cells from h = 500 fine steps to the largest uniform h", "",
-                   report.large_h_table(summary, env), ""]
-            pv = PAPER_TRUE_VALUE.get(env.split("-")[0])
-            if pv:
-                md += [f"True value: ours {report.fmt(manifest['envs'][env]['true_value'])}, paper's policy {pv:,}.", ""]
+               tables.winners_table(summary, env), ""]
+        if kind == "figure1":
+            claim = stats.figure1_claim(summary, env, uniform=r.paper_uniform, adaptive=r.paper_adaptive)
+            md += [f"Paper's Figure-1 claim at the smallest budget: {tables.figure1_claim_text(*claim)}.", ""]
+        if kind == "figure2":
+            t = stats.large_h(summary, env, uniform=r.paper_uniform, adaptive=r.paper_adaptive)
+            md += ["### ĥ(ε), ours and the paper's", "",
+                   tables.h_hat_table(summary, env, adaptive=r.paper_adaptive,
+                                      tolerances=manifest.get("paper_tolerances") or (),
+                                      paper=facts.get("paper_h_hat")), "",
+                   "### Large h: mean log10 error over the cells from h = 500 fine steps to the largest uniform h",
+                   "", tables.large_h_table(t), ""]
+            if facts.get("paper_true_value"):
+                md += [f"True value: ours {tables.fmt(facts['true_value'])}, "
+                       f"paper's policy {facts['paper_true_value']:,}.", ""]
         md += ["### Mean absolute error [95% bootstrap interval] over trials", "",
-               report.cell_table(summary, env), ""]
+               tables.cell_table(summary, env), ""]
     (out / "report.md").write_text("\n".join(md))
     return {"figure": [str(p) for p in paths], "report": str(out / "report.md"), "summary": str(out / "summary.csv")}
 
 
-# -- the compare sweep (issue 5) -------------------------------------------------------------------
-
-def compare_figure(rows: pd.DataFrame, envs: list[str]):
-    """Per env: each method's error at its oracle-best parameter against the budget (log-log)."""
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, len(envs), figsize=(5.2 * len(envs), 4.2), squeeze=False)
-    for ax, env in zip(axes[0], envs):
-        r = rows[rows["env"] == env]
-        for i, m in enumerate(sorted(set(rows["method"]))):  # same colour for a method in every panel
-            g = r[r["method"] == m].sort_values("budget")
-            ls = "-" if m in report.PAPER_METHODS else "-." if m in report.SELF_TUNED else "--"
-            ax.plot(g["budget"], g["mean_abs_error"], ls, marker=".", lw=2.2 if m == "auto" else 1.2, label=m,
-                    color=plt.get_cmap("tab20")(i % 20))
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("budget B (observations)")
-        ax.set_ylabel("mean |V̂ − v| at the best parameter")
-        ax.set_title(env)
-    axes[0, 0].legend(fontsize=7, ncol=2)
-    fig.tight_layout()
-    return fig
-
-
 def render_compare(out: Path, df: pd.DataFrame, manifest: dict, summary: pd.DataFrame) -> dict:
     """``compare.png``/``.pdf`` and ``report.md`` for a compare sweep: best-vs-best tables and the targets."""
-    envs = list(manifest["envs"])
-    rows = report.compare_rows(summary)
+    envs, r = list(manifest["envs"]), roles(df)
+    rows = stats.compare_rows(summary, uniform=r.paper_uniform, adaptive=r.paper_adaptive, tuned=r.tuned)
     rows.to_csv(out / "compare.csv", index=False)
-    paths = plotting.save(compare_figure(rows, envs), out, "compare")
+    paths = plotting.save(figures.compare_figure(rows, envs, paper=r.paper, tuned=r.tuned), out, "compare")
     n_inf = int((~df["feasible"]).sum())
+    tuned = _and(f"`{m}`" for m in r.tuned)
     md = [f"# {manifest.get('title') or manifest['name']}", "",
           f"Sweep `{manifest['name']}`{' (quick)' if manifest.get('quick') else ''}: {len(df):,} trials, "
           f"{n_inf:,} infeasible (counted, not averaged). mcquad {manifest['versions'].get('mcquad')}, "
           f"git {_revisions(manifest)}, data {manifest['seconds']['data']:.1f} s, "
           f"sweep {manifest['seconds']['sweep']:.1f} s.", "",
           "Each method at its **oracle-best parameter** per budget (the parameter with the smallest mean "
-          "absolute error over the trials, chosen knowing the true value); `auto` has no such choice: it tunes "
-          "itself from a pilot charged to the budget and never sees the true value. Cells: mean |V̂ − v| "
-          "[95% bootstrap interval] ×ratio to the best uniform trapezoid (parameter, points per trajectory: "
-          "for shared, mlmc and auto every point charged, pilots included, per trajectory used). "
-          "Paper methods: " + ", ".join(report.PAPER_METHODS) + ".", "",
+          "absolute error over the trials, chosen knowing the true value)"
+          + (f"; {tuned} {'has' if len(r.tuned) == 1 else 'have'} no such choice: "
+             "it tunes itself from a pilot charged to the budget and never sees the true value" if r.tuned else "")
+          + ". Cells: mean |V̂ − v| [95% bootstrap interval] ×ratio to the best uniform trapezoid (parameter, "
+          "points per trajectory" + (f": for {_and(r.budgeted)} every point charged, pilots included, per "
+                                     "trajectory used" if r.budgeted else "")
+          + "). Paper methods: " + ", ".join(r.paper) + ".", "",
           *([f"Left out (policy not shipped): {', '.join(manifest['spec']['envs_left_out'])}.", ""]
             if manifest["spec"].get("envs_left_out") else []),
           "![compare](compare.png)", "", "## Environments", "",
           "Time is in fine steps (dt = 1) for CartPole and in seconds for LinearQuadratic (its set's dt); "
           "`exact` truth is the closed-form value, so the error includes the fine grid's own bias and the "
-          "finite pool of start states.", "", _env_section(manifest), ""]
+          "finite pool of start states.", "", tables.env_table(manifest["envs"]), ""]
     for env in envs:
-        # the issue's 0.5x target is for smooth rewards: CartPole's smooth reward and smoothed MuJoCo
-        smooth = env.endswith("-smooth")
-        md += [f"## {env}", "", "### Targets", "", *report.compare_targets(rows, env, smooth=smooth), "",
-               "### Best parameter of each method", "", report.compare_table(rows, env), "",
-               "### What auto chose", "", report.auto_choices(df, env), ""]
+        smooth = manifest["envs"][env].get("smooth_rewards", False)  # the 0.5x target is for smooth rewards
+        md += [f"## {env}", "", "### Targets", "",
+               *tables.compare_targets(rows, env, smooth=smooth, paper=r.paper, tuned=r.tuned), "",
+               "### Best parameter of each method", "", tables.compare_table(rows, env), ""]
+        for m in r.tuned:
+            md += [f"### What {m} chose", "", tables.choices_table(df, env, m), ""]
     md += ["## Every cell", ""]
     for env in envs:
-        md += [f"### {env}", "", report.cell_table(summary, env), ""]
+        md += [f"### {env}", "", tables.cell_table(summary, env), ""]
     (out / "report.md").write_text("\n".join(md))
     return {"figure": [str(p) for p in paths], "report": str(out / "report.md"), "summary": str(out / "summary.csv")}

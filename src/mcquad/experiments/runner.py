@@ -248,14 +248,17 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
                                 "return_min": float(g.min()), "return_max": float(g.max()),
                                 "return_std": float(g.std(ddof=1)) if len(g) > 1 else 0.0,
                                 "length_min": int(ts.lengths.min()), "length_max": int(ts.lengths.max()),
-                                "data": str(data[env.label]), "truth": env.truth}
+                                "data": str(data[env.label]), "truth": env.truth,
+                                "smooth_rewards": env.smooth_rewards, "paper_h_hat": env.paper_h_hat,
+                                "paper_true_value": env.paper_true_value}
         t_data = time.perf_counter() - t0
         jobs = sweep_jobs(spec, data, truths, out)
         parts = run_jobs(_job, jobs, engine=engine, n_jobs=n_jobs, address=address, progress=progress,
                          desc=f"sweep {spec.name}")
         df = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
         write_atomic(out / "results.parquet", lambda p: df.to_parquet(p, index=False))
-        manifest = {"name": spec.name, "title": spec.title, "quick": quick, "spec": spec.raw,
+        manifest = {"name": spec.name, "title": spec.title, "quick": quick, "spec": spec.raw, "report": spec.report,
+                    "paper_tolerances": spec.paper_tolerances,
                     "envs": stats, "versions": package_versions(), "git_revision": git_revision(),
                     "git_revision_at_start": rev_at_start, "engine": engine, "n_jobs": n_jobs,
                     "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(),
