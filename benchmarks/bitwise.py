@@ -63,8 +63,9 @@ def main(argv=None) -> int:
         for name in args.names:
             run = out / name
             t0 = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "mcquad", "reproduce", name, "--quick", "--engine", "serial",
-                            "--out", str(run), "--quiet"], check=True, stdout=subprocess.DEVNULL)
+            cmd = [sys.executable, "-m", "mcquad", "reproduce", name, "--quick", "--engine", "serial",
+                   "--out", str(run), "--quiet"]
+            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
             diff = first_difference(pd.read_parquet(run / "results.parquet"),
                                     pd.read_parquet(Path(args.ref) / name / "results.parquet"))
             print(f"{name}: {'identical' if diff is None else 'DIFFERENT: ' + diff} "

@@ -1,4 +1,6 @@
-"""Plot primitives over plain arrays.  Every function takes ``ax=None`` (a new figure is made) and returns the Axes.
+"""Plot primitives over plain arrays.
+
+Every drawing function takes ``ax=None`` (a new figure is made) and returns the Axes.
 
 They know nothing of sweeps, methods or result tables: callers pass one curve per
 name as arrays (:mod:`mcquad.experiments.figures` builds them from a sweep's summary).
@@ -55,7 +57,7 @@ def plot_curves(curves: Mapping[str, tuple], *, intervals: Mapping[str, tuple] |
 
 
 def grid(n: int, *, rows: int | None = None, cols: int | None = None, size=(5.2, 4.0)):
-    """A figure with ``n`` panels (``rows`` x ``cols``; panels beyond ``n`` hidden): ``(fig, axes (rows, cols))``."""
+    """A figure of ``n`` panels, ``rows`` x ``cols`` (those beyond ``n`` hidden): ``(fig, axes)``."""
     cols = cols or (min(3, n) if rows is None else int(np.ceil(n / rows)))
     rows = rows or int(np.ceil(n / cols))
     fig, axes = plt.subplots(rows, cols, figsize=(size[0] * cols, size[1] * rows), squeeze=False)

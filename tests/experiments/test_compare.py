@@ -75,7 +75,8 @@ def test_report(run):
 def _oracle_best(df):
     """Straight from the trials: per (env, budget, method) the smallest mean |error| over the
     parameters whose every trial was feasible."""
-    cells = df.groupby(["env", "budget", "method", "param"]).agg(err=("abs_error", "mean"), ok=("feasible", "all"))
+    cells = df.groupby(["env", "budget", "method", "param"]).agg(err=("abs_error", "mean"),
+                                                                 ok=("feasible", "all"))
     return cells[cells["ok"]].groupby(["env", "budget", "method"])["err"].min()
 
 

@@ -1,4 +1,5 @@
-"""Figure 2 end to end on tiny horizons: collect MuJoCo data with DAU policies, smooth, sweep, plot, report."""
+"""Figure 2 end to end on tiny horizons: collect MuJoCo data with DAU policies, smooth, sweep, plot,
+report."""
 
 import json
 
@@ -36,7 +37,8 @@ def test_reproduce_figure2_quick(tmp_path):
     df = pd.read_parquet(out / "results.parquet")
     assert set(df["env"]) == {"InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant"}
     manifest = json.loads((out / "manifest.json").read_text())
-    assert "smooth5" in manifest["envs"]["Ant"]["data"] and "smooth" not in manifest["envs"]["InvertedDoublePendulum"]["data"]
+    envs = manifest["envs"]
+    assert "smooth5" in envs["Ant"]["data"] and "smooth" not in envs["InvertedDoublePendulum"]["data"]
     report = (out / "report.md").read_text()
     assert report.count("ĥ(ε) paper") == 5
 
@@ -94,6 +96,7 @@ def test_large_h_compares_only_cells_at_large_steps():
     s = pd.DataFrame(rows, columns=["env", "method", "param_name", "param", "budget", "h_hat",
                                     "mean_log10_error", "n_infeasible"])
     t = large_h(s, "E", uniform=["uniform"], adaptive=["adaptive"], h_min=500).set_index("budget")
-    assert t.loc[10, "uniform"] == 2.5 and t.loc[10, "adaptive"] == 1.0  # h=100, ĥ=200, ĥ=5000 and infeasible left out
+    # h=100, ĥ=200, ĥ=5000 and infeasible left out
+    assert t.loc[10, "uniform"] == 2.5 and t.loc[10, "adaptive"] == 1.0
     assert (t.loc[10, "n_uniform"], t.loc[10, "n_adaptive"]) == (2, 1)
     assert list(t["adaptive_lower"]) == [True, False]

@@ -43,10 +43,11 @@ def test_schedule_from_pilots():
 
 
 @pytest.mark.parametrize("budget", [40, 200, 1000, 5000])
-@pytest.mark.parametrize("name, value", [("shared", 9), ("shared", 33), ("mlmc", 3), ("mlmc", 9), ("auto", 0.2),
-                                         ("auto", 0.5)])
+@pytest.mark.parametrize("name, value", [("shared", 9), ("shared", 33), ("mlmc", 3), ("mlmc", 9),
+                                         ("auto", 0.2), ("auto", 0.5)])
 def test_budget_never_exceeded(ts, name, value, budget):
-    tr = get_method(name).trials(ts, value, budget, trial_generators(6, 1, name, budget), dt=1.0, gamma=1.0).trials
+    gens = trial_generators(6, 1, name, budget)
+    tr = get_method(name).trials(ts, value, budget, gens, dt=1.0, gamma=1.0).trials
     assert np.all(tr.points_used <= budget)
     assert np.all(tr.feasible == np.isfinite(tr.estimate))
     assert np.all(tr.points_used[tr.feasible] > 0)
@@ -141,8 +142,8 @@ def test_reward_noise_set(tmp_path):
 
 def test_registry_declares_kinds_and_properties():
     kinds = {name: m.kind for name, m in METHODS.items()}
-    assert kinds == {"uniform": "per_start", "adaptive": "per_start", "global": "per_start", "causal": "per_start",
-                     "shared": "budgeted", "mlmc": "budgeted", "auto": "budgeted"}
+    assert kinds == {"uniform": "per_start", "adaptive": "per_start", "global": "per_start",
+                     "causal": "per_start", "shared": "budgeted", "mlmc": "budgeted", "auto": "budgeted"}
     assert [n for n, m in METHODS.items() if m.paper] == ["uniform", "adaptive"]
     assert [n for n, m in METHODS.items() if m.tuned] == ["auto"]
     assert not METHODS["uniform"].adaptive and METHODS["adaptive"].adaptive
@@ -162,7 +163,8 @@ def test_auto_draws_its_candidates_from_the_methods_it_is_given(ts):
         calls.append(k)
         return q.uniform_many(trajectories, int(k), dt=dt, gamma=gamma)
 
-    new = Method("every-kth", "k", integer(min=1), per_start=every_kth, auto_grid=lambda L, s: [({}, [8, 32])])
+    new = Method("every-kth", "k", integer(min=1), per_start=every_kth,
+                 auto_grid=lambda L, s: [({}, [8, 32])])
     res = auto_method([new], uniform=UNIFORM, global_=GLOBAL).trials(ts, 0.2, 3000, trial_generators(4, 3),
                                                                      dt=1.0, gamma=1.0)
     assert set(calls) >= {8, 32}
@@ -178,8 +180,11 @@ def test_experiments_has_no_import_cycle():
     import mcquad.experiments as pkg
 
     root = Path(pkg.__file__).parent
-    mods = {".".join(p.relative_to(root).with_suffix("").parts).removesuffix(".__init__").removesuffix("__init__"):
-            p for p in root.rglob("*.py")}
+    def name(p):
+        parts = ".".join(p.relative_to(root).with_suffix("").parts)
+        return parts.removesuffix(".__init__").removesuffix("__init__")
+
+    mods = {name(p): p for p in root.rglob("*.py")}
     graph = {}
     for name, path in mods.items():
         package = name if path.name == "__init__.py" else name.rpartition(".")[0]

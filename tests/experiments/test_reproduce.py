@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from mcquad.cli import main
-from mcquad.experiments.runner import RESULT_COLUMNS, run_sweep
+from mcquad.experiments.runner import RESULT_COLUMNS
 from mcquad.experiments.spec import load_spec, parse_spec, shipped_specs
 
 
@@ -72,7 +72,8 @@ def test_rerun_resumes_and_is_identical(quick_run, tmp_path):
     before = pd.read_parquet(quick_run / "results.parquet")
     parts = sorted((quick_run / "parts").rglob("*.parquet"))
     parts[0].unlink()  # as if killed before this job finished
-    assert main(["sweep", "figure1", "--quick", "--out", str(quick_run), "--quiet", "--engine", "serial"]) == 0
+    args = ["sweep", "figure1", "--quick", "--out", str(quick_run), "--quiet", "--engine", "serial"]
+    assert main(args) == 0
     after = pd.read_parquet(quick_run / "results.parquet")
     pd.testing.assert_frame_equal(before, after)
 
@@ -89,8 +90,8 @@ def test_spec_grids():
     assert spec.trials == 100 and spec.budget_multipliers == (1, 2, 5, 10, 20, 40)
     assert [e.n_starts for e in spec.envs] == [100, 100]
     env = {"id": "mcquad/CartPole-v0", "policy": "cartpole/drop", "n_starts": 2, "budget_base": 10}
-    grid = parse_spec({"env": [env], "method": [{"name": "uniform", "grid": {"base": 2, "k_start": 4, "k_stop": 47,
-                                                                            "k_div": 4, "floor": True}}]})
+    uniform = {"name": "uniform", "grid": {"base": 2, "k_start": 4, "k_stop": 47, "k_div": 4, "floor": True}}
+    grid = parse_spec({"env": [env], "method": [uniform]})
     hs = grid.methods[0].values
     assert len(hs) == 41 and hs[0] == 2 and hs[-1] == 3444
 

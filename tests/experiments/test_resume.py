@@ -1,4 +1,5 @@
-"""SIGKILL a real ``mcquad sweep`` / ``mcquad collect`` mid-run, rerun it, and get what an uninterrupted run gives.
+"""SIGKILL a real ``mcquad sweep`` / ``mcquad collect`` mid-run, rerun it, and get what an uninterrupted
+run gives.
 
 Each run is small but has enough jobs (sweep parameter values, collection
 chunks) that the kill lands after some are written and before all are.
@@ -146,8 +147,11 @@ def test_collect_resume_skips_finished_chunks(tmp_path, monkeypatch):
         collect(**kw, out=out)
     assert len(list(partial.glob("chunk-*[0-9].npz"))) == 1
     calls.clear()
-    monkeypatch.setattr(CartPoleEnv, "rollout_batch", classmethod(lambda cls, s, *a, **k: (calls.append(list(s)),
-                                                                                             real(cls, s, *a, **k))[1]))
+    def counted(cls, s, *a, **k):
+        calls.append(list(s))
+        return real(cls, s, *a, **k)
+
+    monkeypatch.setattr(CartPoleEnv, "rollout_batch", classmethod(counted))
     resumed = collect(**kw, out=out)
     assert calls == [[2, 3], [4, 5]]
     assert resumed.rewards.tobytes() == full.rewards.tobytes()

@@ -47,8 +47,10 @@ def _edit(old: str, new: str, text: str = BASE) -> str:
 
 # (what is wrong, the spec's text, what the message must say besides the file name)
 BAD = [
-    ("misspelled top key", _edit("trials = 3", "trails = 3"), "unknown key 'trails' (did you mean 'trials'?)"),
-    ("misspelled env key", _edit("n_starts = 4", "n_starts = 4\nhorizn = 100"), "unknown key 'env[0].horizn'"),
+    ("misspelled top key", _edit("trials = 3", "trails = 3"),
+     "unknown key 'trails' (did you mean 'trials'?)"),
+    ("misspelled env key", _edit("n_starts = 4", "n_starts = 4\nhorizn = 100"),
+     "unknown key 'env[0].horizn'"),
     ("string for an int", _edit("trials = 3", 'trials = "three"'), "trials: must be an integer"),
     ("string for a table", _edit("env_kwargs = { refine = 2 }", 'env_kwargs = "refine=20"'),
      "env[0].env_kwargs: must be a table"),
@@ -70,7 +72,8 @@ BAD = [
     ("unknown rule", _edit('accept = "fine"', 'rule = "simsons"'), "method[1].rule: must be one of"),
     ("unknown method", _edit('name = "uniform"', 'name = "unifrom"'), "method[0].name: must be one of"),
     ("bad parameter", _edit("values = [1, 4]", "values = [0, 4]"), "method[0].values[0]: must be >= 1"),
-    ("fractional h", _edit("values = [1, 4]", "values = [1, 8.7]"), "method[0].values[1]: must be an integer"),
+    ("fractional h", _edit("values = [1, 4]", "values = [1, 8.7]"),
+     "method[0].values[1]: must be an integer"),
     ("bad grid parameter", _edit("values = [1, 4]", "grid = { k_start = -2, k_stop = 2 }"),
      "method[0].grid, value 0: must be an integer"),
     ("grid typo", _edit("values = [1, 4]", "grid = { k_start = 0, k_stopp = 2 }"),
@@ -83,13 +86,15 @@ BAD = [
      "two envs are labelled 'CartPole'"),
     ("duplicate label", _edit('label = "CartPole"', 'label = "C"') + ENV2 + 'label = "C"\n', "labelled 'C'"),
     ("duplicate method label", BASE + '\n[[method]]\nname = "uniform"\nvalues = [2]\n', "labelled 'uniform'"),
-    ("label with ..", _edit('label = "CartPole"', 'label = "../up"'), "env[0].label: must be a non-empty name"),
+    ("label with ..", _edit('label = "CartPole"', 'label = "../up"'),
+     "env[0].label: must be a non-empty name"),
     ("empty label", _edit('label = "CartPole"', 'label = ""'), "env[0].label: must be a non-empty name"),
     ("label with NUL", _edit('label = "CartPole"', 'label = "a\\u0000b"'), "env[0].label"),
     ("method label with /", _edit('accept = "fine"', 'accept = "fine"\nlabel = "a/b"'), "method[1].label"),
     ("name ..", _edit('name = "t"', 'name = ".."'), "name: must be a non-empty name"),
     ("quick typo, caught without --quick", BASE + "\n[quick]\ntrails = 2\n", "(quick): unknown key 'trails'"),
-    ("quick env typo", _edit("env_kwargs = { refine = 2 }", "env_kwargs = { refine = 2 }\nquick = { n_start = 2 }"),
+    ("quick env typo",
+     _edit("env_kwargs = { refine = 2 }", "env_kwargs = { refine = 2 }\nquick = { n_start = 2 }"),
      "unknown key 'env[0].quick.n_start'"),
     ("mlmc option out of range", BASE + '\n[[method]]\nname = "mlmc"\nfine_fraction = 1.5\nvalues = [3]\n',
      "method[2].fine_fraction: must be < 1"),
@@ -137,8 +142,9 @@ def test_the_good_spec_and_its_defaults(tmp_path):
 
 
 def test_same_id_with_distinct_labels_is_fine():
-    spec = parse_spec({"env": [dict(id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=2, budget_base=9,
-                                    label=f"C{k}", env_kwargs={"refine": k}) for k in (1, 2)],
+    envs = [dict(id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=2, budget_base=9, label=f"C{k}",
+                 env_kwargs={"refine": k}) for k in (1, 2)]
+    spec = parse_spec({"env": envs,
                        "method": [{"name": "uniform", "values": [1]}]})
     assert [e.label for e in spec.envs] == ["C1", "C2"]
 

@@ -12,8 +12,8 @@ COLS = ["env", "method", "param_name", "param", "budget_multiplier", "budget", "
 
 def _summary(rows):
     """rows: (method, param, budget, mean abs error, infeasible trials of 10)."""
-    return pd.DataFrame([("E", m, "h" if m == "uniform" else "tol", p, b // 10, b, e, e, e, 10, k, 3.0, np.nan)
-                         for m, p, b, e, k in rows], columns=COLS)
+    return pd.DataFrame([("E", m, "h" if m == "uniform" else "tol", p, b // 10, b, e, e, e, 10, k, 3.0,
+                          np.nan) for m, p, b, e, k in rows], columns=COLS)
 
 
 CLAIM = [  # at the smallest budget (10); tol = 0 and h = 1 are not part of the claim
@@ -48,12 +48,14 @@ def test_compare_rows_ratios():
         ("adaptive", 1.0, 10, 1.0, 0), ("adaptive", 2.0, 10, 1.2, 0), ("global", 5, 10, 0.5, 0),
         ("auto", 0.2, 10, 0.3, 0),
     ])
-    rows = stats.compare_rows(s, uniform=["uniform"], adaptive=["adaptive"], tuned=["auto"]).set_index("method")
+    rows = stats.compare_rows(s, uniform=["uniform"], adaptive=["adaptive"], tuned=["auto"])
+    rows = rows.set_index("method")
     assert rows.loc["uniform", "param"] == 2 and rows.loc["adaptive", "param"] == 1.0
     assert rows["ratio_uniform"].to_dict() == {"adaptive": 0.5, "auto": 0.15, "global": 0.25, "uniform": 1.0}
     assert rows.loc["global", "ratio_adaptive"] == 0.5
     # the oracle-best leaves out the self-tuned method, so auto can be below 1
-    assert rows.loc["auto", "ratio_oracle"] == pytest.approx(0.6) and rows.loc["global", "ratio_oracle"] == 1.0
+    assert rows.loc["auto", "ratio_oracle"] == pytest.approx(0.6)
+    assert rows.loc["global", "ratio_oracle"] == 1.0
 
 
 def test_bootstrap_interval_brackets_the_mean():

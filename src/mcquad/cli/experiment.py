@@ -37,7 +37,8 @@ def _run(args, spec) -> int:
     run_sweep(spec, args.out, data_dir=args.data_dir, engine=args.engine, n_jobs=args.jobs,
               address=args.address, progress=not args.quiet, force=args.force, quick=args.quick)
     paths = render(args.out)
-    print(f"results: {args.out}/results.parquet\nfigure:  {', '.join(paths['figure'])}\nreport:  {paths['report']}")
+    print(f"results: {args.out}/results.parquet\nfigure:  {', '.join(paths['figure'])}\n"
+          f"report:  {paths['report']}")
     return 0
 
 
@@ -69,6 +70,7 @@ def _reproduce(args) -> int:
     if args.n_starts is not None:
         if args.n_starts < 1:
             raise InvalidArgument(f"--n-starts must be >= 1, got {args.n_starts}")
-        spec = dataclasses.replace(spec, envs=tuple(dataclasses.replace(e, n_starts=args.n_starts) for e in spec.envs),
+        envs = tuple(dataclasses.replace(e, n_starts=args.n_starts) for e in spec.envs)
+        spec = dataclasses.replace(spec, envs=envs,
                                    raw={**spec.raw, "n_starts_override": args.n_starts})
     return _run(args, spec)

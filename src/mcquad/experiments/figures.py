@@ -59,8 +59,9 @@ def error_vs_tol(summary: pd.DataFrame, env: str, method: str, ax=None, *, legen
         name = f"B={b:,}"
         curves[name], bands[name] = (g["param"], g["mean_abs_error"]), (g["ci_low"], g["ci_high"])
         styles[name] = dict(ls="--", marker=".", color=colours[b])
-    return plotting.plot_curves(curves, intervals=bands, styles=styles, ax=ax, xscale=("symlog", {"linthresh": 0.1}),
-                                xlabel="tolerance ε", ylabel="mean |V̂ − v|", title=f"{env}: {method}",
+    return plotting.plot_curves(curves, intervals=bands, styles=styles, ax=ax,
+                                xscale=("symlog", {"linthresh": 0.1}), xlabel="tolerance ε",
+                                ylabel="mean |V̂ − v|", title=f"{env}: {method}",
                                 legend={"fontsize": 6} if legend else False)
 
 
@@ -88,7 +89,8 @@ def figure2(summary: pd.DataFrame, envs: Sequence[str], *, adaptive: Sequence[st
     return fig
 
 
-def compare_figure(rows: pd.DataFrame, envs: Sequence[str], *, paper: Collection[str], tuned: Collection[str]):
+def compare_figure(rows: pd.DataFrame, envs: Sequence[str], *, paper: Collection[str],
+                   tuned: Collection[str]):
     """Per env: each method's error at its oracle-best parameter against the budget (log-log).
 
     ``paper`` methods solid, ``tuned`` ones dash-dotted and thick, the others dashed; a method has

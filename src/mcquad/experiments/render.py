@@ -50,7 +50,8 @@ def roles(df: pd.DataFrame) -> Roles:
 
 def _revisions(manifest: dict) -> str:
     """The git revision of the run; both when the code changed between collection and sweep."""
-    end, start = manifest.get("git_revision"), manifest.get("git_revision_at_start", manifest.get("git_revision"))
+    end = manifest.get("git_revision")
+    start = manifest.get("git_revision_at_start", end)
     return f"{start or 'n/a'} (collection) / {end or 'n/a'} (sweep)" if start != end else (end or "n/a")
 
 
@@ -63,6 +64,11 @@ def load_run(out) -> tuple[pd.DataFrame, dict]:
         return pd.read_parquet(out / "results.parquet"), json.loads((out / "manifest.json").read_text())
     except (OSError, ValueError) as e:
         raise DataError(f"cannot read the sweep in {str(out)!r}: {e}") from None
+
+
+def _written(out: Path, figure_paths) -> dict:
+    return {"figure": [str(p) for p in figure_paths], "report": str(out / "report.md"),
+            "summary": str(out / "summary.csv")}
 
 
 def _and(names) -> str:
@@ -105,15 +111,15 @@ def render(out, *, n_boot: int = 2000) -> dict:
                    tables.h_hat_table(summary, env, adaptive=r.paper_adaptive,
                                       tolerances=manifest.get("paper_tolerances") or (),
                                       paper=facts.get("paper_h_hat")), "",
-                   "### Large h: mean log10 error over the cells from h = 500 fine steps to the largest uniform h",
-                   "", tables.large_h_table(t), ""]
+                   "### Large h: mean log10 error over the cells from h = 500 fine steps to the largest "
+                   "uniform h", "", tables.large_h_table(t), ""]
             if facts.get("paper_true_value"):
                 md += [f"True value: ours {tables.fmt(facts['true_value'])}, "
                        f"paper's policy {facts['paper_true_value']:,}.", ""]
         md += ["### Mean absolute error [95% bootstrap interval] over trials", "",
                tables.cell_table(summary, env), ""]
     (out / "report.md").write_text("\n".join(md))
-    return {"figure": [str(p) for p in paths], "report": str(out / "report.md"), "summary": str(out / "summary.csv")}
+    return _written(out, paths)
 
 
 def render_compare(out: Path, df: pd.DataFrame, manifest: dict, summary: pd.DataFrame) -> dict:
@@ -132,7 +138,8 @@ def render_compare(out: Path, df: pd.DataFrame, manifest: dict, summary: pd.Data
           "Each method at its **oracle-best parameter** per budget (the parameter with the smallest mean "
           "absolute error over the trials, chosen knowing the true value)"
           + (f"; {tuned} {'has' if len(r.tuned) == 1 else 'have'} no such choice: "
-             "it tunes itself from a pilot charged to the budget and never sees the true value" if r.tuned else "")
+             "it tunes itself from a pilot charged to the budget and never sees the true value"
+             if r.tuned else "")
           + ". Cells: mean |V̂ − v| [95% bootstrap interval] ×ratio to the best uniform trapezoid (parameter, "
           "points per trajectory" + (f": for {_and(r.budgeted)} every point charged, pilots included, per "
                                      "trajectory used" if r.budgeted else "")
@@ -154,4 +161,4 @@ def render_compare(out: Path, df: pd.DataFrame, manifest: dict, summary: pd.Data
     for env in envs:
         md += [f"### {env}", "", tables.cell_table(summary, env), ""]
     (out / "report.md").write_text("\n".join(md))
-    return {"figure": [str(p) for p in paths], "report": str(out / "report.md"), "summary": str(out / "summary.csv")}
+    return _written(out, paths)

@@ -182,7 +182,8 @@ def _job(item: dict) -> str:
             tr, hh, mp = res.trials, np.nan, res.mean_points  # ĥ is a per-start notion
             choice = res.choice or [""] * item["trials"]  # what a self-tuning method picked, per trial
         for t in range(item["trials"]):
-            rows.append((k, budget, t, tr.estimate[t], tr.n_trajectories[t], tr.points_used[t], hh, mp, choice[t]))
+            rows.append((k, budget, t, tr.estimate[t], tr.n_trajectories[t], tr.points_used[t], hh, mp,
+                         choice[t]))
     df = pd.DataFrame(rows, columns=["budget_multiplier", "budget", "trial", "estimate", "n_trajectories",
                                      "points_used", "h_hat", "mean_points", "choice"])
     df.insert(0, "env", item["env"])
@@ -257,9 +258,9 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
                          desc=f"sweep {spec.name}")
         df = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
         write_atomic(out / "results.parquet", lambda p: df.to_parquet(p, index=False))
-        manifest = {"name": spec.name, "title": spec.title, "quick": quick, "spec": spec.raw, "report": spec.report,
-                    "paper_tolerances": spec.paper_tolerances,
-                    "envs": stats, "versions": package_versions(), "git_revision": git_revision(),
+        manifest = {"name": spec.name, "title": spec.title, "quick": quick, "spec": spec.raw,
+                    "report": spec.report, "paper_tolerances": spec.paper_tolerances, "envs": stats,
+                    "versions": package_versions(), "git_revision": git_revision(),
                     "git_revision_at_start": rev_at_start, "engine": engine, "n_jobs": n_jobs,
                     "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(),
                     "seconds": {"data": t_data, "sweep": time.perf_counter() - t0 - t_data}}

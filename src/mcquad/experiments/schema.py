@@ -55,20 +55,20 @@ def number(*, min: float | None = None, max: float | None = None, min_open: bool
     return check
 
 
-def boolean() -> Check:
+def _of_type(kind: type, message: str) -> Check:
     def check(v, where):
-        if not isinstance(v, bool):
-            _fail(where, "must be true or false", v)
+        if not isinstance(v, kind):
+            _fail(where, message, v)
         return v
     return check
+
+
+def boolean() -> Check:
+    return _of_type(bool, "must be true or false")
 
 
 def string() -> Check:
-    def check(v, where):
-        if not isinstance(v, str):
-            _fail(where, "must be a string", v)
-        return v
-    return check
+    return _of_type(str, "must be a string")
 
 
 def choice(options: Callable[[], Mapping | tuple] | tuple) -> Check:
@@ -91,11 +91,8 @@ def path_component() -> Check:
 
 
 def table() -> Check:
-    def check(v, where):
-        if not isinstance(v, dict):
-            _fail(where, "must be a table", v)
-        return dict(v)
-    return check
+    inner = _of_type(dict, "must be a table")
+    return lambda v, where: dict(inner(v, where))
 
 
 def list_of(item: Check, *, non_empty: bool = True) -> Check:

@@ -129,7 +129,8 @@ def shipped_specs() -> list[str]:
 
 
 def _grid(g: dict, where: str, path: str) -> tuple:
-    g = {**_GRID_DEFAULTS, **schema.check_keys(g, GRID_KEYS, where, path=path, required=("k_start", "k_stop"))}
+    g = {**_GRID_DEFAULTS,
+         **schema.check_keys(g, GRID_KEYS, where, path=path, required=("k_start", "k_stop"))}
     vals = [g["base"] ** (k / g["k_div"]) for k in range(g["k_start"], g["k_stop"] + 1)]
     if g["floor"]:
         vals = sorted({math.floor(v) for v in vals})
@@ -163,7 +164,8 @@ def _env(e: dict, where: str, path: str) -> EnvSpec:
     checked = schema.check_keys(e, ENV_KEYS, where, path=path, required=_ENV_REQUIRED)
     checked.pop("quick", None)
     if "label" not in checked:
-        checked["label"] = _NAME(checked["id"].split("/")[-1].split("-")[0], f"{where}: {path}.label (from id)")
+        label = checked["id"].split("/")[-1].split("-")[0]
+        checked["label"] = _NAME(label, f"{where}: {path}.label (from id)")
     if checked.get("truth") == "exact":
         from ..envs import env_class
 
@@ -215,7 +217,8 @@ def _build(data: dict, *, quick: bool, name: str, where: str) -> SweepSpec:
     return spec
 
 
-def parse_spec(data: dict, *, quick: bool = False, name: str = "sweep", source: str | None = None) -> SweepSpec:
+def parse_spec(data: dict, *, quick: bool = False, name: str = "sweep",
+               source: str | None = None) -> SweepSpec:
     """Build a :class:`SweepSpec` from a TOML table (``quick`` applies the quick overrides).
 
     Both the spec as written and its quick version are checked, whichever is asked for, so a

@@ -21,7 +21,8 @@ CELL = ["env", "method", "param_name", "param", "budget_multiplier", "budget"]
 LOG_FLOOR = 1e-12
 
 
-def bootstrap_ci(x: np.ndarray, rng: np.random.Generator, n_boot: int, level: float = 0.95) -> tuple[float, float]:
+def bootstrap_ci(x: np.ndarray, rng: np.random.Generator, n_boot: int,
+                 level: float = 0.95) -> tuple[float, float]:
     """Percentile-bootstrap interval of the mean of ``x`` (n,): ``(low, high)``; NaN for an empty ``x``."""
     if len(x) == 0:
         return np.nan, np.nan
@@ -54,9 +55,9 @@ def summarise(df: pd.DataFrame, *, n_boot: int = 2000, seed: int = 0) -> pd.Data
                      float(lerr.mean()) if len(err) else np.nan, llo, lhi,
                      float(g["h_hat"].iloc[0]), float(g["mean_points"].iloc[0]),
                      float(ok["n_trajectories"].mean()) if len(ok) else 0.0, float(g["true_value"].iloc[0])))
-    return pd.DataFrame(rows, columns=CELL + ["n_trials", "n_infeasible", "mean_abs_error", "ci_low", "ci_high",
-                                              "mean_log10_error", "log10_ci_low", "log10_ci_high", "h_hat",
-                                              "mean_points", "mean_trajectories", "true_value"])
+    return pd.DataFrame(rows, columns=CELL + ["n_trials", "n_infeasible", "mean_abs_error", "ci_low",
+                                              "ci_high", "mean_log10_error", "log10_ci_low", "log10_ci_high",
+                                              "h_hat", "mean_points", "mean_trajectories", "true_value"])
 
 
 def winners(summary: pd.DataFrame) -> pd.DataFrame:
@@ -110,7 +111,8 @@ def figure1_claim(summary: pd.DataFrame, env: str, *, uniform: Sequence[str], ad
     infinite error: it can be beaten, it beats nothing.  Returns ``(holds, worst adaptive error, best
     uniform error)``; ``holds`` is None when either side has no cell.
     """
-    s = summary[(summary["env"] == env) & (summary["budget_multiplier"] == summary["budget_multiplier"].min())]
+    smallest = summary["budget_multiplier"] == summary["budget_multiplier"].min()
+    s = summary[(summary["env"] == env) & smallest]
     err = s["mean_abs_error"].where(s["n_infeasible"] == 0, np.inf)
     ad = err[s["method"].isin(list(adaptive)) & (s["param"] > 0)]
     un = err[s["method"].isin(list(uniform)) & (s["param"] > 1)]

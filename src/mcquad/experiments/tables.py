@@ -97,7 +97,8 @@ def h_hat_table(summary: pd.DataFrame, env: str, *, adaptive: Sequence[str], tol
 def large_h_table(t: pd.DataFrame, h_min: float = 500.0) -> str:
     """The :func:`.stats.large_h` frame ``t`` as a table and a sentence."""
     span = f"{h_min:g} ≤ · ≤ {t['h_max'].iloc[0]:g}" if len(t) else f"≥ {h_min:g}"
-    lines = [f"| budget | uniform, h: {span} | adaptive, ĥ(ε): {span} | adaptive lower |", "|---|---|---|---|"]
+    lines = [f"| budget | uniform, h: {span} | adaptive, ĥ(ε): {span} | adaptive lower |",
+             "|---|---|---|---|"]
     for r in t.itertuples():
         lines.append(f"| {r.budget:,} | {r.uniform:.3f} ({r.n_uniform} cells) | {r.adaptive:.3f} "
                      f"({r.n_adaptive} cells) | {'yes' if r.adaptive_lower else 'no'} |")
@@ -118,7 +119,8 @@ def compare_table(rows: pd.DataFrame, env: str) -> str:
     """Markdown: methods x budgets, 'error [95% CI] ×ratio-to-best-uniform (param, points/traj)'."""
     r = rows[rows["env"] == env]
     budgets = sorted(r["budget"].unique())
-    lines = ["| method | " + " | ".join(f"B = {b:,}" for b in budgets) + " |", "|" + "---|" * (1 + len(budgets))]
+    lines = ["| method | " + " | ".join(f"B = {b:,}" for b in budgets) + " |",
+             "|" + "---|" * (1 + len(budgets))]
     for m in dict.fromkeys(r["method"]):
         by_b = r[r["method"] == m].set_index("budget")
         cells = []
@@ -144,6 +146,10 @@ def choices_table(df: pd.DataFrame, env: str, method: str) -> str:
     return "\n".join(lines)
 
 
+def _verdict(met: bool, worst: float, target: float) -> str:
+    return "**met**" if met else f"**missed** (worst ×{worst:.2f}, {worst / target:.2f}× the target)"
+
+
 def compare_targets(rows: pd.DataFrame, env: str, *, smooth: bool, paper: Sequence[str],
                     tuned: Sequence[str]) -> list[str]:
     """The compare sweep's targets for one env, measured: one Markdown bullet per target.
@@ -160,8 +166,7 @@ def compare_targets(rows: pd.DataFrame, env: str, *, smooth: bool, paper: Sequen
         cells = ", ".join(f"B={b:,}: {m} ×{x:.2f}" for b, m, x in zip(best["budget"], best["method"],
                                                                       best["ratio_adaptive"]))
         out.append(f"- Best new method ≤ 0.5× the best adaptive trapezoid at every budget: "
-                   f"{'**met**' if worst <= 0.5 else f'**missed** (worst ×{worst:.2f}, {worst / 0.5:.2f}× the target)'}"
-                   f" — {cells}.")
+                   f"{_verdict(worst <= 0.5, worst, 0.5)} — {cells}.")
     all_b = sorted(r["budget"].unique())
     for method in tuned:
         a = r[r["method"] == method].set_index("budget")["ratio_oracle"]
@@ -169,6 +174,5 @@ def compare_targets(rows: pd.DataFrame, env: str, *, smooth: bool, paper: Sequen
         cells = ", ".join(f"B={b:,}: ×{a[b]:.2f}" if b in a.index else f"B={b:,}: infeasible" for b in all_b)
         met = len(a) == len(all_b) and worst <= 1.5
         out.append(f"- {method} within 1.5× of the oracle-best at every budget: "
-                   f"{'**met**' if met else f'**missed** (worst ×{worst:.2f}, {worst / 1.5:.2f}× the target)'}"
-                   f" — {cells}.")
+                   f"{_verdict(met, worst, 1.5)} — {cells}.")
     return out

@@ -110,7 +110,8 @@ def _probe_noise(ts, starts, probes: int, generator) -> tuple[float, int]:
 
 
 def _surrogates(ts, starts, pivots, noise: float, generator) -> list[np.ndarray]:
-    from scipy.interpolate import PchipInterpolator  # imported here: at module level it costs every worker ~1 s
+    # imported here: at module level it costs every worker ~1 s
+    from scipy.interpolate import PchipInterpolator
 
     out = []
     for s, p in zip(starts, pivots):
@@ -174,8 +175,8 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
         b, se = float(np.mean(ef)), float(np.std(ef, ddof=1) / np.sqrt(len(ef)))
         mse = (abs(b) + z * se) ** 2 + (sigma2 + float(np.var(vc - ref, ddof=1))) / n_c \
             + float(np.var(d, ddof=1)) / n_f
-        rows.append((Candidate(MLMC), m, b, se, float(np.var(d, ddof=1)), float(np.mean(nc)), n_c + n_f, False,
-                     mse))
+        rows.append((Candidate(MLMC), m, b, se, float(np.var(d, ddof=1)), float(np.mean(nc)), n_c + n_f,
+                     False, mse))
     # Zhang et al.: uniform MSE ≈ C_a h² + σ² n(h) / B', so h* = (σ² L̄ / (2 C_a B'))^(1/3)
     u = [(p, b) for c, p, b, *_ in rows if c == uni and p > 1 and b != 0]
     if u and remaining > 0:
@@ -204,7 +205,8 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: S
     """
     f = float(pilot_fraction)
     if not 0 < f < 1 or int(pilot) < 2:
-        raise InvalidArgument(f"auto needs 0 < pilot_fraction < 1 and pilot >= 2, got {pilot_fraction!r}, {pilot!r}")
+        raise InvalidArgument(f"auto needs 0 < pilot_fraction < 1 and pilot >= 2, "
+                              f"got {pilot_fraction!r}, {pilot!r}")
     pilot = int(pilot)
     T = len(generators)
     est, m_used, pts = np.full(T, np.nan), np.zeros(T, np.int64), np.zeros(T, np.int64)
@@ -260,7 +262,8 @@ def auto_method(methods: Sequence[Method], *, uniform: Method, global_: Method) 
     """The ``auto`` method choosing among ``methods`` (the registry's per-start methods)."""
     return Method("auto", "pilot_fraction", schema.number(min=0.0, max=1.0, min_open=True, max_open=True,
                                                           to_float=False),
-                  trials=functools.partial(auto_trials, methods=tuple(methods), uniform=uniform, global_=global_),
+                  trials=functools.partial(auto_trials, methods=tuple(methods), uniform=uniform,
+                                           global_=global_),
                   options={"pilot": schema.integer(min=2), "probes": schema.integer(min=0),
                            "max_pilot_points": schema.integer(min=3), "max_pilots": schema.integer(min=1),
                            "z": schema.number(min=0.0)},
