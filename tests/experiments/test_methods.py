@@ -206,3 +206,28 @@ def test_experiments_has_no_import_cycle():
 
     for n in graph:
         visit(n, [])
+
+
+def test_a_registered_method_runs_in_a_sweep(tmp_path, monkeypatch):
+    """What adding a method takes: a Method, and its entry in the registry."""
+    from mcquad.experiments.methods.base import Method
+    from mcquad.experiments.runner import run_sweep
+    from mcquad.experiments.schema import integer
+    from mcquad.experiments.spec import parse_spec
+
+    def every_kth(trajectories, k, *, dt, gamma):
+        return q.uniform_many(trajectories, int(k), dt=dt, gamma=gamma)
+
+    monkeypatch.setitem(METHODS, "every-kth", Method("every-kth", "k", integer(min=1), per_start=every_kth))
+    env = dict(id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=4, budget_base=200,
+               env_kwargs={"refine": 2})
+    spec = parse_spec({"name": "ext", "trials": 3, "env": [env],
+                       "method": [{"name": "every-kth", "values": [4]}, {"name": "uniform", "values": [4]}]})
+    with pytest.raises(InvalidArgument, match="unknown key 'method\\[0\\].rule'"):  # it declared no options
+        parse_spec({"env": [env], "method": [{"name": "every-kth", "values": [4], "rule": "simpson"}]})
+    df = run_sweep(spec, tmp_path / "out", engine="serial", progress=False)
+    new, old = (df[df["method"] == m].reset_index(drop=True) for m in ("every-kth", "uniform"))
+    assert (new["param_name"] == "k").all()
+    assert len(new) == len(old) == 3 and (new["points_used"] <= new["budget"]).all()
+    for col in ("mean_points", "h_hat"):  # per-start: the same table as uniform's (the draws differ by label)
+        assert new[col].tolist() == old[col].tolist()
