@@ -28,6 +28,10 @@ def _sorted(df: pd.DataFrame) -> pd.DataFrame:
     return df.sort_values(KEYS, kind="stable").reset_index(drop=True)
 
 
+def _plain(v):
+    return v.item() if isinstance(v, np.generic) else v
+
+
 def first_difference(ours: pd.DataFrame, ref: pd.DataFrame) -> str | None:
     """None when the two tables are equal exactly, else one line describing the first difference."""
     if list(ours.columns) != list(ref.columns):
@@ -42,8 +46,8 @@ def first_difference(ours: pd.DataFrame, ref: pd.DataFrame) -> str | None:
         same = (x == y) | (pd.isna(x) & pd.isna(y)) if x.dtype.kind in "fc" else (x == y)
         if not np.all(same):
             i = int(np.argmin(same))
-            keys = ", ".join(f"{k}={a.at[i, k]!r}" for k in KEYS)
-            return f"column {col!r} at ({keys}): {x[i]!r} vs {y[i]!r} in the reference"
+            keys = ", ".join(f"{k}={_plain(a.at[i, k])!r}" for k in KEYS)
+            return f"column {col!r} at ({keys}): {_plain(x[i])!r} vs {_plain(y[i])!r} in the reference"
     try:
         pd.testing.assert_frame_equal(a, b, check_exact=True)
     except AssertionError as e:
