@@ -25,6 +25,7 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
+import dataclasses
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
@@ -120,6 +121,7 @@ GRID_KEYS = {"base": schema.number(min=0.0, min_open=True, to_float=False), "k_s
              "k_stop": schema.integer(), "k_div": _POSITIVE, "floor": schema.boolean()}
 _GRID_DEFAULTS = {"base": 2, "k_div": 1, "floor": False}
 _METHOD_KEYS = ("name", "label", "values", "grid")
+MAX_GRID = 10_000  # values of one geometric grid
 
 
 def shipped_specs() -> list[str]:
@@ -131,7 +133,12 @@ def shipped_specs() -> list[str]:
 def _grid(g: dict, where: str, path: str) -> tuple:
     g = {**_GRID_DEFAULTS,
          **schema.check_keys(g, GRID_KEYS, where, path=path, required=("k_start", "k_stop"))}
-    vals = [g["base"] ** (k / g["k_div"]) for k in range(g["k_start"], g["k_stop"] + 1)]
+    if g["k_stop"] - g["k_start"] >= MAX_GRID:
+        raise InvalidArgument(f"{where}: {path} gives more than {MAX_GRID:,} values")
+    try:
+        vals = [g["base"] ** (k / g["k_div"]) for k in range(g["k_start"], g["k_stop"] + 1)]
+    except OverflowError:
+        raise InvalidArgument(f"{where}: {path} gives values too large for a float") from None
     if g["floor"]:
         vals = sorted({math.floor(v) for v in vals})
     if not vals:
@@ -142,7 +149,7 @@ def _grid(g: dict, where: str, path: str) -> tuple:
 def _method(m: dict, where: str, path: str) -> MethodSpec:
     if not isinstance(m, dict) or "name" not in m:
         raise InvalidArgument(f"{where}: missing the key {path + '.name'!r}")
-    method = get_method(schema.choice(lambda: tuple(METHODS))(m["name"], f"{where}: {path}.name"))
+    method = METHODS[schema.choice(lambda: tuple(METHODS))(m["name"], f"{where}: {path}.name")]
     known = {"name": schema.string(), "label": _NAME, "values": schema.list_of(method.check_value),
              "grid": schema.table(), **method.options}
     checked = schema.check_keys(m, known, where, path=path)
@@ -229,7 +236,7 @@ def parse_spec(data: dict, *, quick: bool = False, name: str = "sweep",
     written = _build(data, quick=False, name=name, where=where)
     reduced = _build(data, quick=True, name=name, where=where)
     spec = reduced if quick else written
-    return SweepSpec(**{**{f.name: getattr(spec, f.name) for f in fields(SweepSpec)}, "raw": raw})
+    return dataclasses.replace(spec, raw=raw)
 
 
 def load_spec(name_or_path, *, quick: bool = False) -> SweepSpec:
