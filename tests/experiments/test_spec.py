@@ -159,3 +159,13 @@ def test_shipped_specs_load_in_both_versions():
     for name in shipped_specs():
         for quick in (False, True):
             assert load_spec(name, quick=quick).name == name
+
+
+def test_unknown_policy_fails_before_anything_is_written(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(_edit('policy = "cartpole/drop"', 'policy = "cartpole/dorp"'))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--quiet", "--engine", "serial"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "unknown policy 'cartpole/dorp'" in err and "'CartPole'" in err
+    assert not out.exists()

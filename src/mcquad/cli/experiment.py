@@ -34,6 +34,7 @@ def _run(args, spec) -> int:
     from ..experiments.render import render
     from ..experiments.runner import run_sweep
 
+    spec.check_policies()  # before anything is written
     run_sweep(spec, args.out, data_dir=args.data_dir, engine=args.engine, n_jobs=args.jobs,
               address=args.address, progress=not args.quiet, force=args.force, quick=args.quick)
     paths = render(args.out)
@@ -62,11 +63,7 @@ def _reproduce(args) -> int:
 
     spec = load_spec(args.name, quick=args.quick)
     if spec.skip_missing_policies:  # envs whose policy is not shipped (DAU weights) are left out
-        from ..policies import available
-
-        dropped = [e.label for e in spec.envs if e.policy not in available()]
-        spec = dataclasses.replace(spec, envs=tuple(e for e in spec.envs if e.label not in dropped),
-                                   raw={**spec.raw, "envs_left_out": dropped})
+        spec = spec.without_missing_policies()
     if args.n_starts is not None:
         if args.n_starts < 1:
             raise InvalidArgument(f"--n-starts must be >= 1, got {args.n_starts}")

@@ -93,6 +93,24 @@ class SweepSpec:
         """The budgets B = budget_base * K of ``env``."""
         return [env.budget_base * k for k in self.budget_multipliers]
 
+    def without_missing_policies(self) -> SweepSpec:
+        """This spec less the envs whose policy is not shipped, named in ``raw["envs_left_out"]``."""
+        from ..policies import available
+
+        dropped = [e.label for e in self.envs if e.policy not in available()]
+        return dataclasses.replace(self, envs=tuple(e for e in self.envs if e.label not in dropped),
+                                   raw={**self.raw, "envs_left_out": dropped})
+
+    def check_policies(self) -> None:
+        """Raise InvalidArgument naming the first env whose policy is not shipped."""
+        from ..policies import available
+
+        names = available()
+        for e in self.envs:
+            if e.policy not in names:
+                raise InvalidArgument(f"sweep {self.name!r}, env {e.label!r}: unknown policy {e.policy!r}; "
+                                      f"available: {', '.join(names)}")
+
 
 _NAME = schema.path_component()
 _POSITIVE = schema.integer(min=1)
