@@ -169,3 +169,29 @@ def test_unknown_policy_fails_before_anything_is_written(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "unknown policy 'cartpole/dorp'" in err and "'CartPole'" in err
     assert not out.exists()
+
+
+def test_design_lists_the_schema():
+    """docs/DESIGN.md's table of spec keys names exactly the keys the schema accepts."""
+    import re
+    from pathlib import Path
+
+    from mcquad.experiments.methods import METHODS
+    from mcquad.experiments.spec import ENV_KEYS, GRID_KEYS, TOP_KEYS
+
+    design = (Path(__file__).parents[2] / "docs" / "DESIGN.md").read_text()
+    rows = {line.split("|")[1].strip(): line.split("|")[2] for line in design.splitlines()
+            if line.startswith("| top level") or line.startswith("| `[[")}
+    top = rows["top level"].split("quick (")[0]
+
+    def keys(text):
+        return set(re.findall(r"`(\w+)`", text))
+
+    assert keys(top) | {"quick"} == set(TOP_KEYS)
+    assert keys(rows["`[[env]]`"]) - {"exact"} == set(ENV_KEYS)  # `exact`: a value of truth
+    options = rows["`[[method]]`"].split("options:")[1]
+    for part in options.split(";"):
+        name, *opts = re.findall(r"(\w+)", part.replace("`", ""))
+        assert set(opts) == set(METHODS[name].options), name
+    assert set(re.findall(r"grid = \{([^}]*)\}", rows["`[[method]]`"])[0].replace(" ", "").split(",")) \
+        == set(GRID_KEYS)
