@@ -161,13 +161,20 @@ def test_shipped_specs_load_in_both_versions():
             assert load_spec(name, quick=quick).name == name
 
 
-def test_unknown_policy_fails_before_anything_is_written(tmp_path, capsys):
+@pytest.mark.parametrize("old, new, message", [
+    ('policy = "cartpole/drop"', 'policy = "cartpole/dorp"',
+     "env[0] (CartPole).policy: unknown policy 'cartpole/dorp'"),
+    ("{ refine = 2 }", "{ refin = 2 }", "env[0] (CartPole).env_kwargs: "),
+    ("{ refine = 2 }", '{ refine = 2, reward = "smoth" }',
+     "env[0] (CartPole).env_kwargs: unknown reward 'smoth'"),
+])
+def test_what_the_schema_cannot_know_fails_before_anything_is_written(tmp_path, capsys, old, new, message):
     path = tmp_path / "bad.toml"
-    path.write_text(_edit('policy = "cartpole/drop"', 'policy = "cartpole/dorp"'))
+    path.write_text(_edit(old, new))
     out = tmp_path / "out"
     assert main(["sweep", str(path), "--out", str(out), "--quiet", "--engine", "serial"]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and "unknown policy 'cartpole/dorp'" in err and "'CartPole'" in err
+    assert len(err.splitlines()) == 1 and f"{path}: {message}" in err, err
     assert not out.exists()
 
 

@@ -34,7 +34,7 @@ def _run(args, spec) -> int:
     from ..experiments.render import render
     from ..experiments.runner import run_sweep
 
-    spec.check_policies()  # before anything is written
+    spec.check_runnable()  # before anything is written
     run_sweep(spec, args.out, data_dir=args.data_dir, engine=args.engine, n_jobs=args.jobs,
               address=args.address, progress=not args.quiet, force=args.force, quick=args.quick)
     paths = render(args.out)

@@ -88,6 +88,7 @@ class SweepSpec:
     skip_missing_policies: bool = False  # reproduce leaves out envs whose policy is not shipped
     paper_tolerances: tuple | None = None  # the tolerances at which the paper printed ĥ(ε)
     raw: dict = field(default_factory=dict, compare=False, repr=False)
+    source: str = field(default="", compare=False, repr=False)  # the file it was read from, for messages
 
     def budgets(self, env: EnvSpec) -> list[int]:
         """The budgets B = budget_base * K of ``env``."""
@@ -101,15 +102,23 @@ class SweepSpec:
         return dataclasses.replace(self, envs=tuple(e for e in self.envs if e.label not in dropped),
                                    raw={**self.raw, "envs_left_out": dropped})
 
-    def check_policies(self) -> None:
-        """Raise InvalidArgument naming the first env whose policy is not shipped."""
+    def check_runnable(self) -> None:
+        """What the schema cannot know, checked before anything is collected: every env's policy is
+        shipped and its env can be made with its ``env_kwargs``.  InvalidArgument names the first
+        that fails."""
+        from ..envs import env_class
         from ..policies import available
 
         names = available()
-        for e in self.envs:
+        for i, e in enumerate(self.envs):
+            where = f"{self.source or self.name}: env[{i}] ({e.label})"
             if e.policy not in names:
-                raise InvalidArgument(f"sweep {self.name!r}, env {e.label!r}: unknown policy {e.policy!r}; "
+                raise InvalidArgument(f"{where}.policy: unknown policy {e.policy!r}; "
                                       f"available: {', '.join(names)}")
+            try:
+                env_class(e.id)(**e.env_kwargs).close()
+            except (TypeError, ValueError, ImportError) as err:  # InvalidArgument is a ValueError
+                raise InvalidArgument(f"{where}.env_kwargs: {err}") from None
 
 
 _NAME = schema.path_component()
@@ -254,7 +263,7 @@ def parse_spec(data: dict, *, quick: bool = False, name: str = "sweep",
     written = _build(data, quick=False, name=name, where=where)
     reduced = _build(data, quick=True, name=name, where=where)
     spec = reduced if quick else written
-    return dataclasses.replace(spec, raw=raw)
+    return dataclasses.replace(spec, raw=raw, source=where)
 
 
 def load_spec(name_or_path, *, quick: bool = False) -> SweepSpec:
