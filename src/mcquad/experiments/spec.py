@@ -117,8 +117,10 @@ class SweepSpec:
                                       f"available: {', '.join(names)}")
             try:
                 env_class(e.id)(**e.env_kwargs).close()
-            except (TypeError, ValueError, ImportError) as err:  # InvalidArgument is a ValueError
+            except (TypeError, ValueError) as err:  # InvalidArgument is a ValueError
                 raise InvalidArgument(f"{where}.env_kwargs: {err}") from None
+            except ImportError as err:
+                raise InvalidArgument(f"{where}: cannot make {e.id!r}: {err}") from None
 
 
 _NAME = schema.path_component()
