@@ -14,7 +14,6 @@ first run is shown apart: it includes starting the workers.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import statistics
@@ -30,7 +29,8 @@ from mcquad.experiments.spec import load_spec
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("spec", nargs="?", default="figure1", help="shipped spec name or TOML path (default figure1)")
+    p.add_argument("spec", nargs="?", default="figure1",
+                   help="shipped spec name or TOML path (default figure1)")
     p.add_argument("--quick", action="store_true", help="the spec's quick version")
     p.add_argument("--n-starts", type=int, default=None, help="start states per env (default: the spec's); "
                    "more makes each job heavier")
@@ -40,8 +40,7 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     spec = load_spec(args.spec, quick=args.quick)
     if args.n_starts:
-        spec = dataclasses.replace(spec, envs=tuple(dataclasses.replace(e, n_starts=args.n_starts) for e in spec.envs),
-                                   raw={**spec.raw, "n_starts_override": args.n_starts})
+        spec = spec.with_n_starts(args.n_starts)
     engines = [(e.split(":")[0], int(e.split(":")[1])) for e in args.engines]
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -65,11 +64,14 @@ def main(argv=None) -> int:
     # later runs reuse them (joblib keeps its pool; Dask/Ray start a cluster every run).
     later = {e: statistics.median(w[1:]) if len(w) > 1 else w[0] for e, w in walls.items()}
     base = later[engines[0]]
-    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; {args.repeat} runs each, alternating")
-    print(f"{'engine':>8} {'workers':>7} {'1st wall s':>10} {'later wall s':>12} {'jobs s':>7} {'speed-up':>9}")
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; {args.repeat} runs each, "
+          "alternating")
+    print(f"{'engine':>8} {'workers':>7} {'1st wall s':>10} {'later wall s':>12} {'jobs s':>7} "
+          f"{'speed-up':>9}")
     for e in engines:
         jobs_s = statistics.median(jobs[e][1:] or jobs[e])
-        print(f"{e[0]:>8} {e[1]:>7} {walls[e][0]:10.2f} {later[e]:12.2f} {jobs_s:7.2f} {base / later[e]:8.2f}x")
+        print(f"{e[0]:>8} {e[1]:>7} {walls[e][0]:10.2f} {later[e]:12.2f} {jobs_s:7.2f} "
+              f"{base / later[e]:8.2f}x")
     print("results identical across engines: yes")
     return 0
 

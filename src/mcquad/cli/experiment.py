@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 from .common import add_engine_args, add_output_args
 
 
@@ -67,7 +65,5 @@ def _reproduce(args) -> int:
     if args.n_starts is not None:
         if args.n_starts < 1:
             raise InvalidArgument(f"--n-starts must be >= 1, got {args.n_starts}")
-        envs = tuple(dataclasses.replace(e, n_starts=args.n_starts) for e in spec.envs)
-        spec = dataclasses.replace(spec, envs=envs,
-                                   raw={**spec.raw, "n_starts_override": args.n_starts})
+        spec = spec.with_n_starts(args.n_starts)
     return _run(args, spec)

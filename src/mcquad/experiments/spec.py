@@ -102,6 +102,12 @@ class SweepSpec:
         return dataclasses.replace(self, envs=tuple(e for e in self.envs if e.label not in dropped),
                                    raw={**self.raw, "envs_left_out": dropped})
 
+    def with_n_starts(self, n_starts: int) -> SweepSpec:
+        """This spec with ``n_starts`` start states for every env, noted in ``raw["n_starts_override"]``."""
+        schema.integer(min=1)(n_starts, "n_starts")
+        envs = tuple(dataclasses.replace(e, n_starts=n_starts) for e in self.envs)
+        return dataclasses.replace(self, envs=envs, raw={**self.raw, "n_starts_override": n_starts})
+
     def check_runnable(self) -> None:
         """What the schema cannot know, checked before anything is collected: every env's policy is
         shipped and its env can be made with its ``env_kwargs``.  InvalidArgument names the first
