@@ -264,5 +264,6 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
                     "git_revision_at_start": rev_at_start, "engine": engine, "n_jobs": n_jobs,
                     "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(),
                     "seconds": {"data": t_data, "sweep": time.perf_counter() - t0 - t_data}}
-        write_atomic(out / "manifest.json", lambda p: p.write_text(json.dumps(manifest, indent=2, default=str)))
+        text = json.dumps(manifest, indent=2, default=str)
+        write_atomic(out / "manifest.json", lambda p: p.write_text(text))
     return df
