@@ -1,12 +1,16 @@
 """Sweep specs are checked against their schema when loaded: every mistake is one line naming file and key."""
 
+import copy
 import dataclasses
+import tomllib
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from mcquad.cli import main
 from mcquad.errors import InvalidArgument
-from mcquad.experiments.spec import EnvSpec, SweepSpec, load_spec, parse_spec
+from mcquad.experiments.spec import ENV_KEYS, GRID_KEYS, TOP_KEYS, EnvSpec, SweepSpec, load_spec, parse_spec
 
 BASE = """\
 name = "t"
@@ -202,3 +206,67 @@ def test_design_lists_the_schema():
         assert set(opts) == set(METHODS[name].options), name
     assert set(re.findall(r"grid = \{([^}]*)\}", rows["`[[method]]`"])[0].replace(" ", "").split(",")) \
         == set(GRID_KEYS)
+
+
+# -- fuzzed specs: a spec either loads or is refused with one InvalidArgument line naming the file --
+
+SOURCE = "fuzz.toml"
+VALID = tomllib.loads(BASE)
+
+NAMES = ["", "..", ".", "a/b", "x\0y", "fine", "coarse", "simpson", "exact", "mcquad/CartPole-v0", "uniform"]
+scalars = st.one_of(st.booleans(), st.integers(-2**70, 2**70), st.integers(-3, 40),
+                    st.floats(allow_nan=True, allow_infinity=True), st.sampled_from([0.5, 1e300, -0.0]),
+                    st.text(max_size=8), st.sampled_from(NAMES))
+values = st.recursive(scalars, lambda inner: st.one_of(
+    st.lists(inner, max_size=4), st.dictionaries(st.text(max_size=6), inner, max_size=3)), max_leaves=8)
+keys = st.one_of(st.sampled_from(sorted(set(TOP_KEYS) | set(ENV_KEYS) | set(GRID_KEYS)
+                                        | {"values", "grid", "rule", "accept", "name", "label", "tol"})),
+                 st.text(max_size=8))
+places = st.sampled_from(["top", "env", "method0", "method1", "quick"])
+edits = st.lists(st.tuples(places, keys, st.one_of(values, st.none())), min_size=1, max_size=4)
+
+
+def _first(data: dict, key: str, last: bool = False):
+    items = data.get(key)
+    return items[-1 if last else 0] if isinstance(items, list) and items else None
+
+
+def _apply(data: dict, place: str, key: str, value) -> None:
+    table = {"top": data, "env": _first(data, "env"), "method0": _first(data, "method"),
+             "method1": _first(data, "method", last=True), "quick": data.get("quick")}[place]
+    if place == "quick" and "quick" not in data:
+        table = data["quick"] = {}
+    if not isinstance(table, dict):
+        return
+    if value is None:  # TOML has no null: None means the key is removed
+        table.pop(key, None)
+    else:
+        table[key] = value
+
+
+def _check(edits_) -> None:
+    data = copy.deepcopy(VALID)
+    for place, key, value in edits_:
+        _apply(data, place, key, value)
+    try:
+        spec = parse_spec(data, source=SOURCE)
+    except InvalidArgument as e:
+        msg = str(e)
+        assert msg.startswith(SOURCE) and "\n" not in msg, msg
+        return
+    assert isinstance(spec, SweepSpec)
+    for label in [e.label for e in spec.envs] + [m.label for m in spec.methods] + [spec.name]:
+        assert label and "/" not in label and "\0" not in label and label not in (".", "..")
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(edits)
+def test_fuzzed_spec_loads_or_is_one_line(edits_):
+    _check(edits_)
+
+
+@pytest.mark.slow
+@settings(max_examples=20_000, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(edits)
+def test_long_fuzz_specs(edits_):
+    _check(edits_)
