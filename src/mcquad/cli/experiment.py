@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 from .common import add_engine_args, add_output_args
 
 
@@ -34,10 +32,12 @@ def _run(args, spec) -> int:
     from ..experiments.render import render
     from ..experiments.runner import run_sweep
 
+    spec.check_runnable()  # before anything is written
     run_sweep(spec, args.out, data_dir=args.data_dir, engine=args.engine, n_jobs=args.jobs,
               address=args.address, progress=not args.quiet, force=args.force, quick=args.quick)
     paths = render(args.out)
-    print(f"results: {args.out}/results.parquet\nfigure:  {', '.join(paths['figure'])}\nreport:  {paths['report']}")
+    print(f"results: {args.out}/results.parquet\nfigure:  {', '.join(paths['figure'])}\n"
+          f"report:  {paths['report']}")
     return 0
 
 
@@ -60,15 +60,10 @@ def _reproduce(args) -> int:
     from ..experiments.spec import load_spec
 
     spec = load_spec(args.name, quick=args.quick)
-    if spec.name.startswith("compare"):  # envs whose policy is not shipped (DAU weights) are left out
-        from ..policies import available
-
-        dropped = [e.label for e in spec.envs if e.policy not in available()]
-        spec = dataclasses.replace(spec, envs=tuple(e for e in spec.envs if e.label not in dropped),
-                                   raw={**spec.raw, "envs_left_out": dropped})
+    if spec.skip_missing_policies:  # envs whose policy is not shipped (DAU weights) are left out
+        spec = spec.without_missing_policies()
     if args.n_starts is not None:
         if args.n_starts < 1:
             raise InvalidArgument(f"--n-starts must be >= 1, got {args.n_starts}")
-        spec = dataclasses.replace(spec, envs=tuple(dataclasses.replace(e, n_starts=args.n_starts) for e in spec.envs),
-                                   raw={**spec.raw, "n_starts_override": args.n_starts})
+        spec = spec.with_n_starts(args.n_starts)
     return _run(args, spec)

@@ -178,11 +178,12 @@ def _job(item: dict) -> str:
             tr = budgeted_trials(vals, costs, budget, gens)
             hh, mp, choice = h_hat, mean_points, [""] * item["trials"]
         else:
-            tr, extra = method.trials(ts, value, budget, gens, dt=ts.dt, gamma=item["gamma"], **options)
-            hh, mp = extra.get("h_hat", np.nan), extra.get("mean_points", np.nan)
-            choice = extra.get("choice", [""] * item["trials"])  # what a self-tuning method picked, per trial
+            res = method.trials(ts, value, budget, gens, dt=ts.dt, gamma=item["gamma"], **options)
+            tr, hh, mp = res.trials, np.nan, res.mean_points  # ĥ is a per-start notion
+            choice = res.choice or [""] * item["trials"]  # what a self-tuning method picked, per trial
         for t in range(item["trials"]):
-            rows.append((k, budget, t, tr.estimate[t], tr.n_trajectories[t], tr.points_used[t], hh, mp, choice[t]))
+            rows.append((k, budget, t, tr.estimate[t], tr.n_trajectories[t], tr.points_used[t], hh, mp,
+                         choice[t]))
     df = pd.DataFrame(rows, columns=["budget_multiplier", "budget", "trial", "estimate", "n_trajectories",
                                      "points_used", "h_hat", "mean_points", "choice"])
     df.insert(0, "env", item["env"])
@@ -191,7 +192,7 @@ def _job(item: dict) -> str:
     df.insert(3, "method_name", item["method_name"])
     df.insert(4, "rule", options.get("rule", "trapezoid"))
     df.insert(5, "accept", options.get("accept", ""))
-    df.insert(6, "param_name", method.param)
+    df.insert(6, "param_name", method.parameter)
     df.insert(7, "param", float(value))
     df["true_value"] = item["true_value"]
     df["abs_error"] = (df["estimate"] - df["true_value"]).abs()
@@ -248,7 +249,9 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
                                 "return_min": float(g.min()), "return_max": float(g.max()),
                                 "return_std": float(g.std(ddof=1)) if len(g) > 1 else 0.0,
                                 "length_min": int(ts.lengths.min()), "length_max": int(ts.lengths.max()),
-                                "data": str(data[env.label]), "truth": env.truth}
+                                "data": str(data[env.label]), "truth": env.truth,
+                                "smooth_rewards": env.smooth_rewards, "paper_h_hat": env.paper_h_hat,
+                                "paper_true_value": env.paper_true_value}
         t_data = time.perf_counter() - t0
         jobs = sweep_jobs(spec, data, truths, out)
         parts = run_jobs(_job, jobs, engine=engine, n_jobs=n_jobs, address=address, progress=progress,
@@ -256,9 +259,11 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
         df = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
         write_atomic(out / "results.parquet", lambda p: df.to_parquet(p, index=False))
         manifest = {"name": spec.name, "title": spec.title, "quick": quick, "spec": spec.raw,
-                    "envs": stats, "versions": package_versions(), "git_revision": git_revision(),
+                    "report": spec.report, "paper_tolerances": spec.paper_tolerances, "envs": stats,
+                    "versions": package_versions(), "git_revision": git_revision(),
                     "git_revision_at_start": rev_at_start, "engine": engine, "n_jobs": n_jobs,
                     "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(),
                     "seconds": {"data": t_data, "sweep": time.perf_counter() - t0 - t_data}}
-        write_atomic(out / "manifest.json", lambda p: p.write_text(json.dumps(manifest, indent=2, default=str)))
+        text = json.dumps(manifest, indent=2, default=str)
+        write_atomic(out / "manifest.json", lambda p: p.write_text(text))
     return df

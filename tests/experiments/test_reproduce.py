@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from mcquad.cli import main
-from mcquad.experiments.runner import RESULT_COLUMNS, run_sweep
+from mcquad.experiments.runner import RESULT_COLUMNS
 from mcquad.experiments.spec import load_spec, parse_spec, shipped_specs
 
 
@@ -42,11 +42,23 @@ def test_outputs(quick_run):
         assert s["return_min"] <= s["true_value"] <= s["return_max"]
 
 
-def test_report_mentions_every_env_and_the_claim(quick_run):
+def test_report_states_the_figure1_claim_as_the_trials_give_it(quick_run):
     text = (quick_run / "report.md").read_text()
+    df = pd.read_parquet(quick_run / "results.parquet")
+    first = df[df["budget_multiplier"] == df["budget_multiplier"].min()]
     for env in ("CartPole", "MountainCar"):
         assert f"## {env}" in text
-    assert "Figure-1 claim" in text
+        # straight from the trials: a cell with an infeasible trial counts as an infinite error
+        cells = first[first["env"] == env].groupby(["method", "param"]).agg(
+            err=("abs_error", "mean"), ok=("feasible", "all"))
+        err = cells["err"].where(cells["ok"], np.inf)
+        worst_adaptive = err.loc["adaptive"][lambda e: e.index > 0].max()
+        best_uniform = err.loc["uniform"][lambda e: e.index > 1].min()
+        verdict = "holds" if worst_adaptive < best_uniform else "does not hold"
+        section = text.split(f"## {env}")[1].split("\n## ")[0]
+        line = next(x for x in section.splitlines() if x.startswith("Paper's Figure-1 claim"))
+        assert line.endswith(f": {verdict}."), line
+        assert f"{worst_adaptive:.3g}" in line and f"{best_uniform:.3g}" in line
 
 
 def test_adaptive_needs_three_points_on_constant_rewards(quick_run):
@@ -60,7 +72,8 @@ def test_rerun_resumes_and_is_identical(quick_run, tmp_path):
     before = pd.read_parquet(quick_run / "results.parquet")
     parts = sorted((quick_run / "parts").rglob("*.parquet"))
     parts[0].unlink()  # as if killed before this job finished
-    assert main(["sweep", "figure1", "--quick", "--out", str(quick_run), "--quiet", "--engine", "serial"]) == 0
+    args = ["sweep", "figure1", "--quick", "--out", str(quick_run), "--quiet", "--engine", "serial"]
+    assert main(args) == 0
     after = pd.read_parquet(quick_run / "results.parquet")
     pd.testing.assert_frame_equal(before, after)
 
@@ -76,8 +89,9 @@ def test_spec_grids():
     spec = load_spec("figure1")
     assert spec.trials == 100 and spec.budget_multipliers == (1, 2, 5, 10, 20, 40)
     assert [e.n_starts for e in spec.envs] == [100, 100]
-    grid = parse_spec({"env": [], "method": [{"name": "uniform", "grid": {"base": 2, "k_start": 4, "k_stop": 47,
-                                                                         "k_div": 4, "floor": True}}]})
+    env = {"id": "mcquad/CartPole-v0", "policy": "cartpole/drop", "n_starts": 2, "budget_base": 10}
+    uniform = {"name": "uniform", "grid": {"base": 2, "k_start": 4, "k_stop": 47, "k_div": 4, "floor": True}}
+    grid = parse_spec({"env": [env], "method": [uniform]})
     hs = grid.methods[0].values
     assert len(hs) == 41 and hs[0] == 2 and hs[-1] == 3444
 
