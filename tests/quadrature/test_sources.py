@@ -189,3 +189,13 @@ def test_callback_source_caches_and_enforces_its_budget_before_calling():
 def test_bad_sources_raise_invalid_argument(call, match):
     with pytest.raises(InvalidArgument, match=match):
         call()
+
+
+def test_global_and_causal_batch_all_trajectories_per_round():
+    trajs = _trajectories(5)
+    src, _ = _lazy(trajs)
+    _, n = q.causal_many(src, 1e-2)
+    assert src.n_calls == int(n.max())  # one request per step, for every trajectory at once
+    src, _ = _lazy(trajs)
+    _, n = q.global_adaptive_many(src, max_points=40)
+    assert src.n_calls <= int(n.max()) < int(n.sum())
