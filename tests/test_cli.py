@@ -39,7 +39,7 @@ BAD = [
     (["estimate", "{corrupt}", "--param", "1", "--budget", "100"], "checksum"),
     (["collect", "mcquad/Nope-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--out", "{new}"], "env"),
     (["collect", "mcquad/CartPole-v0", "--policy", "nope/x", "--n-starts", "2", "--out", "{new}"], "policy"),
-    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "0", "--out", "{new}"], "n_starts"),
+    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "0", "--out", "{new}"], "n-starts"),
     (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--refine", "0", "--out", "{new}"], "refine"),
     (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--env-kwarg", "horizon=5",
       "--out", "{new}"], "horizon"),

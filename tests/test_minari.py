@@ -86,10 +86,23 @@ def test_existing_dataset_and_output_need_force(cartpole, tmp_path):
     with pytest.raises(OutputExists, match="already exists"):
         minari_io.export_minari(cartpole, DATASET)
     minari_io.export_minari(cartpole, DATASET, force=True)
-    (tmp_path / "taken").mkdir()
+    taken = TrajectorySet.load(cartpole).subset([0, 1]).save(tmp_path / "taken")
     with pytest.raises(OutputExists):
-        minari_io.import_minari(DATASET, tmp_path / "taken")
-    assert len(minari_io.import_minari(DATASET, tmp_path / "taken", force=True)) == 5
+        minari_io.import_minari(DATASET, taken)
+    assert len(TrajectorySet.load(taken)) == 2
+    assert len(minari_io.import_minari(DATASET, taken, force=True)) == 5
+
+
+def test_import_never_replaces_a_directory_mcquad_did_not_write(cartpole, tmp_path):
+    minari_io.export_minari(cartpole, DATASET, force=True)
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("precious")
+    with pytest.raises(OutputExists, match="mcquad replaces only its own"):
+        minari_io.import_minari(DATASET, mine, force=True)
+    with pytest.raises(InvalidArgument, match="is a file"):
+        minari_io.import_minari(DATASET, mine / "notes.txt", force=True)
+    assert (mine / "notes.txt").read_text() == "precious" and sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
 
 
 @pytest.mark.parametrize("bad", ["nover", "a/b/c/d-v0", "", "x y-v0"])

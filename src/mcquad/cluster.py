@@ -13,15 +13,36 @@ directory must be on a filesystem every worker sees.
 from __future__ import annotations
 
 import logging
+import socket
 import warnings
 from collections.abc import Callable, Sequence
 
-from .engines import _progress
 from .errors import InvalidArgument
+from .progress import progress_bar
 
 
 def _missing(engine: str, e: ImportError) -> InvalidArgument:
     return InvalidArgument(f"engine {engine!r} needs {e.name or engine}: pip install \"mcquad[{engine}]\"")
+
+
+def check_reachable(address: str, what: str, timeout: float = 5.0) -> None:
+    """Raise InvalidArgument within ``timeout`` seconds unless a TCP connection to ``address`` opens.
+
+    ``address`` is ``[scheme://]host:port`` (``tcp://``, ``ray://``, ...); other
+    forms (``"auto"``, a scheduler file) are left to the engine.  Ray retries an
+    unreachable address for minutes, so it is checked here first.
+    """
+    hostport = address.split("://", 1)[-1]
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit():
+        return
+    host = host.strip("[]") or "127.0.0.1"
+    try:
+        with socket.create_connection((host, int(port)), timeout=timeout):
+            pass
+    except (OSError, OverflowError, ValueError) as e:
+        reason = getattr(e, "strerror", None) or str(e) or type(e).__name__
+        raise InvalidArgument(f"cannot reach the {what} at address {address!r}: {reason}") from None
 
 
 def run_jobs(fn: Callable, items: Sequence, *, engine: str, n_jobs: int, address: str | None = None,
@@ -43,6 +64,7 @@ def _run_dask(fn, items, n_jobs, address, progress, desc) -> list:
     cluster = None
     try:
         if address:
+            check_reachable(address, "Dask scheduler")
             try:
                 client = Client(address, timeout="20s")
             except (OSError, TimeoutError) as e:
@@ -57,7 +79,7 @@ def _run_dask(fn, items, n_jobs, address, progress, desc) -> list:
             futures = client.map(fn, items, pure=False)
             index = {f.key: i for i, f in enumerate(futures)}
             out = [None] * len(items)
-            with _progress(len(items), desc, progress) as bar:
+            with progress_bar(len(items), desc, progress) as bar:
                 for fut in as_completed(futures):
                     out[index[fut.key]] = fut.result()  # re-raises a job's exception here
                     bar.update()
@@ -81,6 +103,7 @@ def _run_ray(fn, items, n_jobs, address, progress, desc) -> list:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             if address:
+                check_reachable(address, "Ray cluster")
                 try:
                     ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
                 except ConnectionError as e:
@@ -96,7 +119,7 @@ def _run_ray(fn, items, n_jobs, address, progress, desc) -> list:
         index = {r: i for i, r in enumerate(refs)}
         out = [None] * len(items)
         pending = list(refs)
-        with _progress(len(items), desc, progress) as bar:
+        with progress_bar(len(items), desc, progress) as bar:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)
                 for r in done:

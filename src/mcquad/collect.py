@@ -8,11 +8,9 @@ to ``<out>.partial/`` so an interrupted collection resumes where it stopped.
 
 from __future__ import annotations
 
-import fcntl
 import functools
 import inspect
 import json
-import shutil
 import zipfile
 from pathlib import Path
 
@@ -21,8 +19,19 @@ import numpy as np
 from .engines import run_jobs
 from .envs import env_class
 from .errors import DataError, InvalidArgument, OutputExists
+from .outputs import check_replaceable, check_target, is_empty_dir, lock, made_dirs, mark, remove_own
 from .policies import fingerprint, resolve
+from .provenance import git_revision
 from .trajectories import TrajectorySet, write_set
+
+
+MAX_STARTS = 10**8  # start states per collection
+MAX_HORIZON = 10**9  # fine steps per trajectory
+
+
+def _check_int(name: str, value, lo: int, hi: int) -> None:
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+        raise InvalidArgument(f"{name} must be an integer in [{lo:,}, {hi:,}], got {value!r}")
 
 
 def collection_spec(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int | None = None,
@@ -81,6 +90,44 @@ def _chunk_part(res, key: str) -> np.ndarray:
         raise DataError(f"partial chunk {res!r} is corrupt ({e}); delete it to recollect it") from None
 
 
+def _cached(out: Path, spec: dict, force: bool) -> TrajectorySet | None:
+    """The set at ``out`` if it is this very collection; None if ``out`` may be (re)written.
+
+    ``out`` may be absent, an empty directory, or a set mcquad wrote: a different
+    one is replaced only with ``force``, a damaged one (checksum, truncation) too.
+    Anything else (a file, a directory of other files) is never touched.
+    """
+    check_target(out)
+    check_replaceable(out, "trajectory-set")
+    if not out.exists() or is_empty_dir(out):
+        return None
+    try:
+        existing = TrajectorySet.load(out)
+    except DataError as e:
+        if force:
+            return None
+        raise OutputExists(f"output {str(out)!r} holds a damaged trajectory set ({e}); "
+                           "use --force to recollect it") from None
+    if existing.meta.get("spec") == json.loads(json.dumps(spec)):
+        return existing  # equal specs give identical sets: reused, force or not
+    if not force:
+        raise OutputExists(f"output {str(out)!r} already holds a different run (use --force to replace it)")
+    return None
+
+
+def _partial_dir(out: Path, spec: dict) -> Path:
+    """``OUT.partial``, holding the finished chunks of this collection (those of another one are dropped)."""
+    partial = out.with_name(f"{out.name}.partial")
+    check_replaceable(partial, "partial")
+    stamp = partial / "spec.json"
+    if stamp.is_file() and json.loads(stamp.read_text()) != json.loads(json.dumps(spec)):
+        remove_own(partial, "partial")  # left over from another collection
+    partial.mkdir(exist_ok=True)
+    mark(partial, "partial")
+    stamp.write_text(json.dumps(spec))
+    return partial
+
+
 def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int | None = None,
              env_kwargs: dict | None = None, out=None, force: bool = False, chunk_size: int | None = None,
              engine: str | None = None, n_jobs: int | None = None, address: str | None = None,
@@ -96,8 +143,10 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
     horizon : fine steps per trajectory (default: the env's own horizon).
     env_kwargs : keyword arguments of the env (e.g. ``{"refine": 100}``).
     out : directory to save the set to.  If it already holds a set with the
-        same spec, that set is loaded and returned (a cache); a different set
-        there raises :class:`OutputExists` unless ``force``.
+        same spec, that set is loaded and returned (a cache, whatever ``force``);
+        a different or damaged set there raises :class:`OutputExists` unless
+        ``force``.  A directory mcquad did not write, or a file, is refused
+        whatever ``force`` (see :mod:`mcquad.outputs`).
     dtype : storage dtype of rewards (default: the env class's ``reward_dtype``, float64).
 
     Returns
@@ -105,10 +154,10 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
     TrajectorySet with ``dt = 1.0`` (time in fine steps) unless the env class
     says otherwise (``trajectory_dt``); ``meta`` holds the spec.
     """
-    if not isinstance(n_starts, (int, np.integer)) or n_starts < 1:
-        raise InvalidArgument(f"n_starts must be a positive integer, got {n_starts!r}")
-    if horizon is not None and (not isinstance(horizon, (int, np.integer)) or horizon < 1):
-        raise InvalidArgument(f"horizon must be a positive integer, got {horizon!r}")
+    _check_int("n_starts", n_starts, 1, MAX_STARTS)
+    _check_int("seed0", seed0, 0, 2**63 - 1 - n_starts)  # every reset seed an int64
+    if horizon is not None:
+        _check_int("horizon", horizon, 1, MAX_HORIZON)
     env_kwargs = dict(env_kwargs or {})
     if "horizon" in env_kwargs:
         raise InvalidArgument("horizon is collect()'s own argument (fine steps), not an env kwarg")
@@ -116,47 +165,41 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
     resolve(policy)  # fail early on an unknown policy name
     fine_dt = cls.fine_dt(**env_kwargs)  # ... and on bad env kwargs, before any work starts
     spec = collection_spec(env_id, policy, n_starts, seed0=seed0, horizon=horizon, env_kwargs=env_kwargs)
-    out = Path(out) if out is not None else None
-    if out is not None and out.exists():
-        try:
-            existing = TrajectorySet.load(out)
-        except DataError:
-            existing = None
-        if existing is not None and existing.meta.get("spec") == json.loads(json.dumps(spec)) and not force:
-            return existing
-        if not force:
-            raise OutputExists(f"output {str(out)!r} already holds a different run (use --force to replace it)")
     engine = engine or getattr(cls, "default_engine", "joblib")
     chunk_size = chunk_size or getattr(cls, "default_chunk_size", 100)
     seeds = np.arange(seed0, seed0 + n_starts, dtype=np.int64)
     chunks = [seeds[i:i + chunk_size] for i in range(0, n_starts, chunk_size)]
     partial = None
     if out is not None:
-        partial = out.with_name(f"{out.name}.partial")
-        partial.mkdir(parents=True, exist_ok=True)
-        stamp = partial / "spec.json"
-        if stamp.is_file() and json.loads(stamp.read_text()) != json.loads(json.dumps(spec)):
-            shutil.rmtree(partial)  # left over from another collection
-            partial.mkdir(parents=True)
-        stamp.write_text(json.dumps(spec))
+        out = Path(out)
+        existing = _cached(out, spec, force)
+        if existing is not None:
+            return existing
+        partial = _partial_dir(out, spec)
     jobs = [(env_id, policy, c.tolist(), horizon, env_kwargs,
              None if partial is None else str(partial / f"chunk-{k:05d}-{chunk_size}.npz"))
             for k, c in enumerate(chunks)]
-    if engine == "serial" and "on_steps" in inspect.signature(cls.rollout_batch).parameters:
-        results = _serial_with_steps(jobs, horizon or cls.horizon, f"collect {env_id}", progress)
-    else:
-        results = run_jobs(_chunk_job, jobs, engine=engine, n_jobs=n_jobs, address=address,
-                           progress=progress, desc=f"collect {env_id}")
+    try:
+        if engine == "serial" and "on_steps" in inspect.signature(cls.rollout_batch).parameters:
+            results = _serial_with_steps(jobs, horizon or cls.horizon, f"collect {env_id}", progress)
+        else:
+            results = run_jobs(_chunk_job, jobs, engine=engine, n_jobs=n_jobs, address=address,
+                               progress=progress, desc=f"collect {env_id}")
+    except BaseException:
+        if partial is not None and not any(partial.glob("chunk-*[0-9].npz")):
+            remove_own(partial, "partial")  # nothing to resume from: leave nothing behind
+        raise
     lengths = np.concatenate([_chunk_part(res, "lengths") for res in results])
     offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
     dtype = dtype or getattr(cls, "reward_dtype", np.float64)
     dt = getattr(cls, "trajectory_dt", lambda **kw: 1.0)(**env_kwargs)
-    meta = {**spec, "spec": spec, "fine_dt_seconds": fine_dt, "policy": spec["policy"]}
+    meta = {**spec, "spec": spec, "fine_dt_seconds": fine_dt, "policy": spec["policy"],
+            "git_revision": git_revision()}
     if out is not None:
         # Streamed from the chunk files to rewards.npy: the peak is one chunk, not the set.
         write_set(out, (_chunk_part(res, "rewards") for res in results), offsets, seeds, dt=dt, meta=meta,
                   dtype=dtype, overwrite=True)
-        shutil.rmtree(partial, ignore_errors=True)
+        remove_own(partial, "partial")
         return TrajectorySet.load(out)
     rewards = np.empty(int(offsets[-1]), dtype=dtype)  # filled chunk by chunk, each freed once copied
     for k, res in enumerate(results):
@@ -172,8 +215,6 @@ def collect(*args, **kwargs) -> TrajectorySet:
         return _collect(*args, **kwargs)
     # Two processes collecting into one output take turns (the second then finds the
     # finished set); without this one could delete the .partial chunks the other reads.
-    lock = Path(out).with_name(f".{Path(out).name}.lock")
-    lock.parent.mkdir(parents=True, exist_ok=True)
-    with open(lock, "w") as f:
-        fcntl.flock(f, fcntl.LOCK_EX)
-        return _collect(*args, **kwargs)
+    out = check_target(out)
+    with made_dirs(out.parent), lock(out, wait=True):
+        return _collect(*args, **{**kwargs, "out": out})

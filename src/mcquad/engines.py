@@ -9,9 +9,12 @@ all randomness is seeded per job from the job's own keys.
 from __future__ import annotations
 
 import os
+import signal
+import sys
 from collections.abc import Callable, Sequence
 
 from .errors import InvalidArgument
+from .progress import progress_bar
 
 ENGINES = ("serial", "joblib", "dask", "ray")
 
@@ -24,10 +27,33 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def _progress(total: int, desc: str, progress: bool):
-    from tqdm.auto import tqdm
+_GUARDED: set[int] = set()  # the dispatcher pids this worker process already dies with
 
-    return tqdm(total=total, desc=desc, disable=not progress, leave=False, dynamic_ncols=True)
+
+def _die_with(parent: int) -> None:
+    """Make this worker process die as soon as its dispatcher ``parent`` does (Linux: PR_SET_PDEATHSIG).
+
+    Without it, a joblib/loky worker whose parent was SIGKILLed keeps running its
+    job and writing results.  Only a direct child of ``parent`` arms the signal,
+    so jobs run in the dispatching process itself (or on another machine) are
+    left alone.  Elsewhere than Linux this is a no-op.
+    """
+    if parent in _GUARDED or os.getppid() != parent or not sys.platform.startswith("linux"):
+        return
+    import ctypes
+
+    PR_SET_PDEATHSIG = 1
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.prctl(PR_SET_PDEATHSIG, signal.SIGKILL, 0, 0, 0) == 0:
+        _GUARDED.add(parent)
+    if os.getppid() != parent:  # the parent died before the signal was armed
+        os._exit(1)
+
+
+def _guarded(fn: Callable, parent: int, item):
+    """``fn(item)`` in a worker that dies with the process ``parent`` that dispatched it."""
+    _die_with(parent)
+    return fn(item)
 
 
 def run_jobs(fn: Callable, items: Sequence, *, engine: str = "joblib", n_jobs: int | None = None,
@@ -46,10 +72,12 @@ def run_jobs(fn: Callable, items: Sequence, *, engine: str = "joblib", n_jobs: i
         raise InvalidArgument(f"unknown engine {engine!r}; choose one of {', '.join(ENGINES)}")
     if n_jobs is not None and n_jobs < 1:
         raise InvalidArgument(f"jobs must be >= 1, got {n_jobs}")
+    if address is not None and engine in ("serial", "joblib"):
+        raise InvalidArgument(f"--address is for the dask and ray engines; engine {engine!r} runs on this machine")
     n_jobs = n_jobs or default_jobs()
     if engine == "serial" or (engine == "joblib" and (n_jobs == 1 or len(items) <= 1)):
         out = []
-        with _progress(len(items), desc, progress) as bar:
+        with progress_bar(len(items), desc, progress) as bar:
             for it in items:
                 out.append(fn(it))
                 bar.update()
@@ -58,9 +86,10 @@ def run_jobs(fn: Callable, items: Sequence, *, engine: str = "joblib", n_jobs: i
         from joblib import Parallel, delayed
 
         out = [None] * len(items)
-        with _progress(len(items), desc, progress) as bar:
+        parent = os.getpid()
+        with progress_bar(len(items), desc, progress) as bar:
             par = Parallel(n_jobs=min(n_jobs, len(items)), return_as="generator")
-            for i, res in enumerate(par(delayed(fn)(it) for it in items)):
+            for i, res in enumerate(par(delayed(_guarded)(fn, parent, it) for it in items)):
                 out[i] = res
                 bar.update()
         return out

@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import DataError, InvalidArgument, OutputExists
+from .outputs import check_replaceable, is_empty_dir
 from .trajectories import TrajectorySet
 
 META_KEY = "mcquad"
@@ -128,8 +129,10 @@ def import_minari(dataset_id: str, out=None, *, force: bool = False) -> Trajecto
     """
     minari, _ = _minari()
     dataset_id = _check_id(dataset_id)
-    if out is not None and Path(out).exists() and not force:
-        raise OutputExists(f"output {str(out)!r} already exists (use --force to replace it)")
+    if out is not None:
+        check_replaceable(out, "trajectory-set")  # a file or a directory mcquad did not write: never
+        if Path(out).exists() and not is_empty_dir(out) and not force:
+            raise OutputExists(f"output {str(out)!r} already exists (use --force to replace it)")
     if dataset_id not in minari.list_local_datasets():
         raise DataError(f"no local Minari dataset {dataset_id!r} (datasets live in MINARI_DATASETS_PATH)")
     try:
@@ -159,7 +162,7 @@ def import_minari(dataset_id: str, out=None, *, force: bool = False) -> Trajecto
     except InvalidArgument as e:
         raise DataError(f"Minari dataset {dataset_id!r} does not form a trajectory set: {e}") from None
     if out is not None:
-        ts.save(out, overwrite=force)
+        ts.save(out, overwrite=True)  # checked above: absent, empty, or an mcquad set replaced with force
         ts = TrajectorySet.load(out)
     return ts
 

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from .errors import DataError, InvalidArgument, OutputExists
+from .outputs import check_replaceable, mark
 
 FORMAT = "mcquad.TrajectorySet"
 FORMAT_VERSION = 1
@@ -230,8 +231,9 @@ def write_set(path, reward_pieces, offsets, seeds, *, dt: float, meta: dict, dty
     n_rewards = int(offsets[-1]) if offsets.ndim == 1 and len(offsets) else 0
     _check_layout(n_rewards, offsets, seeds, dt)
     final = Path(path)
-    if final.exists() and not overwrite:
+    if os.path.lexists(final) and not overwrite:
         raise OutputExists(f"output {str(final)!r} already exists (use overwrite/--force to replace it)")
+    check_replaceable(final, "trajectory-set")  # never a file or a directory mcquad did not write
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = final.with_name(f".{final.name}.tmp-{uuid.uuid4().hex[:8]}")
     tmp.mkdir()
@@ -258,6 +260,7 @@ def write_set(path, reward_pieces, offsets, seeds, *, dt: float, meta: dict, dty
             json.dump(meta, f, indent=2, sort_keys=True, default=_json_default)
             f.flush()
             os.fsync(f.fileno())
+        mark(tmp, "trajectory-set")
         atomic_replace_dir(tmp, final)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

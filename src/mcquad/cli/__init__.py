@@ -1,5 +1,6 @@
 """The ``mcquad`` command.  Each command group lives in its own module with a
-``register(subparsers)`` function; user errors print one line and exit 2."""
+``register(subparsers)`` function.  A user error, whether argparse finds it or
+mcquad does, prints one line ``mcquad COMMAND: error: ...`` and exits 2."""
 
 from __future__ import annotations
 
@@ -13,34 +14,55 @@ from ..errors import McquadError
 _COMMAND_MODULES = ("data", "experiment", "train", "minari_io")
 
 
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line (no usage block): ``--help`` shows the usage."""
+
+    def error(self, message: str):
+        self.exit(2, f"{self.prog}: error: {' '.join(message.split())} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from .. import __version__
 
-    parser = argparse.ArgumentParser(
-        prog="mcquad",
-        description="Continuous-time Monte-Carlo policy evaluation under an observation budget.")
+    parser = Parser(prog="mcquad",
+                    description="Continuous-time Monte-Carlo policy evaluation under an observation budget.")
     parser.add_argument("--version", action="version", version=f"mcquad {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in _COMMAND_MODULES:
         import_module(f"{__name__}.{name}").register(sub)
+    for p in sub.choices.values():  # every command takes --quiet, whether or not it has bars to hide
+        if "--quiet" not in p._option_string_actions:
+            p.add_argument("--quiet", action="store_true", help="no progress bars")
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as e:  # --help, --version (0) or a usage error already printed (2)
+        return e.code if isinstance(e.code, int) else 2
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
     try:
         rc = args.func(args)
     except McquadError as e:
-        print(f"mcquad {args.command}: error: {e}", file=sys.stderr)
-        return 2
+        return _fail(args.command, str(e))
+    except OSError as e:  # a path the system refuses (permissions, a full or read-only disk, ...)
+        return _fail(args.command, f"{e.strerror or e}: {e.filename!r}" if e.filename else str(e))
+    except MemoryError:
+        return _fail(args.command, "out of memory: ask for fewer start states, a shorter horizon or a "
+                                   "smaller budget")
     except KeyboardInterrupt:
         print("mcquad: interrupted", file=sys.stderr)
         return 130
     return int(rc or 0)
+
+
+def _fail(command: str, message: str) -> int:
+    print(f"mcquad {command}: error: {' '.join(message.split())}", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":  # pragma: no cover

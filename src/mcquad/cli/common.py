@@ -2,21 +2,59 @@
 
 from __future__ import annotations
 
+import argparse
 import json
+import math
 
 from ..engines import ENGINES
 from ..errors import InvalidArgument
 
+INT64_MAX = 2**63 - 1
+
+
+def integer(lo: int = 0, hi: int = INT64_MAX):
+    """An argparse type: a decimal integer in ``[lo, hi]`` (so huge values are one-line errors, not overflows)."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected an integer, got {text!r}") from None
+        if not lo <= value <= hi:
+            raise argparse.ArgumentTypeError(f"must be an integer in [{lo:,}, {hi:,}], got {text}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+def finite(text: str) -> float:
+    """An argparse type: a finite float."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+    return value
+
 
 def add_engine_args(p) -> None:
     p.add_argument("--engine", choices=ENGINES, default="joblib", help="where jobs run (default: joblib)")
-    p.add_argument("--jobs", type=int, default=None, help="workers (default: usable cores)")
+    p.add_argument("--jobs", type=integer(1, 4096), default=None, help="workers (default: usable cores)")
     p.add_argument("--address", default=None, help="join an existing Dask scheduler / Ray cluster")
+
+
+def check_engine_args(args) -> None:
+    """Refuse engine options that do not go together, before anything is written."""
+    if args.address is not None and args.engine not in ("dask", "ray"):
+        raise InvalidArgument(f"--address is for --engine dask or ray; engine {args.engine or 'default'!r} "
+                              "runs on this machine")
 
 
 def add_output_args(p) -> None:
     p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--force", action="store_true", help="replace an output that holds a different run")
+    p.add_argument("--force", action="store_true",
+                   help="replace an output of mcquad's that holds a different or damaged run")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
@@ -24,7 +62,7 @@ def parse_kwargs(pairs: list[str] | None) -> dict:
     """``["refine=100", "reward=smooth"]`` -> ``{"refine": 100, "reward": "smooth"}`` (values as JSON when they parse)."""
     out = {}
     for item in pairs or []:
-        if "=" not in item:
+        if "=" not in item or not item.split("=", 1)[0]:
             raise InvalidArgument(f"--env-kwarg expects KEY=VALUE, got {item!r}")
         k, v = item.split("=", 1)
         try:

@@ -6,7 +6,14 @@ import time
 
 import numpy as np
 
-from .common import add_engine_args, add_output_args, parse_kwargs
+from ..collect import MAX_HORIZON, MAX_STARTS
+from ..errors import InvalidArgument
+from .common import INT64_MAX, add_engine_args, add_output_args, check_engine_args, integer, parse_kwargs
+
+MAX_BUDGET = 2**40  # observations per trial: beyond this the draws no longer fit in memory
+MAX_TRIALS = 10**7
+# The estimate options each per-start method takes (the CLI's --rule/--accept).
+_OPTIONS = {"uniform": ("rule",), "adaptive": ("rule", "accept"), "global": ("rule",), "causal": ("rule",)}
 
 
 def register(sub) -> None:
@@ -14,10 +21,12 @@ def register(sub) -> None:
                        description="Collect S reward trajectories of a policy, start s = reset(seed=seed0+s).")
     p.add_argument("env", help="environment id, e.g. mcquad/CartPole-v0")
     p.add_argument("--policy", required=True, help="policy name, e.g. cartpole/drop or dau/Hopper")
-    p.add_argument("--n-starts", type=int, required=True, help="number of start states S")
-    p.add_argument("--refine", type=int, default=None, help="fine steps per base step (classic control)")
-    p.add_argument("--horizon", type=int, default=None, help="fine steps per trajectory (default: the env's)")
-    p.add_argument("--seed0", type=int, default=0, help="reset seed of the first start state")
+    p.add_argument("--n-starts", type=integer(1, MAX_STARTS), required=True, help="number of start states S")
+    p.add_argument("--refine", type=integer(1, 10**6), default=None,
+                   help="fine steps per base step (classic control)")
+    p.add_argument("--horizon", type=integer(1, MAX_HORIZON), default=None,
+                   help="fine steps per trajectory (default: the env's)")
+    p.add_argument("--seed0", type=integer(0, INT64_MAX), default=0, help="reset seed of the first start state")
     p.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="extra env keyword argument")
     add_engine_args(p)
     add_output_args(p)
@@ -27,9 +36,9 @@ def register(sub) -> None:
     p.add_argument("data", help="TrajectorySet directory")
     p.add_argument("--method", default="adaptive", help="uniform, adaptive, ... (default adaptive)")
     p.add_argument("--param", type=float, required=True, help="h for uniform, tol for adaptive, ...")
-    p.add_argument("--budget", type=int, required=True, help="total observations B per trial")
-    p.add_argument("--trials", type=int, default=100)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--budget", type=integer(1, MAX_BUDGET), required=True, help="total observations B per trial")
+    p.add_argument("--trials", type=integer(1, MAX_TRIALS), default=100)
+    p.add_argument("--seed", type=integer(0, INT64_MAX), default=0)
     p.add_argument("--gamma", type=float, default=1.0)
     p.add_argument("--rule", default=None, help="quadrature rule (default trapezoid)")
     p.add_argument("--accept", default=None, help="adaptive acceptance: fine (default) or coarse")
@@ -39,6 +48,7 @@ def register(sub) -> None:
 def _collect(args) -> int:
     from ..collect import collect
 
+    check_engine_args(args)
     kwargs = parse_kwargs(args.env_kwarg)
     if args.refine is not None:
         kwargs["refine"] = args.refine
@@ -59,13 +69,16 @@ def _estimate(args) -> int:
     from ..experiments.methods import get_method
     from ..trajectories import TrajectorySet
 
-    ts = TrajectorySet.load(args.data)
     method = get_method(args.method)
-    options = {k: v for k, v in (("rule", args.rule), ("accept", args.accept)) if v is not None}
     if method.per_start is None:
-        from ..errors import InvalidArgument
-
         raise InvalidArgument(f"method {args.method!r} runs only inside a sweep (it needs the budget)")
+    options = {k: v for k, v in (("rule", args.rule), ("accept", args.accept)) if v is not None}
+    known = tuple(getattr(method, "options", None) or _OPTIONS.get(args.method, ("rule",)))
+    for k in options:
+        if k not in known:
+            raise InvalidArgument(f"--{k} does not apply to method {args.method!r} "
+                                  f"(it takes {', '.join('--' + o for o in known) or 'no options'})")
+    ts = TrajectorySet.load(args.data)
     values, costs = method.per_start(ts, args.param, dt=ts.dt, gamma=args.gamma, **options)
     truth = float(np.mean(quad.full_many(ts, dt=ts.dt, gamma=args.gamma)))
     tr = budgeted_trials(values, costs, args.budget,

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from .common import add_engine_args, add_output_args
+from .common import add_engine_args, add_output_args, check_engine_args, integer
 
 
 def register(sub) -> None:
@@ -23,7 +23,8 @@ def register(sub) -> None:
     p = sub.add_parser("reproduce", help="collect + sweep + plot one of the paper's figures")
     p.add_argument("name", help="figure1, figure1-smooth, figure2, compare")
     p.add_argument("--quick", action="store_true", help="a reduced run (for CI)")
-    p.add_argument("--n-starts", type=int, default=None, help="start states per env (default: the spec's)")
+    p.add_argument("--n-starts", type=integer(1, 10**8), default=None,
+                   help="start states per env (default: the spec's)")
     p.add_argument("--data-dir", default=None, help="where collected data are cached (default OUT/data)")
     add_engine_args(p)
     add_output_args(p)
@@ -34,6 +35,7 @@ def _run(args, spec) -> int:
     from ..experiments.render import render
     from ..experiments.runner import run_sweep
 
+    check_engine_args(args)
     run_sweep(spec, args.out, data_dir=args.data_dir, engine=args.engine, n_jobs=args.jobs,
               address=args.address, progress=not args.quiet, force=args.force, quick=args.quick)
     paths = render(args.out)

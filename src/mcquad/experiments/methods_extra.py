@@ -41,7 +41,7 @@ def global_adaptive_one(r, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule
 # -- per-start methods --------------------------------------------------------------------------------
 
 def _global(ts, max_points, *, dt, gamma, **options):
-    return quad.global_adaptive_many(ts, max_points=int(max_points), dt=dt, gamma=gamma, **options)
+    return quad.global_adaptive_many(ts, max_points=max_points, dt=dt, gamma=gamma, **options)  # validated there
 
 
 def _causal(ts, tol, *, dt, gamma, **options):

@@ -9,6 +9,7 @@ import pandas as pd
 
 from .. import plotting
 from ..errors import DataError
+from ..outputs import record
 from . import report
 
 # The paper's printed ĥ(ε) (REFERENCE.md), fine steps, at ε = 0.125 / 1 / 16 / 256 / 4096.
@@ -63,8 +64,17 @@ def h_hat_table(summary: pd.DataFrame, env: str) -> str:
 
 
 def render(out, *, n_boot: int = 2000) -> dict:
-    """Write the figure (PNG + PDF) and ``report.md`` for the sweep in ``out``; returns the paths."""
-    out = Path(out)
+    """Write the figure (PNG + PDF) and ``report.md`` for the sweep in ``out``; returns the paths.
+
+    The files are recorded in the output's marker, so a run that replaces this
+    one (``--force``) removes them too.
+    """
+    paths = _render(Path(out), n_boot)
+    record(out, *paths["figure"], paths["report"], paths["summary"], *paths.get("tables", []))
+    return paths
+
+
+def _render(out: Path, n_boot: int) -> dict:
     df, manifest = load_run(out)
     summary = report.summarise(df, n_boot=n_boot)
     summary.to_csv(out / "summary.csv", index=False)
@@ -161,4 +171,5 @@ def render_compare(out: Path, df: pd.DataFrame, manifest: dict, summary: pd.Data
     for env in envs:
         md += [f"### {env}", "", report.cell_table(summary, env), ""]
     (out / "report.md").write_text("\n".join(md))
-    return {"figure": [str(p) for p in paths], "report": str(out / "report.md"), "summary": str(out / "summary.csv")}
+    return {"figure": [str(p) for p in paths], "report": str(out / "report.md"), "summary": str(out / "summary.csv"),
+            "tables": [str(out / "compare.csv")]}

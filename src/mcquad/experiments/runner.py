@@ -2,8 +2,10 @@
 
 Layout of an output directory::
 
+    .mcquad           marker: mcquad wrote this directory (and which figures/reports)
     run.json          what this directory holds (the spec and options); a rerun
                       with the same run resumes, a different one needs force
+                      (unless the old one finished no job: then nothing is lost)
     data/             collected (and smoothed) TrajectorySets, reused when their spec matches
     parts/            one Parquet file per finished job, written atomically
     results.parquet   all rows, long format (DESIGN.md "Files")
@@ -17,12 +19,10 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
-import fcntl
 import hashlib
 import json
 import os
 import shutil
-import subprocess
 import time
 import uuid
 from pathlib import Path
@@ -35,6 +35,8 @@ from ..collect import collect, collection_spec
 from ..engines import run_jobs
 from ..errors import DataError, OutputExists
 from ..estimator import budgeted_trials, trial_generators
+from ..outputs import check_target, inside, is_empty_dir, kind_of, lock, made_dirs, mark, recorded
+from ..provenance import git_revision  # noqa: F401  (re-exported: the manifest's revision)
 from ..trajectories import TrajectorySet, package_versions
 from .methods import get_method
 from .spec import EnvSpec, SweepSpec
@@ -62,46 +64,25 @@ def write_atomic(path: Path, write) -> None:
 
 @contextlib.contextmanager
 def locked(directory: Path):
-    """Hold an exclusive lock on ``directory`` so two runs cannot write it at once."""
-    directory.mkdir(parents=True, exist_ok=True)
-    with open(directory / ".lock", "w") as f:
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise OutputExists(f"output {str(directory)!r} is being written by another mcquad process") from None
-        try:
-            yield
-        finally:
-            fcntl.flock(f, fcntl.LOCK_UN)
-
-
-def git_revision() -> str | None:
-    """The git revision of the mcquad source tree when it is a checkout, with
-    ``+dirty`` appended when tracked files differ from it; else None."""
-    here = Path(__file__).parent
-    try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True,
-                             timeout=5).stdout.strip()
-        if not rev:
-            return None
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "."], cwd=here,
-                               capture_output=True, text=True, timeout=5).stdout.strip()
-        return rev + ("+dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        return None
+    """Hold the exclusive lock of output ``directory``; OutputExists if another process holds it."""
+    with lock(directory, wait=False):
+        yield
 
 
 # -- data ---------------------------------------------------------------------------------------
 
 def env_data(env: EnvSpec, data_dir: Path, *, engine=None, n_jobs=None, address=None,
-             progress=True) -> Path:
-    """Collect (or reuse) the data of ``env`` and smooth it if asked; returns the set's path."""
+             progress=True, force: bool = False) -> Path:
+    """Collect (or reuse) the data of ``env`` and smooth it if asked; returns the set's path.
+
+    ``force`` recollects a cached set that is damaged (a valid one is always reused).
+    """
     cspec = collection_spec(env.id, env.policy, env.n_starts, seed0=env.seed0, horizon=env.horizon,
                             env_kwargs=env.env_kwargs)
-    raw = data_dir / f"{env.label}-{_digest(cspec)}"
+    raw = inside(data_dir, f"{env.label}-{_digest(cspec)}")
     collect(env.id, env.policy, env.n_starts, seed0=env.seed0, horizon=env.horizon,
             env_kwargs=env.env_kwargs, out=raw, engine=engine, n_jobs=n_jobs, address=address,
-            progress=progress)
+            progress=progress, force=force)
     base = raw
     if env.smoothing_degree:
         from ..smoothing import smooth_set
@@ -159,9 +140,24 @@ def true_value(env: EnvSpec, ts: TrajectorySet, gamma: float) -> float:
 
 # -- jobs -----------------------------------------------------------------------------------------
 
+def _part_done(part: Path, item: dict) -> bool:
+    """True if ``part`` is this job's finished table (a damaged or foreign file is recomputed)."""
+    if not part.is_file():
+        return False
+    try:
+        df = pd.read_parquet(part)
+    except (OSError, ValueError, TypeError, KeyError):  # truncated, not Parquet, ...
+        return False
+    param = df["param"].to_numpy() if "param" in df else np.zeros(0)
+    value = float(item["value"])
+    return (list(df.columns) == RESULT_COLUMNS and len(df) == item["trials"] * len(item["budgets"])
+            and bool((df["env"] == item["env"]).all() and (df["method"] == item["method"]).all())
+            and bool(np.all((param == value) | (np.isnan(param) & np.isnan(value)))))
+
+
 def _job(item: dict) -> str:
     part = Path(item["part"])
-    if part.is_file():
+    if _part_done(part, item):
         return str(part)
     ts = TrajectorySet.load(item["data"], verify=False)  # verified once by the parent
     method = get_method(item["method_name"])
@@ -212,35 +208,63 @@ def sweep_jobs(spec: SweepSpec, data: dict[str, Path], truths: dict[str, float],
                     method_name=m.name, options=m.options, value=value, gamma=spec.gamma,
                     budgets=spec.budgets(env), multipliers=list(spec.budget_multipliers),
                     trials=spec.trials, seed=spec.seed, true_value=truths[env.label],
-                    part=str(out / "parts" / env.label / m.label / f"{float(value)!r}.parquet")))
+                    part=str(inside(out, "parts", env.label, m.label, f"{float(value)!r}.parquet"))))
     return jobs
+
+
+def _read_part(path: str) -> pd.DataFrame:
+    try:
+        return pd.read_parquet(path)
+    except (OSError, ValueError) as e:
+        raise DataError(f"cannot read the result part {path!r} ({e}); delete it to recompute it") from None
+
+
+def _claim(out: Path, run: dict, force: bool) -> None:
+    """Make ``out`` the directory of ``run``: resume it, replace a different run of mcquad's, or refuse.
+
+    A different run is replaced only with ``force``, unless it finished no job
+    (then nothing is lost); replacing it removes its parts, results, manifest
+    and the figures and reports it recorded, and keeps the data cache.  A
+    non-empty directory mcquad did not write is refused whatever ``force``.
+    """
+    kind = kind_of(out)
+    if kind is None and not is_empty_dir(out):
+        raise OutputExists(f"output {str(out)!r} is not empty and holds no mcquad run; a sweep writes only into "
+                           "a new or empty directory or its own output (choose another --out)")
+    if kind not in (None, "sweep"):
+        raise OutputExists(f"output {str(out)!r} holds an mcquad {kind}, not a sweep (choose another --out)")
+    stamp = out / "run.json"
+    try:
+        old = json.loads(stamp.read_text()) if stamp.is_file() else None
+    except (OSError, ValueError):
+        old = {}
+    if old is not None and old != run:
+        finished = (out / "results.parquet").exists() or any((out / "parts").rglob("*.parquet"))
+        if finished and not force:
+            raise OutputExists(f"output {str(out)!r} already holds a different run (use --force to replace it)")
+        shutil.rmtree(out / "parts", ignore_errors=True)
+        for f in [out / "results.parquet", out / "manifest.json", *recorded(out)]:
+            f.unlink(missing_ok=True)
+        mark(out, "sweep", keep_files=False)
+    mark(out, "sweep")
+    write_atomic(stamp, lambda p: p.write_text(json.dumps(run, indent=2)))
 
 
 def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_jobs: int | None = None,
               address: str | None = None, progress: bool = True, force: bool = False,
               quick: bool = False) -> pd.DataFrame:
     """Run ``spec`` into directory ``out`` (resuming finished jobs) and return the results table."""
-    out = Path(out)
-    run = {"spec": spec.raw, "name": spec.name, "quick": quick}
-    with locked(out):
-        stamp = out / "run.json"
-        if stamp.is_file():
-            if json.loads(stamp.read_text()) != json.loads(json.dumps(run, default=str)):
-                if not force:
-                    raise OutputExists(f"output {str(out)!r} already holds a different run (use --force to replace it)")
-                shutil.rmtree(out / "parts", ignore_errors=True)
-                for f in ("results.parquet", "manifest.json"):
-                    (out / f).unlink(missing_ok=True)
-        elif any(p.name != ".lock" for p in out.iterdir()) and not force:
-            raise OutputExists(f"output {str(out)!r} is not empty and holds no mcquad run (use --force)")
-        write_atomic(stamp, lambda p: p.write_text(json.dumps(run, indent=2, default=str)))
+    out = check_target(out)
+    run = json.loads(json.dumps({"spec": spec.raw, "name": spec.name, "quick": quick}, default=str))
+    with made_dirs(out), locked(out):
+        _claim(out, run, force)
         t0, rev_at_start = time.perf_counter(), git_revision()  # the code that collects, not only the one that sweeps
         # Collected sets are cached by spec: MCQUAD_DATA_DIR shares them between output directories.
         data_dir = Path(data_dir or os.environ.get("MCQUAD_DATA_DIR") or out / "data")
         data, truths, stats = {}, {}, {}
         for env in spec.envs:
             data[env.label] = env_data(env, data_dir, engine=None if engine == "joblib" else engine,
-                                       n_jobs=n_jobs, address=address, progress=progress)
+                                       n_jobs=n_jobs, address=address, progress=progress, force=force)
             ts = TrajectorySet.load(data[env.label])
             truths[env.label] = true_value(env, ts, spec.gamma)
             g = quad.full_many(ts, dt=ts.dt, gamma=spec.gamma)
@@ -253,7 +277,7 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
         jobs = sweep_jobs(spec, data, truths, out)
         parts = run_jobs(_job, jobs, engine=engine, n_jobs=n_jobs, address=address, progress=progress,
                          desc=f"sweep {spec.name}")
-        df = pd.concat([pd.read_parquet(p) for p in parts], ignore_index=True)
+        df = pd.concat([_read_part(p) for p in parts], ignore_index=True)
         write_atomic(out / "results.parquet", lambda p: df.to_parquet(p, index=False))
         manifest = {"name": spec.name, "title": spec.title, "quick": quick, "spec": spec.raw,
                     "envs": stats, "versions": package_versions(), "git_revision": git_revision(),

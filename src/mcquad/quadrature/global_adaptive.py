@@ -294,7 +294,7 @@ def _check(tol, max_points, rule):
         bad = isinstance(max_points, (bool, np.bool_)) or not isinstance(max_points, numbers.Integral)
         if bad or max_points < lo:
             raise InvalidArgument(f"max_points must be an integer >= {lo} for rule {name!r}, got {max_points!r}")
-        max_points = int(max_points)
+        max_points = min(int(max_points), np.iinfo(np.int64).max)  # beyond int64: no limit at all
     return tol, max_points, RULE_CODES[name] == 1
 
 
