@@ -5,9 +5,11 @@ from __future__ import annotations
 
 import hashlib
 import json
+import re
 import shutil
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -16,9 +18,10 @@ import pytest
 
 from mcquad.cli import main
 from mcquad.collect import collect
-from mcquad.errors import DataError, OutputExists
+from mcquad.errors import DataError, InvalidArgument, OutputExists
 from mcquad.experiments.runner import locked, run_sweep
 from mcquad.experiments.spec import load_spec
+from mcquad.outputs import inside
 from mcquad.trajectories import FORMAT_VERSION, TrajectorySet
 
 MCQUAD = str(Path(sys.executable).parent / "mcquad")
@@ -250,3 +253,208 @@ def test_two_processes_collecting_into_one_output_take_turns(tmp_path):
                   progress=False)
     assert got.rewards.tobytes() == ref.rewards.tobytes()
     assert not (tmp_path / "set.partial").exists()
+
+
+# -- mcquad replaces or deletes only what it wrote itself --------------------------------------------
+
+COLLECT_ARGV = ["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--refine", "2",
+                "--engine", "serial", "--quiet", "--out"]
+
+
+def _tree(root: Path) -> dict[str, bytes | None]:
+    """Every path under ``root`` with its content (None for directories)."""
+    return {str(p.relative_to(root)): (None if p.is_dir() else p.read_bytes()) for p in sorted(root.rglob("*"))}
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_collect_never_touches_a_directory_of_user_files(tmp_path, capsys, force):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "thesis.tex").write_text("precious")
+    before = _tree(tmp_path)
+    assert main(COLLECT_ARGV + [str(mine)] + ["--force"] * force) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "files mcquad did not write" in err and "different run" not in err
+    assert _tree(tmp_path) == before  # not a byte changed, no lock, no .partial, no .old-* left
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_collect_refuses_a_regular_file(tmp_path, capsys, force):
+    f = tmp_path / "results.txt"
+    f.write_text("precious")
+    before = _tree(tmp_path)
+    assert main(COLLECT_ARGV + [str(f)] + ["--force"] * force) == 2
+    assert "is a file, not a directory" in capsys.readouterr().err
+    assert _tree(tmp_path) == before
+
+
+@pytest.mark.parametrize("out", ["{file}/below", "/proc/mcquad-test/out", "/proc/self/mcquad"])
+def test_outputs_the_system_refuses_are_one_line(tmp_path, capsys, out, specs):
+    (tmp_path / "file").write_text("x")
+    out = out.format(file=tmp_path / "file")
+    for argv in (COLLECT_ARGV + [out], ["sweep", str(specs[0]), "--quiet", "--engine", "serial", "--out", out]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and repr(out)[1:-1] in err or "/proc" in err, err
+    assert (tmp_path / "file").read_text() == "x"
+
+
+def test_force_replaces_a_set_mcquad_wrote_and_leaves_nothing_behind(tmp_path):
+    out = tmp_path / "set"
+    collect(**SMALL, out=out)
+    assert collect(**{**SMALL, "n_starts": 3}, out=out, force=True).seeds.tolist() == [0, 1, 2]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["set"]  # no .partial, lock or .set.old-*
+
+
+def test_failed_collect_leaves_nothing_behind(tmp_path, monkeypatch):
+    from mcquad.envs.classic import CartPoleEnv
+
+    def broken(cls, *a, **k):
+        raise RuntimeError("the simulator failed")
+
+    monkeypatch.setattr(CartPoleEnv, "rollout_batch", classmethod(broken))
+    out = tmp_path / "new" / "set"
+    with pytest.raises(RuntimeError, match="simulator failed"):
+        collect(**SMALL, out=out)
+    assert list(tmp_path.iterdir()) == []  # no set.partial/spec.json, no lock, not even the parent it made
+    monkeypatch.undo()
+    assert len(collect(**SMALL, out=out)) == 4  # and the rerun is not blocked
+
+
+def test_corrupt_cached_set_in_a_sweep_is_replaced_with_force(specs, run_a, tmp_path, capsys):
+    out = _copy_run(run_a, tmp_path)
+    (data,) = [p for p in (out / "data").iterdir() if p.is_dir()]
+    b = bytearray((data / "rewards.npy").read_bytes())
+    b[-1] ^= 0x10
+    (data / "rewards.npy").write_bytes(bytes(b))
+    argv = ["sweep", str(specs[0]), "--out", str(out), "--engine", "serial", "--quiet"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert "damaged" in err and "--force" in err and "different run" not in err
+    assert main(argv + ["--force"]) == 0
+    assert TrajectorySet.load(data).rewards.tobytes() == collect(**SMALL | {"n_starts": 5}).rewards.tobytes()
+    pd.testing.assert_frame_equal(pd.read_parquet(out / "results.parquet"), run_a[1], check_exact=True)
+
+
+def test_sweep_force_never_takes_a_foreign_directory(specs, tmp_path, capsys):
+    out = tmp_path / "mine"
+    out.mkdir()
+    (out / "thesis.tex").write_text("precious")
+    before = _tree(tmp_path)
+    assert main(["sweep", str(specs[0]), "--out", str(out), "--engine", "serial", "--quiet", "--force"]) == 2
+    assert "holds no mcquad run" in capsys.readouterr().err
+    assert _tree(tmp_path) == before
+
+
+def test_sweep_force_over_a_different_run_removes_its_figures(specs, run_a, tmp_path):
+    from mcquad.experiments.render import render
+
+    out = _copy_run(run_a, tmp_path)
+    (out / "notes.md").write_text("mine")  # a user's file beside the run is kept
+    old = render(out, n_boot=20)
+    spec_b = specs[1].read_text().replace('name = "tiny"', 'name = "other"')
+    (tmp_path / "b.toml").write_text(spec_b)
+    run_sweep(load_spec(tmp_path / "b.toml"), out, engine="serial", progress=False, force=True)
+    for f in old["figure"] + [old["report"], old["summary"]]:
+        assert not Path(f).exists(), f
+    assert (out / "notes.md").read_text() == "mine"
+    assert sorted(p.name for p in out.parent.iterdir()) == ["b.toml", "out"]  # the lock is gone too
+
+
+def test_a_sweep_that_finished_no_job_does_not_block_the_corrected_rerun(specs, tmp_path, monkeypatch):
+    import mcquad.experiments.runner as runner
+
+    out = tmp_path / "out"
+    monkeypatch.setattr(runner, "run_jobs", lambda *a, **k: (_ for _ in ()).throw(RuntimeError("stop")))
+    with pytest.raises(RuntimeError):
+        run_sweep(load_spec(specs[0]), out, engine="serial", progress=False)
+    monkeypatch.undo()
+    run_sweep(load_spec(specs[1]), out, engine="serial", progress=False)  # another spec, no force needed
+    assert json.loads((out / "run.json").read_text())["spec"] == load_spec(specs[1]).raw
+
+
+@pytest.mark.parametrize("damage", ["truncate", "foreign"])
+def test_a_damaged_or_foreign_part_is_recomputed_on_resume(specs, run_a, tmp_path, damage):
+    out = _copy_run(run_a, tmp_path)
+    (out / "results.parquet").unlink()
+    part = next((out / "parts").rglob("*.parquet"))
+    if damage == "truncate":
+        part.write_bytes(part.read_bytes()[:100])
+    else:
+        pd.DataFrame({"x": [1, 2]}).to_parquet(part)
+    got = run_sweep(load_spec(specs[0]), out, engine="serial", progress=False)
+    pd.testing.assert_frame_equal(got, run_a[1], check_exact=True)
+
+
+@pytest.mark.parametrize("field, value", [("label", "../evil"), ("label", "a/../../evil"), ("label", ".."),
+                                          ("label", "x" * 300)])
+def test_labels_cannot_lead_outside_the_output(tmp_path, field, value):
+    spec = tmp_path / "evil.toml"
+    spec.write_text((TINY % 2).replace('label = "CartPole"', f'{field} = "{value}"'))
+    out = tmp_path / "a" / "out"
+    with pytest.raises(InvalidArgument):
+        run_sweep(load_spec(spec), out, engine="serial", progress=False)
+    assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*")
+                  if not p.is_relative_to(out)) == ["a", "evil.toml"]
+
+
+@pytest.mark.parametrize("parts", [("..",), ("a/../..",), ("/etc",), ("",), (".",), ("a\0b",), ("x" * 256,)])
+def test_inside_refuses_parts_that_leave_the_directory(tmp_path, parts):
+    with pytest.raises(InvalidArgument):
+        inside(tmp_path, "data", *parts)
+
+
+def test_inside_keeps_ordinary_names(tmp_path):
+    assert inside(tmp_path, "parts", "CartPole", "adaptive-coarse", "0.5.parquet") == \
+        tmp_path / "parts" / "CartPole" / "adaptive-coarse" / "0.5.parquet"
+
+
+def test_lock_is_removed_and_a_waiter_never_shares_it(tmp_path):
+    import threading
+
+    from mcquad.outputs import lock, lock_path
+
+    out = tmp_path / "out"
+    inside_now, overlaps = [], []
+
+    def hold():
+        with lock(out, wait=True):
+            inside_now.append(1)
+            overlaps.append(len(inside_now))
+            time.sleep(0.01)
+            inside_now.pop()
+
+    threads = [threading.Thread(target=hold) for _ in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert max(overlaps) == 1 and not lock_path(out).exists()
+
+
+# -- provenance ----------------------------------------------------------------------------------------
+
+def test_git_revision_only_from_mcquads_own_checkout(tmp_path):
+    from mcquad import provenance
+
+    rev = provenance.git_revision()
+    assert rev is None or re.fullmatch(r"[0-9a-f]{40}(\+dirty)?", rev)
+    # a copy of the package inside some other repository has no revision of its own
+    repo = tmp_path / "project"
+    (repo / "venv" / "mcquad").mkdir(parents=True)
+    (repo / "pyproject.toml").write_text('[project]\nname = "mcquad"\n')  # even one claiming the name
+    (repo / "venv" / "mcquad" / "__init__.py").write_text("")
+    subprocess.run(["git", "init", "-q", str(repo)], check=True)
+    subprocess.run(["git", "-C", str(repo), "-c", "user.email=a@b", "-c", "user.name=a", "commit", "-q",
+                    "--allow-empty", "-m", "x"], check=True)
+    assert provenance.git_revision(repo / "venv" / "mcquad") is None
+    (repo / "src").mkdir()
+    (repo / "venv" / "mcquad").rename(repo / "src" / "mcquad")  # now it is that checkout's package
+    assert re.fullmatch(r"[0-9a-f]{40}(\+dirty)?", provenance.git_revision(repo / "src" / "mcquad"))
+
+
+def test_collected_data_record_the_git_revision(tmp_path):
+    from mcquad.provenance import git_revision
+
+    ts = collect(**SMALL, out=tmp_path / "set")
+    assert "git_revision" in ts.meta and ts.meta["git_revision"] == git_revision()
