@@ -209,3 +209,96 @@ def test_readme_cluster_example_mcquad_sweep_joins_dask_scheduler(tiny, serial_r
     assert r.returncode == 0, r.stderr
     assert "results:" in r.stdout
     _same_results(pd.read_parquet(out / "results.parquet"), serial_results)
+
+
+# -- failing fast, and leaving no orphans ------------------------------------------------------------
+
+@pytest.mark.parametrize("engine, module", [("ray", "ray"), ("dask", "distributed")])
+def test_unreachable_address_is_one_line_within_seconds(engine, module, tmp_path):
+    pytest.importorskip(module)
+    port = _free_port()  # bound, then closed: nothing listens there
+    address = f"127.0.0.1:{port}" if engine == "ray" else f"tcp://127.0.0.1:{port}"
+    t0 = time.monotonic()
+    r = subprocess.run([str(BIN / "mcquad"), "collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop",
+                        "--n-starts", "2", "--refine", "2", "--engine", engine, "--address", address, "--quiet",
+                        "--out", str(tmp_path / "set")], capture_output=True, text=True, timeout=120)
+    assert time.monotonic() - t0 < 60
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "cannot reach" in r.stderr, r.stderr
+    assert list(tmp_path.iterdir()) == []  # no set.partial left behind
+
+
+def test_address_without_a_cluster_engine_is_refused(tmp_path, capsys):
+    from mcquad.cli import main
+
+    assert main(["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2",
+                 "--engine", "joblib", "--address", "127.0.0.1:6379", "--out", str(tmp_path / "s")]) == 2
+    assert "--address is for --engine dask or ray" in capsys.readouterr().err
+    with pytest.raises(InvalidArgument, match="address"):
+        run_jobs(abs, [1], engine="serial", address="127.0.0.1:6379")
+    assert list(tmp_path.iterdir()) == []
+
+
+PARENT = """
+import sys, time
+from pathlib import Path
+from mcquad.engines import run_jobs
+from tests_worker_job import job
+
+run_jobs(job, [sys.argv[1] + f"/{i}" for i in range(2)], engine="joblib", n_jobs=2, progress=False)
+"""
+
+WORKER_JOB = """
+import os, time
+from pathlib import Path
+
+
+def job(path):
+    Path(path + ".pid").write_text(str(os.getpid()))
+    for k in range(600):  # a long job that keeps writing, as a collection chunk does
+        Path(f"{path}.{k}").write_text("x")
+        time.sleep(0.1)
+"""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    with open(f"/proc/{pid}/stat") as f:  # a zombie is dead already
+        return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal is Linux-only")
+def test_joblib_workers_die_with_their_sigkilled_parent(tmp_path):
+    (tmp_path / "tests_worker_job.py").write_text(WORKER_JOB)
+    out = tmp_path / "out"
+    out.mkdir()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(tmp_path), *sys.path])}
+    proc = subprocess.Popen([sys.executable, "-c", PARENT, str(out)], env=env, cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        while len(list(out.glob("*.pid"))) < 2:
+            assert proc.poll() is None, proc.stderr.read().decode()
+            assert time.monotonic() < deadline, "the workers never started"
+            time.sleep(0.1)
+        pids = [int(p.read_text()) for p in out.glob("*.pid")]
+        assert proc.pid not in pids  # they are worker processes
+        proc.kill()  # SIGKILL: no cleanup handler runs in the parent
+        proc.wait(timeout=10)
+        deadline = time.monotonic() + 10
+        while any(_alive(p) for p in pids) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not any(_alive(p) for p in pids), "workers outlived their parent"
+        n = len(list(out.iterdir()))
+        time.sleep(1)
+        assert len(list(out.iterdir())) == n  # and nothing is written any more
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        for p in out.glob("*.pid"):
+            try:
+                os.kill(int(p.read_text()), signal.SIGKILL)
+            except ProcessLookupError:
+                pass
