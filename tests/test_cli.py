@@ -82,3 +82,71 @@ def test_estimate_runs(data, capsys):
     assert main(["estimate", str(data / "good"), "--method", "uniform", "--param", "4", "--budget", "500",
                  "--trials", "5"]) == 0
     assert "mean |error|" in capsys.readouterr().out
+
+
+HUGE = str(10**30)
+ONE_LINE_2 = [
+    # argparse's own errors: one line, not a usage block
+    (["estimate"], "required"),
+    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "x", "--out", "{new}"], "n-starts"),
+    (["estimate", "{good}", "--param", "1", "--budget", "10", "--nope"], "unrecognized"),
+    (["nope"], "invalid choice"),
+    # options a method does not take
+    (["estimate", "{good}", "--method", "uniform", "--param", "2", "--budget", "100", "--accept", "coarse"], "accept"),
+    (["estimate", "{good}", "--method", "global", "--param", "8", "--budget", "100", "--accept", "coarse"], "accept"),
+    (["estimate", "{good}", "--method", "causal", "--param", "1", "--budget", "100", "--accept", "coarse"], "accept"),
+    # global's max_points must be an integer, never truncated
+    (["estimate", "{good}", "--method", "global", "--param", "nan", "--budget", "100"], "max_points"),
+    (["estimate", "{good}", "--method", "global", "--param", "inf", "--budget", "100"], "max_points"),
+    (["estimate", "{good}", "--method", "global", "--param", "8.7", "--budget", "100"], "max_points"),
+    # integers beyond any sensible (or representable) size
+    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", HUGE, "--out", "{new}"], "n-starts"),
+    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--horizon", HUGE,
+      "--out", "{new}"], "horizon"),
+    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--seed0", HUGE,
+      "--out", "{new}"], "seed0"),
+    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--seed0", str(2**63 - 1),
+      "--out", "{new}"], "seed0"),
+    (["estimate", "{good}", "--param", "1", "--budget", HUGE], "budget"),
+    (["estimate", "{good}", "--param", "1", "--budget", str(2**62)], "budget"),
+    (["estimate", "{good}", "--param", "1", "--budget", "100", "--trials", HUGE], "trials"),
+    (["sweep", "figure1", "--jobs", HUGE, "--out", "{new}"], "jobs"),
+    (["reproduce", "figure1", "--n-starts", HUGE, "--out", "{new}"], "n-starts"),
+]
+
+
+@pytest.mark.parametrize("argv, word", ONE_LINE_2, ids=[" ".join(a[:1] + a[2:6])[:60] for a, _ in ONE_LINE_2])
+def test_user_mistakes_are_one_line_exit_2(data, tmp_path, capsys, argv, word):
+    argv = [a.format(good=data / "good", new=tmp_path / "out") for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and word in err and "usage:" not in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_global_accepts_a_huge_integral_point_budget(data, capsys):
+    # 1e300 points is no limit at all: every sample is observed
+    assert main(["estimate", str(data / "good"), "--method", "global", "--param", "1e300", "--budget", "1000",
+                 "--trials", "3"]) == 0
+    assert "points per trajectory   200" in capsys.readouterr().out
+
+
+def test_argparse_errors_are_one_line_in_a_real_process():
+    p = subprocess.run([sys.executable, "-m", "mcquad", "estimate", "x", "--budget", "ten"],
+                       capture_output=True, text=True)
+    assert p.returncode == 2 and p.stderr.count("\n") == 1 and "--budget" in p.stderr, p.stderr
+
+
+@pytest.mark.parametrize("command", ["collect", "estimate", "sweep", "plot", "reproduce", "train-dau",
+                                     "export-policy", "export-minari", "import-minari"])
+def test_every_command_takes_quiet(command):
+    from mcquad.cli import build_parser
+
+    sub = next(a for a in build_parser()._actions if a.dest == "command")
+    assert "--quiet" in sub.choices[command]._option_string_actions
+
+
+def test_estimate_and_plot_run_with_quiet(data, tmp_path, capsys):
+    assert main(["estimate", str(data / "good"), "--param", "1", "--budget", "500", "--trials", "3", "--quiet"]) == 0
+    assert main(["plot", str(tmp_path), "--quiet"]) == 2  # parsed; refused only for holding no sweep
+    assert "no finished sweep" in capsys.readouterr().err
