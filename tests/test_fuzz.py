@@ -1,10 +1,11 @@
-"""Hypothesis fuzzing of the quadrature functions and of TrajectorySet.load.
+"""Hypothesis fuzzing of the quadrature functions, TrajectorySet.load, the command line and spec files.
 
 Quadrature: on any input only InvalidArgument is raised; on valid input
 (finite rewards whose integral is representable, h integer >= 1, tol >= 0,
 dt > 0 finite, gamma in (0, 1]) the value is finite and the pivots are a
 sorted subset of the indices holding 0 and L-1.  Loading a randomly damaged
-directory either gives a whole set or raises DataError.
+directory either gives a whole set or raises DataError.  Any command line or
+spec file exits 0, or 2 with one line on stderr, and writes nothing outside --out.
 
 A small example budget runs in the normal suite; ``-m slow`` runs a long one.
 Nothing may hang: a watchdog ends the process (with tracebacks) if one test
@@ -16,6 +17,7 @@ from __future__ import annotations
 import faulthandler
 import json
 import math
+import os
 import shutil
 import tempfile
 from pathlib import Path
@@ -356,3 +358,259 @@ def test_long_fuzz_quadrature_and_loaders(pristine):
     SLOW(given(t=trajectories_any, hs=seq_any, dt=dt_any, gamma=gamma_any, accept=accept_any)(
         test_many_only_invalid_argument.hypothesis.inner_test))()
     _damage_test(SLOW)(pristine)
+
+
+# -- the command line and spec files -------------------------------------------------------------------
+#
+# Any command line, any spec file: exit 0, or exit 2 with exactly one line on stderr; never a
+# traceback (an exception out of main), and nothing written outside --out (the inputs included).
+# Pools mix cheap valid values with invalid ones; valid but costly values (a million starts) are
+# left out, so a run stays within seconds.
+
+FUZZ_SPEC = """\
+name = "fuzz"
+seed = 1
+trials = 2
+budget_multipliers = [1, 2]
+
+[[env]]
+id = "mcquad/CartPole-v0"
+label = "CartPole"
+policy = "cartpole/drop"
+n_starts = 3
+budget_base = 100
+env_kwargs = { refine = 2 }
+
+[[method]]
+name = "uniform"
+values = [1, 8]
+"""
+
+bad_ints = st.sampled_from(["0", "-1", "2.5", "x", "", "1e3", str(2**63), str(10**30), "nan", "٣"])
+bad_floats = st.sampled_from(["-1", "nan", "inf", "-inf", "1e300", "2.5", "x", "", "1e-320"])
+paths = st.sampled_from(["file", "file/below", "../outside", "/proc/mcquad-fuzz", "", ".", "data", "out/../data",
+                         "/dev/null", "-"])
+words = st.sampled_from(["", "x", "nope", "../x", "a b", "é", "--quiet", "=", "1", "null"])
+
+
+def _v(valid, bad):
+    """Mostly a valid value (so that runs get far), sometimes a bad one."""
+    bad = bad if not isinstance(bad, list) else st.sampled_from(bad)
+    return st.tuples(st.integers(0, 9), st.sampled_from(valid), bad).map(lambda t: t[1] if t[0] < 8 else t[2])
+
+
+def _opt(name, values, required=False):
+    """``[name, value]``, or nothing: mostly there if ``required``, a third of the time if not."""
+    keep = 9 if required else 3
+    return st.tuples(st.integers(0, 9), values).map(lambda t: [name, t[1]] if t[0] < keep else [])
+
+
+def _flag(name):
+    return st.integers(0, 9).map(lambda k: [name] if k < 3 else [])
+
+
+def _cmd(*pieces):
+    return st.tuples(*pieces).map(lambda t: [x for piece in t for x in (piece if isinstance(piece, list) else [piece])])
+
+
+out_path = _v(["out", "out/sub", "out"], paths)
+estimate_argv = _cmd(st.just("estimate"), _v(["data"], ["missing", "file", "out", ""]),
+                     _opt("--method", _v(["uniform", "adaptive", "global", "causal"], ["shared", "auto", "nope", ""])),
+                     _opt("--param", _v(["1", "2", "4", "0.5", "8"], bad_floats), required=True),
+                     _opt("--budget", _v(["50", "100", "1000"], bad_ints), required=True),
+                     _opt("--trials", _v(["1", "3"], bad_ints)), _opt("--seed", _v(["0", "7"], bad_ints)),
+                     _opt("--gamma", _v(["1", "0.9"], st.one_of(bad_floats, st.just("0")))),
+                     _opt("--rule", _v(["trapezoid", "simpson"], ["nope"])),
+                     _opt("--accept", _v(["fine", "coarse"], ["nope"])), _flag("--quiet"))
+collect_argv = _cmd(st.just("collect"),
+                    _v(["mcquad/CartPole-v0", "mcquad/MountainCar-v0"], ["mcquad/Nope-v0", "CartPole-v1", ""]),
+                    _opt("--policy", _v(["cartpole/drop", "cartpole/balance", "mountaincar/energy"], ["nope/x", ""]),
+                         required=True),
+                    _opt("--n-starts", _v(["1", "2", "3"], bad_ints), required=True),
+                    _opt("--refine", _v(["1", "2"], ["0", "-3", "x", str(2**70)])),
+                    _opt("--horizon", _v(["5", "40"], bad_ints)), _opt("--seed0", _v(["0", "5"], bad_ints)),
+                    _opt("--env-kwarg", _v(["refine=2", "reward=smooth"], ["refine=0", "reward=nope", "horizon=5",
+                                                                           "nope=1", "refine", "=1", "refine=1e999"])),
+                    _opt("--engine", _v(["serial"], ["joblib", "nope"])), _opt("--jobs", _v(["1"], bad_ints)),
+                    _opt("--address", words), _opt("--out", out_path, required=True), _flag("--force"),
+                    st.just("--quiet"))
+sweep_argv = _cmd(st.just("sweep"), _v(["spec.toml"], ["missing.toml", "file", "nope-spec", ""]),
+                  _opt("--out", out_path, required=True), _opt("--data-dir", _v(["out/cache"], paths)),
+                  _flag("--force"), _flag("--quick"), _opt("--jobs", _v(["1"], bad_ints)), _opt("--address", words),
+                  st.just(["--engine", "serial", "--quiet"]))
+other_argv = st.one_of(_cmd(st.just("plot"), _v(["out"], paths)),
+                       _cmd(st.just("import-minari"), words, _opt("--out", out_path)),
+                       _cmd(st.just("export-minari"), _v(["data"], paths), _opt("--dataset-id", words)),
+                       st.lists(words, max_size=3),
+                       _cmd(st.just("reproduce"), words, _opt("--n-starts", bad_ints), _opt("--out", out_path)))
+any_argv = st.one_of(estimate_argv, collect_argv, sweep_argv, other_argv)
+
+
+@pytest.fixture(scope="module")
+def cli_inputs(tmp_path_factory) -> Path:
+    """The inputs every fuzzed command sees: a small set ``data``, a file ``file``, a spec ``spec.toml``."""
+    root = tmp_path_factory.mktemp("cli-inputs")
+    rng = np.random.default_rng(0)
+    TrajectorySet.from_list([rng.normal(size=n) for n in (40, 3, 25)], meta={"env_id": "fuzz"}).save(root / "data")
+    (root / "file").write_text("a user's file\n")
+    (root / "spec.toml").write_text(FUZZ_SPEC)
+    return root
+
+
+def _snapshot(root: Path, skip: Path | None) -> dict:
+    out = {}
+    for p in sorted(root.rglob("*")):
+        if skip is not None and (p == skip or skip in p.parents):
+            continue
+        out[str(p.relative_to(root))] = None if p.is_dir() else p.read_bytes()
+    return out
+
+
+def _out_of(argv: list[str], cwd: Path) -> Path | None:
+    for flag in ("--out",):
+        if flag in argv and argv.index(flag) + 1 < len(argv):
+            v = argv[argv.index(flag) + 1]
+            return Path(os.path.normpath(cwd / v)) if v else None
+    return None
+
+
+def run_cli(argv: list[str], inputs: Path, spec_text: str | None = None) -> None:
+    """Run ``mcquad argv`` in a fresh copy of the inputs and check the contract."""
+    import contextlib
+    import io
+    import os as _os
+
+    from mcquad.cli import main
+
+    with tempfile.TemporaryDirectory() as tmp:
+        top = Path(tmp)
+        cwd = top / "a" / "cwd"  # "../outside" stays inside the temporary tree
+        shutil.copytree(inputs, cwd)
+        if spec_text is not None:
+            (cwd / "spec.toml").write_text(spec_text)
+        out = _out_of(argv, cwd)
+        before = _snapshot(top, out)
+        err, std = io.StringIO(), io.StringIO()
+        with contextlib.chdir(cwd), contextlib.redirect_stderr(err), contextlib.redirect_stdout(std):
+            rc = main(list(argv))  # an exception here is the traceback a user would see
+        assert rc in (0, 2), (rc, err.getvalue())
+        if rc == 2:
+            lines = err.getvalue().splitlines()
+            assert len(lines) == 1 and lines[0].startswith("mcquad"), err.getvalue()
+        else:
+            assert "Traceback" not in err.getvalue()
+        after = _snapshot(top, out)
+        if out is not None and "--data-dir" in argv:  # a --data-dir is written to as well
+            d = argv[argv.index("--data-dir") + 1] if argv.index("--data-dir") + 1 < len(argv) else ""
+            dd = Path(_os.path.normpath(cwd / d)) if d else None
+            if dd is not None:
+                before, after = ({k: v for k, v in s.items() if not (top / k == dd or dd in (top / k).parents)}
+                                 for s in (before, after))
+        if out is not None:  # the directories leading to --out may be made, empty but for it
+            after = {k: v for k, v in after.items() if k in before or not (v is None and top / k in out.parents)}
+        assert after == before, f"written outside --out: {sorted(set(after) ^ set(before))}"
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _no_shared_data_dir():
+    old = os.environ.pop("MCQUAD_DATA_DIR", None)
+    yield
+    if old is not None:
+        os.environ["MCQUAD_DATA_DIR"] = old
+
+
+CLI_FAST = settings(max_examples=40, deadline=None, database=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+CLI_SLOW = settings(max_examples=600, deadline=None, database=None,
+                    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+
+
+def _cli_test(settings_):
+    @settings_
+    @given(argv=any_argv)
+    def check(cli_inputs, argv):
+        run_cli(argv, cli_inputs)
+
+    return check
+
+
+def test_cli_fuzz_exit_0_or_one_line_exit_2(cli_inputs):
+    _cli_test(CLI_FAST)(cli_inputs)
+
+
+# -- spec files: a valid tiny spec with one to three of its keys replaced, dropped or added ---------------
+
+def _toml(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    return "{ " + ", ".join(f"{json.dumps(k)} = {_toml(x)}" for k, x in v.items()) + " }"
+
+
+def _spec_text(data: dict) -> str:
+    lines = [f"{json.dumps(k)} = {_toml(v)}" for k, v in data.items() if k not in ("env", "method")]
+    for table in ("env", "method"):
+        for entry in data.get(table, []):
+            lines.append(f"[[{table}]]")
+            lines += [f"{json.dumps(k)} = {_toml(v)}" for k, v in entry.items()]
+    return "\n".join(lines) + "\n"
+
+
+junk = st.sampled_from([0, -1, 2.5, 5.9, "three", "", True, False, [], {}, [1, "a"], float("nan"), float("inf"),
+                        "../evil", "a/../../b", {"refine": 0}, "refine=20", {"nope": 1}, None])
+cheap = st.sampled_from([1, 2, 3, 0.5, "CartPole", "uniform", "adaptive", "global", [1, 2], [0.5, 4]])
+top_keys = st.sampled_from(["name", "seed", "trials", "budget_multipliers", "gamma", "title", "trails", "quick"])
+env_keys = st.sampled_from(["id", "label", "policy", "n_starts", "budget_base", "env_kwargs", "seed0", "horizon",
+                            "smoothing_degree", "reward_noise", "truth", "horizn"])
+method_keys = st.sampled_from(["name", "values", "grid", "label", "rule", "accept", "tol", "pilot", "acept"])
+edit = st.tuples(st.sampled_from(["top", "env", "method", "dup-env", "dup-method"]),
+                 st.one_of(top_keys, env_keys, method_keys), st.one_of(junk, cheap, st.none()))
+
+
+def _edited(edits) -> dict:
+    import copy
+    import tomllib
+
+    data = copy.deepcopy(tomllib.loads(FUZZ_SPEC))
+    for where, key, value in edits:
+        if where.startswith("dup"):
+            table = data["env" if where == "dup-env" else "method"]
+            table.append({**table[0], **({key: value} if value is not None else {})})
+            continue
+        target = data if where == "top" else data[where][0]
+        if value is None:
+            target.pop(key, None)
+        else:
+            target[key] = value
+    return data
+
+
+def _spec_test(settings_):
+    @settings_
+    @given(edits=st.lists(edit, min_size=1, max_size=3), force=st.booleans())
+    def check(cli_inputs, edits, force):
+        try:
+            text = _spec_text(_edited(edits))
+        except (TypeError, KeyError):  # e.g. an [[env]] table replaced by a scalar: not writable as TOML
+            return
+        run_cli(["sweep", "spec.toml", "--out", "out", "--engine", "serial", "--quiet"] + ["--force"] * force,
+                cli_inputs, spec_text=text)
+
+    return check
+
+
+def test_spec_fuzz_exit_0_or_one_line_exit_2(cli_inputs):
+    _spec_test(CLI_FAST)(cli_inputs)
+
+
+@pytest.mark.slow
+def test_long_fuzz_cli_and_specs(cli_inputs):
+    _cli_test(CLI_SLOW)(cli_inputs)
+    _spec_test(CLI_SLOW)(cli_inputs)

@@ -1,20 +1,41 @@
-"""The README's promises: its Python example runs, and its commands are the ones CI runs."""
+"""The README's promises: its Python example runs and says what it claims, its commands are the
+ones CI runs, and its Guarantees section names tests that exist."""
 
 import re
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text()
 
 
-def test_python_example_runs(capsys):
-    text = (ROOT / "README.md").read_text()
-    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+def test_python_example_runs_and_its_comments_hold(capsys):
+    code = re.search(r"```python\n(.*?)```", README, re.S).group(1)
     assert len(code.strip().splitlines()) <= 8
-    exec(compile(code, "README.md", "exec"), {})
-    assert "mean |error|" in capsys.readouterr().out
+    ns = {}
+    exec(compile(code, "README.md", "exec"), ns)
+    ts, v, values, cost, trials = (ns[k] for k in ("ts", "v", "values", "cost", "trials"))
+    # "true value: mean full fine-grid return", against numpy's trapezoid (dt = 1 fine step)
+    assert np.isclose(v, np.mean([np.trapezoid(np.asarray(r, np.float64)) for r in ts]), rtol=1e-12)
+    # "each return from ~90 of its ~5,300 samples"
+    assert 5_200 <= ts.lengths.mean() <= 5_400 and 70 <= cost.mean() <= 110
+    # every trial affords trajectories at B = 1000, and the estimate is close to v
+    assert np.isfinite(trials.estimate).all() and (trials.n_trajectories >= 1000 // cost.max()).all()
+    err = np.nanmean(abs(trials.estimate - v))
+    assert 0 < err < 0.01 * abs(v)
+    printed = capsys.readouterr().out
+    assert printed == (f"v = {v:.1f}, mean |error| = {err:.2f}, points/trajectory = {cost.mean():.0f}\n")
 
 
 def test_ci_runs_the_readme_test_command():
-    readme = (ROOT / "README.md").read_text()
-    test_cmd = re.search(r"&& (python -m pytest[^\n]*)", readme).group(1).strip()
+    test_cmd = re.search(r"&& (python -m pytest[^\n]*)", README).group(1).strip()
     assert test_cmd in (ROOT / ".ci" / "run").read_text()
+
+
+def test_guarantees_name_tests_that_exist():
+    section = README.split("## Guarantees", 1)[1].split("\n## ", 1)[0]
+    named = re.findall(r"`(tests/test_\w+\.py)::(test_\w+)`", section)
+    assert len(named) >= 10
+    for path, test in named:
+        assert re.search(rf"^def {test}\(", (ROOT / path).read_text(), re.M), f"{path}::{test} does not exist"

@@ -43,7 +43,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as e:  # --help, --version (0) or a usage error already printed (2)
         return e.code if isinstance(e.code, int) else 2
     if not getattr(args, "func", None):
-        parser.print_help()
+        print("mcquad: error: a command is required (see mcquad --help)", file=sys.stderr)
         return 2
     try:
         rc = args.func(args)
