@@ -35,7 +35,9 @@ def test_ci_runs_the_readme_test_command():
 
 def test_guarantees_name_tests_that_exist():
     section = README.split("## Guarantees", 1)[1].split("\n## ", 1)[0]
-    named = re.findall(r"`(tests/test_\w+\.py)::(test_\w+)`", section)
-    assert len(named) >= 10
-    for path, test in named:
-        assert re.search(rf"^def {test}\(", (ROOT / path).read_text(), re.M), f"{path}::{test} does not exist"
+    named = re.findall(r"`(test_\w+\.py)::(test_\w+)`", section)
+    assert len(named) >= 20
+    for name, test in named:
+        files = list((ROOT / "tests").rglob(name))  # test files may live in subdirectories
+        assert files and any(re.search(rf"^def {test}\(", f.read_text(), re.M) for f in files), \
+            f"{name}::{test} does not exist"
