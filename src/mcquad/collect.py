@@ -21,6 +21,7 @@ from .envs import env_class
 from .errors import DataError, InvalidArgument, OutputExists
 from .outputs import check_replaceable, check_target, is_empty_dir, lock, made_dirs, mark, remove_own
 from .policies import fingerprint, resolve
+from .progress import progress_bar
 from .provenance import git_revision
 from .trajectories import TrajectorySet, write_set
 
@@ -65,15 +66,13 @@ def _chunk_job(job, on_steps=None):
 
 def _serial_with_steps(jobs, horizon: int, desc: str, progress: bool) -> list:
     """Run the chunks in this process under one bar of (start, fine step) pairs, i.e. in steps/s."""
-    from tqdm.auto import tqdm
-
     def on_disk(job):
         return job[-1] is not None and Path(job[-1]).is_file()
 
     out = []
-    with tqdm(total=horizon * sum(len(job[2]) for job in jobs), unit="step", unit_scale=True, desc=desc,
-              initial=horizon * sum(len(job[2]) for job in jobs if on_disk(job)),  # resumed: not in the rate
-              disable=not progress, leave=False, dynamic_ncols=True, smoothing=0.05) as bar:
+    with progress_bar(horizon * sum(len(job[2]) for job in jobs), desc, progress, unit="step", unit_scale=True,
+                      initial=horizon * sum(len(job[2]) for job in jobs if on_disk(job)),  # resumed: not in the rate
+                      smoothing=0.05) as bar:
         for job in jobs:
             out.append(_chunk_job(job) if on_disk(job) else _chunk_job(job, on_steps=bar.update))
     return out
