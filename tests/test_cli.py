@@ -88,25 +88,27 @@ HUGE = str(10**30)
 ONE_LINE_2 = [
     # argparse's own errors: one line, not a usage block
     (["estimate"], "required"),
-    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "x", "--out", "{new}"], "n-starts"),
+    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "x", "--out", "{new}"],
+     "n-starts"),
     (["estimate", "{good}", "--param", "1", "--budget", "10", "--nope"], "unrecognized"),
     (["nope"], "invalid choice"),
     # options a method does not take
-    (["estimate", "{good}", "--method", "uniform", "--param", "2", "--budget", "100", "--accept", "coarse"], "accept"),
-    (["estimate", "{good}", "--method", "global", "--param", "8", "--budget", "100", "--accept", "coarse"], "accept"),
-    (["estimate", "{good}", "--method", "causal", "--param", "1", "--budget", "100", "--accept", "coarse"], "accept"),
+    *[(["estimate", "{good}", "--method", m, "--param", "2", "--budget", "100", "--accept", "coarse"],
+       "accept")
+      for m in ("uniform", "global", "causal")],
     # global's max_points must be an integer, never truncated
     (["estimate", "{good}", "--method", "global", "--param", "nan", "--budget", "100"], "max_points"),
     (["estimate", "{good}", "--method", "global", "--param", "inf", "--budget", "100"], "max_points"),
     (["estimate", "{good}", "--method", "global", "--param", "8.7", "--budget", "100"], "max_points"),
     # integers beyond any sensible (or representable) size
-    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", HUGE, "--out", "{new}"], "n-starts"),
+    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", HUGE, "--out", "{new}"],
+     "n-starts"),
     (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--horizon", HUGE,
       "--out", "{new}"], "horizon"),
     (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--seed0", HUGE,
       "--out", "{new}"], "seed0"),
-    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--seed0", str(2**63 - 1),
-      "--out", "{new}"], "seed0"),
+    (["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2",
+      "--seed0", str(2**63 - 1), "--out", "{new}"], "seed0"),
     (["estimate", "{good}", "--param", "1", "--budget", HUGE], "budget"),
     (["estimate", "{good}", "--param", "1", "--budget", str(2**62)], "budget"),
     (["estimate", "{good}", "--param", "1", "--budget", "100", "--trials", HUGE], "trials"),
@@ -147,6 +149,7 @@ def test_every_command_takes_quiet(command):
 
 
 def test_estimate_and_plot_run_with_quiet(data, tmp_path, capsys):
-    assert main(["estimate", str(data / "good"), "--param", "1", "--budget", "500", "--trials", "3", "--quiet"]) == 0
+    argv = ["estimate", str(data / "good"), "--param", "1", "--budget", "500", "--trials", "3", "--quiet"]
+    assert main(argv) == 0
     assert main(["plot", str(tmp_path), "--quiet"]) == 2  # parsed; refused only for holding no sweep
     assert "no finished sweep" in capsys.readouterr().err

@@ -220,8 +220,9 @@ def test_unreachable_address_is_one_line_within_seconds(engine, module, tmp_path
     address = f"127.0.0.1:{port}" if engine == "ray" else f"tcp://127.0.0.1:{port}"
     t0 = time.monotonic()
     r = subprocess.run([str(BIN / "mcquad"), "collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop",
-                        "--n-starts", "2", "--refine", "2", "--engine", engine, "--address", address, "--quiet",
-                        "--out", str(tmp_path / "set")], capture_output=True, text=True, timeout=120)
+                        "--n-starts", "2", "--refine", "2", "--engine", engine, "--address", address,
+                        "--quiet", "--out", str(tmp_path / "set")],
+                       capture_output=True, text=True, timeout=120)
     assert time.monotonic() - t0 < 60
     assert r.returncode == 2 and r.stderr.count("\n") == 1 and "cannot reach" in r.stderr, r.stderr
     assert list(tmp_path.iterdir()) == []  # no set.partial left behind

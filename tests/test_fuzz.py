@@ -388,8 +388,8 @@ values = [1, 8]
 
 bad_ints = st.sampled_from(["0", "-1", "2.5", "x", "", "1e3", str(2**63), str(10**30), "nan", "٣"])
 bad_floats = st.sampled_from(["-1", "nan", "inf", "-inf", "1e300", "2.5", "x", "", "1e-320"])
-paths = st.sampled_from(["file", "file/below", "../outside", "/proc/mcquad-fuzz", "", ".", "data", "out/../data",
-                         "/dev/null", "-"])
+paths = st.sampled_from(["file", "file/below", "../outside", "/proc/mcquad-fuzz", "", ".", "data",
+                         "out/../data", "/dev/null", "-"])
 words = st.sampled_from(["", "x", "nope", "../x", "a b", "é", "--quiet", "=", "1", "null"])
 
 
@@ -410,12 +410,13 @@ def _flag(name):
 
 
 def _cmd(*pieces):
-    return st.tuples(*pieces).map(lambda t: [x for piece in t for x in (piece if isinstance(piece, list) else [piece])])
+    return st.tuples(*pieces).map(lambda t: [x for p in t for x in (p if isinstance(p, list) else [p])])
 
 
 out_path = _v(["out", "out/sub", "out"], paths)
 estimate_argv = _cmd(st.just("estimate"), _v(["data"], ["missing", "file", "out", ""]),
-                     _opt("--method", _v(["uniform", "adaptive", "global", "causal"], ["shared", "auto", "nope", ""])),
+                     _opt("--method", _v(["uniform", "adaptive", "global", "causal"],
+                                         ["shared", "auto", "nope", ""])),
                      _opt("--param", _v(["1", "2", "4", "0.5", "8"], bad_floats), required=True),
                      _opt("--budget", _v(["50", "100", "1000"], bad_ints), required=True),
                      _opt("--trials", _v(["1", "3"], bad_ints)), _opt("--seed", _v(["0", "7"], bad_ints)),
@@ -423,26 +424,30 @@ estimate_argv = _cmd(st.just("estimate"), _v(["data"], ["missing", "file", "out"
                      _opt("--rule", _v(["trapezoid", "simpson"], ["nope"])),
                      _opt("--accept", _v(["fine", "coarse"], ["nope"])), _flag("--quiet"))
 collect_argv = _cmd(st.just("collect"),
-                    _v(["mcquad/CartPole-v0", "mcquad/MountainCar-v0"], ["mcquad/Nope-v0", "CartPole-v1", ""]),
-                    _opt("--policy", _v(["cartpole/drop", "cartpole/balance", "mountaincar/energy"], ["nope/x", ""]),
-                         required=True),
+                    _v(["mcquad/CartPole-v0", "mcquad/MountainCar-v0"],
+                       ["mcquad/Nope-v0", "CartPole-v1", ""]),
+                    _opt("--policy", _v(["cartpole/drop", "cartpole/balance", "mountaincar/energy"],
+                                        ["nope/x", ""]), required=True),
                     _opt("--n-starts", _v(["1", "2", "3"], bad_ints), required=True),
                     _opt("--refine", _v(["1", "2"], ["0", "-3", "x", str(2**70)])),
                     _opt("--horizon", _v(["5", "40"], bad_ints)), _opt("--seed0", _v(["0", "5"], bad_ints)),
-                    _opt("--env-kwarg", _v(["refine=2", "reward=smooth"], ["refine=0", "reward=nope", "horizon=5",
-                                                                           "nope=1", "refine", "=1", "refine=1e999"])),
+                    _opt("--env-kwarg", _v(["refine=2", "reward=smooth"],
+                                           ["refine=0", "reward=nope", "horizon=5", "nope=1", "refine", "=1",
+                                            "refine=1e999"])),
                     _opt("--engine", _v(["serial"], ["joblib", "nope"])), _opt("--jobs", _v(["1"], bad_ints)),
                     _opt("--address", words), _opt("--out", out_path, required=True), _flag("--force"),
                     st.just("--quiet"))
 sweep_argv = _cmd(st.just("sweep"), _v(["spec.toml"], ["missing.toml", "file", "nope-spec", ""]),
                   _opt("--out", out_path, required=True), _opt("--data-dir", _v(["out/cache"], paths)),
-                  _flag("--force"), _flag("--quick"), _opt("--jobs", _v(["1"], bad_ints)), _opt("--address", words),
+                  _flag("--force"), _flag("--quick"), _opt("--jobs", _v(["1"], bad_ints)),
+                  _opt("--address", words),
                   st.just(["--engine", "serial", "--quiet"]))
 other_argv = st.one_of(_cmd(st.just("plot"), _v(["out"], paths)),
                        _cmd(st.just("import-minari"), words, _opt("--out", out_path)),
                        _cmd(st.just("export-minari"), _v(["data"], paths), _opt("--dataset-id", words)),
                        st.lists(words, max_size=3),
-                       _cmd(st.just("reproduce"), words, _opt("--n-starts", bad_ints), _opt("--out", out_path)))
+                       _cmd(st.just("reproduce"), words, _opt("--n-starts", bad_ints),
+                            _opt("--out", out_path)))
 any_argv = st.one_of(estimate_argv, collect_argv, sweep_argv, other_argv)
 
 
@@ -451,7 +456,8 @@ def cli_inputs(tmp_path_factory) -> Path:
     """The inputs every fuzzed command sees: a small set ``data``, a file ``file``, a spec ``spec.toml``."""
     root = tmp_path_factory.mktemp("cli-inputs")
     rng = np.random.default_rng(0)
-    TrajectorySet.from_list([rng.normal(size=n) for n in (40, 3, 25)], meta={"env_id": "fuzz"}).save(root / "data")
+    ts = TrajectorySet.from_list([rng.normal(size=n) for n in (40, 3, 25)], meta={"env_id": "fuzz"})
+    ts.save(root / "data")
     (root / "file").write_text("a user's file\n")
     (root / "spec.toml").write_text(FUZZ_SPEC)
     return root
@@ -504,10 +510,11 @@ def run_cli(argv: list[str], inputs: Path, spec_text: str | None = None) -> None
             d = argv[argv.index("--data-dir") + 1] if argv.index("--data-dir") + 1 < len(argv) else ""
             dd = Path(_os.path.normpath(cwd / d)) if d else None
             if dd is not None:
-                before, after = ({k: v for k, v in s.items() if not (top / k == dd or dd in (top / k).parents)}
-                                 for s in (before, after))
+                before, after = ({k: v for k, v in s.items()
+                                  if not (top / k == dd or dd in (top / k).parents)} for s in (before, after))
         if out is not None:  # the directories leading to --out may be made, empty but for it
-            after = {k: v for k, v in after.items() if k in before or not (v is None and top / k in out.parents)}
+            after = {k: v for k, v in after.items()
+                     if k in before or not (v is None and top / k in out.parents)}
         assert after == before, f"written outside --out: {sorted(set(after) ^ set(before))}"
 
 
@@ -563,12 +570,13 @@ def _spec_text(data: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-junk = st.sampled_from([0, -1, 2.5, 5.9, "three", "", True, False, [], {}, [1, "a"], float("nan"), float("inf"),
-                        "../evil", "a/../../b", {"refine": 0}, "refine=20", {"nope": 1}, None])
+junk = st.sampled_from([0, -1, 2.5, 5.9, "three", "", True, False, [], {}, [1, "a"], float("nan"),
+                        float("inf"), "../evil", "a/../../b", {"refine": 0}, "refine=20", {"nope": 1}, None])
 cheap = st.sampled_from([1, 2, 3, 0.5, "CartPole", "uniform", "adaptive", "global", [1, 2], [0.5, 4]])
-top_keys = st.sampled_from(["name", "seed", "trials", "budget_multipliers", "gamma", "title", "trails", "quick"])
-env_keys = st.sampled_from(["id", "label", "policy", "n_starts", "budget_base", "env_kwargs", "seed0", "horizon",
-                            "smoothing_degree", "reward_noise", "truth", "horizn"])
+top_keys = st.sampled_from(["name", "seed", "trials", "budget_multipliers", "gamma", "title", "trails",
+                            "quick"])
+env_keys = st.sampled_from(["id", "label", "policy", "n_starts", "budget_base", "env_kwargs", "seed0",
+                            "horizon", "smoothing_degree", "reward_noise", "truth", "horizn"])
 method_keys = st.sampled_from(["name", "values", "grid", "label", "rule", "accept", "tol", "pilot", "acept"])
 edit = st.tuples(st.sampled_from(["top", "env", "method", "dup-env", "dup-method"]),
                  st.one_of(top_keys, env_keys, method_keys), st.one_of(junk, cheap, st.none()))

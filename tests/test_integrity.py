@@ -257,13 +257,14 @@ def test_two_processes_collecting_into_one_output_take_turns(tmp_path):
 
 # -- mcquad replaces or deletes only what it wrote itself --------------------------------------------
 
-COLLECT_ARGV = ["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--refine", "2",
-                "--engine", "serial", "--quiet", "--out"]
+COLLECT_ARGV = ["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2",
+                "--refine", "2", "--engine", "serial", "--quiet", "--out"]
 
 
 def _tree(root: Path) -> dict[str, bytes | None]:
     """Every path under ``root`` with its content (None for directories)."""
-    return {str(p.relative_to(root)): (None if p.is_dir() else p.read_bytes()) for p in sorted(root.rglob("*"))}
+    return {str(p.relative_to(root)): (None if p.is_dir() else p.read_bytes())
+            for p in sorted(root.rglob("*"))}
 
 
 @pytest.mark.parametrize("force", [False, True])
@@ -292,7 +293,8 @@ def test_collect_refuses_a_regular_file(tmp_path, capsys, force):
 def test_outputs_the_system_refuses_are_one_line(tmp_path, capsys, out, specs):
     (tmp_path / "file").write_text("x")
     out = out.format(file=tmp_path / "file")
-    for argv in (COLLECT_ARGV + [out], ["sweep", str(specs[0]), "--quiet", "--engine", "serial", "--out", out]):
+    sweep = ["sweep", str(specs[0]), "--quiet", "--engine", "serial", "--out", out]
+    for argv in (COLLECT_ARGV + [out], sweep):
         assert main(argv) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and repr(out)[1:-1] in err or "/proc" in err, err

@@ -102,7 +102,8 @@ def test_import_never_replaces_a_directory_mcquad_did_not_write(cartpole, tmp_pa
         minari_io.import_minari(DATASET, mine, force=True)
     with pytest.raises(InvalidArgument, match="is a file"):
         minari_io.import_minari(DATASET, mine / "notes.txt", force=True)
-    assert (mine / "notes.txt").read_text() == "precious" and sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
+    assert (mine / "notes.txt").read_text() == "precious"
+    assert sorted(p.name for p in mine.iterdir()) == ["notes.txt"]
 
 
 @pytest.mark.parametrize("bad", ["nover", "a/b/c/d-v0", "", "x y-v0"])

@@ -68,7 +68,8 @@ def _run_dask(fn, items, n_jobs, address, progress, desc) -> list:
             try:
                 client = Client(address, timeout="20s")
             except (OSError, TimeoutError) as e:
-                raise InvalidArgument(f"cannot reach the Dask scheduler at address {address!r}: {e}") from None
+                raise InvalidArgument(f"cannot reach the Dask scheduler at address {address!r}: {e}") \
+                    from None
         else:
             # processes, one thread each: the jobs hold the GIL (NumPy/Numba loops)
             cluster = LocalCluster(n_workers=n_jobs, threads_per_worker=1, processes=True,
@@ -107,7 +108,8 @@ def _run_ray(fn, items, n_jobs, address, progress, desc) -> list:
                 try:
                     ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
                 except ConnectionError as e:
-                    raise InvalidArgument(f"cannot reach the Ray cluster at address {address!r}: {e}") from None
+                    raise InvalidArgument(f"cannot reach the Ray cluster at address {address!r}: {e}") \
+                        from None
             else:
                 ray.init(num_cpus=n_jobs, include_dashboard=False, log_to_driver=False,
                          logging_level=logging.WARNING)

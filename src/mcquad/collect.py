@@ -31,7 +31,8 @@ MAX_HORIZON = 10**9  # fine steps per trajectory
 
 
 def _check_int(name: str, value, lo: int, hi: int) -> None:
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)) or not lo <= value <= hi:
+    integral = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+    if not integral or not lo <= value <= hi:
         raise InvalidArgument(f"{name} must be an integer in [{lo:,}, {hi:,}], got {value!r}")
 
 
@@ -70,8 +71,9 @@ def _serial_with_steps(jobs, horizon: int, desc: str, progress: bool) -> list:
         return job[-1] is not None and Path(job[-1]).is_file()
 
     out = []
-    with progress_bar(horizon * sum(len(job[2]) for job in jobs), desc, progress, unit="step", unit_scale=True,
-                      initial=horizon * sum(len(job[2]) for job in jobs if on_disk(job)),  # resumed: not in the rate
+    total = horizon * sum(len(job[2]) for job in jobs)
+    done = horizon * sum(len(job[2]) for job in jobs if on_disk(job))  # resumed: not in the rate
+    with progress_bar(total, desc, progress, unit="step", unit_scale=True, initial=done,
                       smoothing=0.05) as bar:
         for job in jobs:
             out.append(_chunk_job(job) if on_disk(job) else _chunk_job(job, on_steps=bar.update))
@@ -202,7 +204,8 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
         return TrajectorySet.load(out)
     rewards = np.empty(int(offsets[-1]), dtype=dtype)  # filled chunk by chunk, each freed once copied
     for k, res in enumerate(results):
-        rewards[offsets[k * chunk_size]:offsets[min((k + 1) * chunk_size, n_starts)]] = _chunk_part(res, "rewards")
+        lo, hi = offsets[k * chunk_size], offsets[min((k + 1) * chunk_size, n_starts)]
+        rewards[lo:hi] = _chunk_part(res, "rewards")
         results[k] = None
     return TrajectorySet(rewards, offsets, seeds, dt=dt, meta=meta)
 

@@ -73,7 +73,8 @@ def run_jobs(fn: Callable, items: Sequence, *, engine: str = "joblib", n_jobs: i
     if n_jobs is not None and n_jobs < 1:
         raise InvalidArgument(f"jobs must be >= 1, got {n_jobs}")
     if address is not None and engine in ("serial", "joblib"):
-        raise InvalidArgument(f"--address is for the dask and ray engines; engine {engine!r} runs on this machine")
+        raise InvalidArgument(f"--address is for the dask and ray engines; engine {engine!r} "
+                              "runs on this machine")
     n_jobs = n_jobs or default_jobs()
     if engine == "serial" or (engine == "joblib" and (n_jobs == 1 or len(items) <= 1)):
         out = []

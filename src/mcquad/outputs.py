@@ -118,7 +118,8 @@ def recorded(directory) -> list[Path]:
     """The files recorded in ``directory``'s marker (see :func:`record`)."""
     info = _read_json(Path(directory) / MARKER)
     names = info.get("files", []) if isinstance(info, dict) else []
-    return [Path(directory) / n for n in names if isinstance(n, str) and "/" not in n and n not in ("", ".", "..")]
+    return [Path(directory) / n for n in names
+            if isinstance(n, str) and "/" not in n and n not in ("", ".", "..")]
 
 
 def check_target(out, what: str = "output") -> Path:
@@ -147,7 +148,9 @@ def check_replaceable(path, kind: str) -> None:
     p = check_target(path)
     if not os.path.lexists(p) or is_empty_dir(p) or kind_of(p) == kind:
         return
-    found = "a file" if not p.is_dir() else ("an mcquad " + kind_of(p)) if kind_of(p) else "files mcquad did not write"
+    kind_found = kind_of(p)
+    found = ("a file" if not p.is_dir() else f"an mcquad {kind_found}" if kind_found
+             else "files mcquad did not write")
     raise OutputExists(f"output {str(p)!r} holds {found}; mcquad replaces only its own {kind} directories "
                        "(choose another path, or move it away)")
 

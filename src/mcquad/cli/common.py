@@ -13,7 +13,7 @@ INT64_MAX = 2**63 - 1
 
 
 def integer(lo: int = 0, hi: int = INT64_MAX):
-    """An argparse type: a decimal integer in ``[lo, hi]`` (so huge values are one-line errors, not overflows)."""
+    """An argparse type: a decimal integer in ``[lo, hi]`` (huge ones: one-line errors, not overflows)."""
     def parse(text: str) -> int:
         try:
             value = int(text)
@@ -59,7 +59,10 @@ def add_output_args(p) -> None:
 
 
 def parse_kwargs(pairs: list[str] | None) -> dict:
-    """``["refine=100", "reward=smooth"]`` -> ``{"refine": 100, "reward": "smooth"}`` (values as JSON when they parse)."""
+    """``["refine=100", "reward=smooth"]`` -> ``{"refine": 100, "reward": "smooth"}``.
+
+    Values are read as JSON when they parse, else kept as strings.
+    """
     out = {}
     for item in pairs or []:
         if "=" not in item or not item.split("=", 1)[0]:

@@ -18,7 +18,8 @@ _OPTIONS = {"uniform": ("rule",), "adaptive": ("rule", "accept"), "global": ("ru
 
 def register(sub) -> None:
     p = sub.add_parser("collect", help="collect reward trajectories into a TrajectorySet",
-                       description="Collect S reward trajectories of a policy, start s = reset(seed=seed0+s).")
+                       description="Collect S reward trajectories of a policy, "
+                                   "start s = reset(seed=seed0+s).")
     p.add_argument("env", help="environment id, e.g. mcquad/CartPole-v0")
     p.add_argument("--policy", required=True, help="policy name, e.g. cartpole/drop or dau/Hopper")
     p.add_argument("--n-starts", type=integer(1, MAX_STARTS), required=True, help="number of start states S")
@@ -26,7 +27,8 @@ def register(sub) -> None:
                    help="fine steps per base step (classic control)")
     p.add_argument("--horizon", type=integer(1, MAX_HORIZON), default=None,
                    help="fine steps per trajectory (default: the env's)")
-    p.add_argument("--seed0", type=integer(0, INT64_MAX), default=0, help="reset seed of the first start state")
+    p.add_argument("--seed0", type=integer(0, INT64_MAX), default=0,
+                   help="reset seed of the first start state")
     p.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="extra env keyword argument")
     add_engine_args(p)
     add_output_args(p)
@@ -36,7 +38,8 @@ def register(sub) -> None:
     p.add_argument("data", help="TrajectorySet directory")
     p.add_argument("--method", default="adaptive", help="uniform, adaptive, ... (default adaptive)")
     p.add_argument("--param", type=float, required=True, help="h for uniform, tol for adaptive, ...")
-    p.add_argument("--budget", type=integer(1, MAX_BUDGET), required=True, help="total observations B per trial")
+    p.add_argument("--budget", type=integer(1, MAX_BUDGET), required=True,
+                   help="total observations B per trial")
     p.add_argument("--trials", type=integer(1, MAX_TRIALS), default=100)
     p.add_argument("--seed", type=integer(0, INT64_MAX), default=0)
     p.add_argument("--gamma", type=float, default=1.0)
@@ -58,7 +61,8 @@ def _collect(args) -> int:
                  address=args.address, progress=not args.quiet)
     dt = time.perf_counter() - t0
     steps = int(ts.lengths.sum())
-    print(f"{len(ts)} trajectories, {steps:,} fine steps ({ts.lengths.min():,}..{ts.lengths.max():,} per start) "
+    print(f"{len(ts)} trajectories, {steps:,} fine steps "
+          f"({ts.lengths.min():,}..{ts.lengths.max():,} per start) "
           f"in {dt:.1f} s ({steps / max(dt, 1e-9):,.0f} steps/s) -> {args.out}")
     return 0
 
@@ -82,7 +86,8 @@ def _estimate(args) -> int:
     values, costs = method.per_start(ts, args.param, dt=ts.dt, gamma=args.gamma, **options)
     truth = float(np.mean(quad.full_many(ts, dt=ts.dt, gamma=args.gamma)))
     tr = budgeted_trials(values, costs, args.budget,
-                         trial_generators(args.trials, args.seed, str(args.data), args.method, args.param, args.budget))
+                         trial_generators(args.trials, args.seed, str(args.data), args.method, args.param,
+                                          args.budget))
     ok = tr.feasible
     err = np.abs(tr.estimate[ok] - truth)
     print(f"true value (fine grid)  {truth:.6g}")

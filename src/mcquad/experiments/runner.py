@@ -229,8 +229,8 @@ def _claim(out: Path, run: dict, force: bool) -> None:
     """
     kind = kind_of(out)
     if kind is None and not is_empty_dir(out):
-        raise OutputExists(f"output {str(out)!r} is not empty and holds no mcquad run; a sweep writes only into "
-                           "a new or empty directory or its own output (choose another --out)")
+        raise OutputExists(f"output {str(out)!r} is not empty and holds no mcquad run; a sweep writes "
+                           "only into a new or empty directory or its own output (choose another --out)")
     if kind not in (None, "sweep"):
         raise OutputExists(f"output {str(out)!r} holds an mcquad {kind}, not a sweep (choose another --out)")
     stamp = out / "run.json"
@@ -241,7 +241,8 @@ def _claim(out: Path, run: dict, force: bool) -> None:
     if old is not None and old != run:
         finished = (out / "results.parquet").exists() or any((out / "parts").rglob("*.parquet"))
         if finished and not force:
-            raise OutputExists(f"output {str(out)!r} already holds a different run (use --force to replace it)")
+            raise OutputExists(f"output {str(out)!r} already holds a different run "
+                               "(use --force to replace it)")
         shutil.rmtree(out / "parts", ignore_errors=True)
         for f in [out / "results.parquet", out / "manifest.json", *recorded(out)]:
             f.unlink(missing_ok=True)
