@@ -36,7 +36,10 @@ def _die_with(parent: int) -> None:
     Without it, a joblib/loky worker whose parent was SIGKILLed keeps running its
     job and writing results.  Only a direct child of ``parent`` arms the signal,
     so jobs run in the dispatching process itself (or on another machine) are
-    left alone.  Elsewhere than Linux this is a no-op.
+    left alone.  Elsewhere than Linux this is a no-op.  (The kernel sends the
+    signal when the *thread* that started the worker ends; loky starts workers
+    from the dispatching thread or its pool's manager thread, which live as
+    long as the pool.)
     """
     if parent in _GUARDED or os.getppid() != parent or not sys.platform.startswith("linux"):
         return

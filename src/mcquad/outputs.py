@@ -127,7 +127,7 @@ def check_target(out, what: str = "output") -> Path:
 
     Refused: an empty name, a NUL, a regular file (or anything but a
     directory) at ``out`` or at one of its ancestors.  Whether the directory
-    can really be created is found by :func:`make_dirs`.
+    can really be created is found by :func:`made_dirs`.
     """
     s = str(out)
     if not s or "\0" in s:
