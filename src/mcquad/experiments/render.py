@@ -16,6 +16,7 @@ import pandas as pd
 
 from .. import plotting
 from ..errors import DataError
+from ..outputs import record
 from . import figures, stats, tables
 from .methods import get_method
 
@@ -77,8 +78,17 @@ def _and(names) -> str:
 
 
 def render(out, *, n_boot: int = 2000) -> dict:
-    """Write the figure (PNG + PDF) and ``report.md`` for the sweep in ``out``; returns the paths."""
-    out = Path(out)
+    """Write the figure (PNG + PDF) and ``report.md`` for the sweep in ``out``; returns the paths.
+
+    The files are recorded in the output's marker, so a run that replaces this
+    one (``--force``) removes them too.
+    """
+    paths = _render(Path(out), n_boot)
+    record(out, *paths["figure"], paths["report"], paths["summary"], *paths.get("tables", []))
+    return paths
+
+
+def _render(out: Path, n_boot: int) -> dict:
     df, manifest = load_run(out)
     summary = stats.summarise(df, n_boot=n_boot)
     summary.to_csv(out / "summary.csv", index=False)
@@ -161,4 +171,4 @@ def render_compare(out: Path, df: pd.DataFrame, manifest: dict, summary: pd.Data
     for env in envs:
         md += [f"### {env}", "", tables.cell_table(summary, env), ""]
     (out / "report.md").write_text("\n".join(md))
-    return _written(out, paths)
+    return {**_written(out, paths), "tables": [str(out / "compare.csv")]}

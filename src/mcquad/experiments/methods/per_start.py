@@ -29,7 +29,7 @@ def _adaptive(ts, tol, *, dt, gamma, **options):
 
 
 def _global(ts, max_points, *, dt, gamma, **options):
-    return quad.global_adaptive_many(ts, max_points=int(max_points), dt=dt, gamma=gamma, **options)
+    return quad.global_adaptive_many(ts, max_points=max_points, dt=dt, gamma=gamma, **options)  # validated there
 
 
 def _causal(ts, tol, *, dt, gamma, **options):
