@@ -396,8 +396,8 @@ def test_labels_cannot_lead_outside_the_output(tmp_path, field, value):
     out = tmp_path / "a" / "out"
     with pytest.raises(InvalidArgument):
         run_sweep(load_spec(spec), out, engine="serial", progress=False)
-    assert sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*")
-                  if not p.is_relative_to(out)) == ["a", "evil.toml"]
+    outside = {str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*") if not p.is_relative_to(out)}
+    assert outside <= {"a", "evil.toml"}  # the spec is refused when loaded, before anything is made
 
 
 @pytest.mark.parametrize("parts", [("..",), ("a/../..",), ("/etc",), ("",), (".",), ("a\0b",), ("x" * 256,)])
