@@ -30,7 +30,9 @@ from . import simpson as _simpson  # noqa: F401,E402  (registers the "simpson" r
 from .causal import causal, causal_many
 from .global_adaptive import global_adaptive, global_adaptive_many
 from .schedule import fixed, fixed_many
+from .neighbour import neighbour, neighbour_many
 
 __all__ = ["QuadResult", "full", "uniform", "adaptive", "full_many", "uniform_many", "adaptive_many",
            "uniform_many_hs", "adaptive_many_tols", "h_hat", "RULES", "Rule", "register_rule", "get_rule",
-           "global_adaptive", "global_adaptive_many", "causal", "causal_many", "fixed", "fixed_many"]
+           "global_adaptive", "global_adaptive_many", "causal", "causal_many", "fixed", "fixed_many",
+           "neighbour", "neighbour_many"]

@@ -1,0 +1,344 @@
+"""Neighbour refinement: global refinement by a curvature estimate from adjacent intervals, valued by cubics.
+
+A sampler over one trajectory ``r[0..L-1]`` (rates at ``t_i = i*dt``, weights
+``w_i = gamma**(i*dt)``, integrand ``y_i = w_i r_i``).  It keeps the observed
+indices as a sorted list (pivots) and the intervals between adjacent pivots.
+
+**Local model.**  For an interval ``[a, b]`` (``H = b - a`` samples) with a
+further observed index ``c`` outside it, write ``t = (x - a)/H`` and take the
+divided differences of ``y`` over the nodes ``t = 0, 1, (c - a)/H, ...``.  The
+interpolating polynomial ``p`` through the interval's ends and ``m`` such
+neighbours gives the interval's share of G (the trapezoid over *every* sample
+in ``[a, b]``) as the trapezoid sum of ``p`` at unit spacing, which by
+Euler-Maclaurin is exactly ``∫_a^b p + (p'(b) - p'(a))/12`` for a cubic::
+
+    Λ = T + dt * (d2 (1/H - H)/6 + d3 (H (t2/6 - 1/12) + (1 - 2 t2)/(12 H)))
+
+with ``T = H dt (y_a + y_b)/2`` the interval's trapezoid, ``d2 = y[0, 1, t2]``
+and ``d3 = y[0, 1, t2, t3]`` (``d3 = 0`` for the quadratic).  ``H == 1`` gives
+``Λ == T``: an interval whose samples are all observed is exact.
+
+**Error indicator** (what decides where to look next).  For each neighbour
+that exists, the left one ``prv(a)`` and the right one ``nxt(b)``, the
+quadratic through it and the interval's ends estimates the trapezoid's error
+on the interval, ``e = dt |d2| (H - 1/H)/6`` (``≈ H^3 |y''| dt / 12``); the
+interval's indicator is the mean over its one or two neighbours (0 when
+``H <= 1``).  This is a curvature loss, as python-adaptive's Learner1D uses,
+but in value units (reward x time) and so comparable between intervals: an
+interval split in two halves its length and cuts its share of the error
+about 4-fold, so the largest indicator is also the largest expected gain per
+point.
+
+**Algorithm.**  Observe ``0`` and ``L-1`` (and ``(L-1)//2`` when the budget
+allows 3 points and ``L >= 3``); then repeatedly pick the interval with the
+largest indicator (ties: the leftmost) among those with ``H >= 2`` and observe
+its midpoint ``(a + b)//2``, recomputing the indicators of the four intervals
+whose neighbours changed, until (checked before each observation) no interval
+has ``H >= 2``, ``n == max_points``, or ``tol > 0`` and the sum of the
+indicators is ``<= tol`` (a running sum; the indicator estimates the
+trapezoid's error, so as a bound on the cubic's error it is conservative).
+``tol = None`` (or 0) never stops on the tolerance, so ``max_points >= L``
+(or None) observes every sample.  Each step observes exactly one new index,
+so ``n_points == min(max_points, L)`` whenever the tolerance does not stop it.
+
+**Value** (``rule``), over the observed pivots, each read once:
+
+- ``"cubic"`` (default): the sum of ``Λ`` over the intervals, with the cubic
+  through the interval's ends, its left and its right neighbour (at the ends
+  of the trajectory the two nearest neighbours on the one side; the quadratic
+  when only 3 pivots exist, the trapezoid with 2).  Exact against G for
+  reward rates that are cubic polynomials of the index.
+- ``"trapezoid"``: the trapezoid over the pivots (the paper's estimate).
+- ``"simpson"``: the composite Simpson of :mod:`.simpson` over the pivots.
+
+Every reward is read through :func:`_values` (indices in, weighted rates
+out), once per observed index.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numba
+import numpy as np
+
+from ..errors import InvalidArgument
+from .global_adaptive import _heap_pop, _heap_push
+from .simpson import _composite, use_parallel
+from .validate import validate
+
+_jit = numba.njit(cache=True, nogil=True)
+
+RULE_CODES = {"cubic": 0, "trapezoid": 1, "simpson": 2}
+
+
+@_jit
+def _values(r, idx, dt, gamma):
+    """The weighted rates ``w_i r_i`` (float64) at the indices ``idx`` (int64 array): the one reward read."""
+    out = np.empty(idx.shape[0], np.float64)
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        x = np.float64(r[i])
+        out[k] = x if gamma == 1.0 else gamma ** (i * dt) * x
+    return out
+
+
+@_jit
+def _d2(a, b, c, ya, yb, yc):
+    """Second divided difference of y over t = 0 (a), 1 (b), (c - a)/(b - a) (c outside [a, b])."""
+    H = b - a
+    t2 = (c - a) / H
+    return ((yc - yb) / (t2 - 1.0) - (yb - ya)) / t2
+
+
+@_jit
+def _cubic_share(a, b, c, d, ya, yb, yc, yd, dt, m):
+    """Λ of the module docstring for [a, b] with m extra nodes (0: c, d unused; 1: c; 2: c and d)."""
+    H = b - a
+    T = H * dt * (ya + yb) / 2
+    if m == 0 or H == 1:
+        return T
+    t2 = (c - a) / H
+    f01 = yb - ya
+    f12 = (yc - yb) / (t2 - 1.0)
+    d2 = (f12 - f01) / t2
+    corr = d2 * (1.0 / H - H) / 6.0
+    if m == 2:
+        t3 = (d - a) / H
+        f23 = (yd - yc) / (t3 - t2)
+        f123 = (f23 - f12) / (t3 - 1.0)
+        d3 = (f123 - d2) / t3
+        corr += d3 * (H * (t2 / 6.0 - 1.0 / 12.0) + (1.0 - 2.0 * t2) / (12.0 * H))
+    return T + dt * corr
+
+
+@_jit
+def _indicator(a, b, last, prv, nxt, y, dt):
+    """The error indicator of [a, b] (module docstring); 0 when b - a <= 1."""
+    H = b - a
+    if H <= 1:
+        return 0.0
+    s = 0.0
+    k = 0
+    if a > 0:
+        p = prv[a]
+        s += abs(_d2(a, b, p, y[a], y[b], y[p]))
+        k += 1
+    if b < last:
+        q = nxt[b]
+        s += abs(_d2(a, b, q, y[a], y[b], y[q]))
+        k += 1
+    if k == 0:
+        return 0.0
+    return dt * (s / k) * (H - 1.0 / H) / 6.0
+
+
+@_jit
+def _observe(r, i, dt, gamma, y):
+    one = np.empty(1, np.int64)
+    one[0] = i
+    y[i] = _values(r, one, dt, gamma)[0]
+
+
+@_jit
+def _update(a, last, prv, nxt, y, dt, err, ver, esum, he, hi, hj, hv, size):
+    """Recompute the indicator of the interval starting at pivot a and push it (lazy deletion by version)."""
+    b = nxt[a]
+    e = _indicator(a, b, last, prv, nxt, y, dt)
+    esum += e - err[a]
+    err[a] = e
+    ver[a] += 1
+    if b - a >= 2:
+        size = _heap_push(he, hi, hj, hv, size, e, a, ver[a], 0.0)
+    return esum, size
+
+
+@_jit
+def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
+    """One trajectory: (value, n_points); the sorted pivots into ``piv`` when ``record``.
+
+    ``max_points`` is already clipped to [2, L]; ``piv`` holds >= max_points entries.
+    """
+    L = r.shape[0]
+    if L == 1:
+        if record:
+            piv[0] = 0
+        return 0.0, 1
+    last = L - 1
+    prv = np.empty(L, np.int64)
+    nxt = np.empty(L, np.int64)
+    y = np.empty(L, np.float64)
+    err = np.empty(L, np.float64)
+    ver = np.empty(L, np.int64)
+    start = np.empty(3 if (max_points >= 3 and L >= 3) else 2, np.int64)
+    start[0] = 0
+    start[-1] = last
+    if start.shape[0] == 3:
+        start[1] = last // 2
+    ys = _values(r, start, dt, gamma)
+    n = start.shape[0]
+    for k in range(n):
+        i = start[k]
+        y[i] = ys[k]
+        err[i] = 0.0
+        ver[i] = 0
+        if k > 0:
+            prv[i] = start[k - 1]
+        if k < n - 1:
+            nxt[i] = start[k + 1]
+    cap = 4 * max_points + 8
+    he = np.empty(cap, np.float64)
+    hi = np.empty(cap, np.int64)
+    hj = np.empty(cap, np.int64)
+    hv = np.empty(cap, np.float64)
+    size = 0
+    esum = 0.0
+    for k in range(n - 1):
+        esum, size = _update(start[k], last, prv, nxt, y, dt, err, ver, esum, he, hi, hj, hv, size)
+    while n < max_points and not (tol > 0.0 and esum <= tol):
+        while size > 0 and hj[0] != ver[hi[0]]:  # drop stale entries
+            size = _heap_pop(he, hi, hj, hv, size)
+        if size == 0:
+            break
+        a = hi[0]
+        size = _heap_pop(he, hi, hj, hv, size)
+        b = nxt[a]
+        c = (a + b) // 2
+        _observe(r, c, dt, gamma, y)
+        n += 1
+        nxt[a] = c
+        prv[c] = a
+        nxt[c] = b
+        prv[b] = c
+        err[c] = 0.0
+        ver[c] = 0
+        if a > 0:
+            esum, size = _update(prv[a], last, prv, nxt, y, dt, err, ver, esum, he, hi, hj, hv, size)
+        esum, size = _update(a, last, prv, nxt, y, dt, err, ver, esum, he, hi, hj, hv, size)
+        esum, size = _update(c, last, prv, nxt, y, dt, err, ver, esum, he, hi, hj, hv, size)
+        if b < last:
+            esum, size = _update(b, last, prv, nxt, y, dt, err, ver, esum, he, hi, hj, hv, size)
+        if size + 4 > cap:  # compact: keep the live entries only
+            m = 0
+            for k in range(size):
+                if hj[k] == ver[hi[k]]:
+                    he[m], hi[m], hj[m], hv[m] = he[k], hi[k], hj[k], hv[k]
+                    m += 1
+            size = 0
+            for k in range(m):
+                size = _heap_push(he, hi, hj, hv, size, he[k], hi[k], hj[k], 0.0)
+    p = np.empty(n, np.int64)
+    i = 0
+    for k in range(n):
+        p[k] = i
+        if i < last:
+            i = nxt[i]
+    if record:
+        piv[:n] = p
+    if rule == 2:
+        return _composite(y, p, n, dt, 1.0), n  # y is already weighted
+    s = 0.0
+    for k in range(n - 1):
+        a = p[k]
+        b = p[k + 1]
+        if rule == 1 or n == 2:
+            s += (b - a) * dt * (y[a] + y[b]) / 2
+            continue
+        if n == 3:  # the quadratic through all three pivots
+            c = p[2] if k == 0 else p[0]
+            s += _cubic_share(a, b, c, c, y[a], y[b], y[c], y[c], dt, 1)
+            continue
+        if k == 0:
+            c, d = p[2], p[3]
+        elif k == n - 2:
+            c, d = p[k - 1], p[k - 2]
+        else:
+            c, d = p[k - 1], p[k + 2]
+        s += _cubic_share(a, b, c, d, y[a], y[b], y[c], y[d], dt, 2)
+    return s, n
+
+
+@_jit
+def _many_serial(rewards, offsets, tol, max_points, dt, gamma, rule):
+    S = offsets.shape[0] - 1
+    values = np.empty(S, np.float64)
+    counts = np.empty(S, np.int64)
+    dummy = np.empty(1, np.int64)
+    for s in range(S):
+        r = rewards[offsets[s]:offsets[s + 1]]
+        mp = min(max_points, r.shape[0])
+        values[s], counts[s] = _neighbour_core(r, tol, mp, dt, gamma, rule, False, dummy)
+    return values, counts
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _many_parallel(rewards, offsets, tol, max_points, dt, gamma, rule):
+    S = offsets.shape[0] - 1
+    values = np.empty(S, np.float64)
+    counts = np.empty(S, np.int64)
+    dummy = np.empty(1, np.int64)  # never written: record is False
+    for s in numba.prange(S):
+        r = rewards[offsets[s]:offsets[s + 1]]
+        mp = min(max_points, r.shape[0])
+        values[s], counts[s] = _neighbour_core(r, tol, mp, dt, gamma, rule, False, dummy)
+    return values, counts
+
+
+# -- public functions ---------------------------------------------------------------------------
+
+def _check(tol, max_points, rule):
+    """(tol as float, max_points as int or None, rule code); InvalidArgument naming the argument."""
+    name = getattr(rule, "name", rule)
+    if not isinstance(name, str) or name not in RULE_CODES:
+        valid = ", ".join(repr(k) for k in RULE_CODES)
+        raise InvalidArgument(f"rule {rule!r} is not supported by neighbour (valid: {valid})")
+    if tol is None and max_points is None:
+        raise InvalidArgument("neighbour needs tol or max_points (got neither)")
+    tol = 0.0 if tol is None else validate(tol=tol).tol
+    if max_points is not None:
+        if isinstance(max_points, numbers.Real) and not isinstance(max_points, numbers.Integral) \
+                and math.isfinite(max_points) and float(max_points).is_integer():
+            max_points = int(max_points)  # 40.0 is accepted as 40, as h is; 40.5 is not
+        bad = isinstance(max_points, (bool, np.bool_)) or not isinstance(max_points, numbers.Integral)
+        if bad or max_points < 2:
+            raise InvalidArgument(f"max_points must be an integer >= 2, got {max_points!r}")
+        max_points = int(max_points)
+    return tol, max_points, RULE_CODES[name]
+
+
+def neighbour(rewards, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cubic"):
+    """Neighbour refinement of one trajectory (see the module docstring).
+
+    rewards : (L,) reward rate at ``t_i = i*dt``; max_points : int point budget
+    (>= 2; >= L means no limit) or None; tol : >= 0 target for the sum of the
+    error indicators, in value units (reward x time), or None; at least one of
+    the two is required.  rule : ``"cubic"``, ``"trapezoid"`` or ``"simpson"``,
+    the value over the pivots (the pivots do not depend on it).
+    Returns a :class:`~mcquad.quadrature.QuadResult` (``n_points == len(pivots)``).
+    """
+    from .core import QuadResult
+
+    a = validate(rewards=rewards, dt=dt, gamma=gamma)
+    tol, max_points, code = _check(tol, max_points, rule)
+    L = a.rewards.shape[0]
+    mp = L if max_points is None else min(max_points, L)
+    piv = np.empty(mp, np.int64)
+    value, n = _neighbour_core(a.rewards, tol, mp, a.dt, a.gamma, code, True, piv)
+    return QuadResult(float(value), int(n), piv[:n].copy())
+
+
+def neighbour_many(trajectories, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cubic",
+                   parallel=False):
+    """Neighbour refinement of S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
+
+    trajectories : a TrajectorySet, a sequence of 1-D reward arrays, or an (S, L)
+    array; ``max_points`` is per trajectory.  Equal to :func:`neighbour` one
+    trajectory at a time (bitwise), whether ``parallel`` or not.
+    """
+    a = validate(trajectories=trajectories, dt=dt, gamma=gamma)
+    tol, max_points, code = _check(tol, max_points, rule)
+    rg = a.ragged
+    mp = np.iinfo(np.int64).max if max_points is None else max_points
+    kernel = _many_parallel if use_parallel(parallel) else _many_serial
+    return kernel(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, code)
