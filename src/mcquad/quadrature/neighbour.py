@@ -18,16 +18,25 @@ with ``T = H dt (y_a + y_b)/2`` the interval's trapezoid, ``d2 = y[0, 1, t2]``
 and ``d3 = y[0, 1, t2, t3]`` (``d3 = 0`` for the quadratic).  ``H == 1`` gives
 ``Λ == T``: an interval whose samples are all observed is exact.
 
-**Error indicator** (what decides where to look next).  For each neighbour
-that exists, the left one ``prv(a)`` and the right one ``nxt(b)``, the
-quadratic through it and the interval's ends estimates the trapezoid's error
-on the interval, ``e = dt |d2| (H - 1/H)/6`` (``≈ H^3 |y''| dt / 12``); the
-interval's indicator is the mean over its one or two neighbours (0 when
-``H <= 1``).  This is a curvature loss, as python-adaptive's Learner1D uses,
-but in value units (reward x time) and so comparable between intervals: an
-interval split in two halves its length and cuts its share of the error
-about 4-fold, so the largest indicator is also the largest expected gain per
-point.
+**Error indicator** (what decides where to look next), in value units
+(reward x time), so comparable between intervals.  With ``T`` the
+interval's trapezoid, ``Λl``/``Λr`` the quadratic's ``Λ`` through its ends and
+its left neighbour ``prv(a)`` / right neighbour ``nxt(b)``, and ``Λ4`` the
+cubic through all four::
+
+    e2 = (|Λl - T| + |Λr - T|) / 2        the trapezoid's error, ≈ H^3 |y''| dt / 12
+    e3 = (|Λ4 - Λl| + |Λ4 - Λr|) / 2      the quadratics' error, ∝ H^4 |y'''| dt
+    e  = sqrt(e2 * e3)
+
+At the two ends of the trajectory (one neighbour only) ``e = |Λl - T|`` or
+``|Λr - T|``; ``e = 0`` when ``H <= 1``.  ``e2`` alone is a curvature loss (as
+python-adaptive's Learner1D uses): robust with few points, but it places
+points for the trapezoid; ``e3`` alone tracks the higher-order value better
+with many points but is fooled by coincidences with few.  Their geometric
+mean was measured best of these over 5-200 points per trajectory on
+CartPole-smooth and Pendulum rewards (benchmarks/peers.py).  Splitting an
+interval cuts its error several-fold, so the largest indicator is also about
+the largest expected gain per point.
 
 **Algorithm.**  Observe ``0`` and ``L-1`` (and ``(L-1)//2`` when the budget
 allows 3 points and ``L >= 3``); then repeatedly pick the interval with the
@@ -116,22 +125,25 @@ def _cubic_share(a, b, c, d, ya, yb, yc, yd, dt, m):
 @_jit
 def _indicator(a, b, last, prv, nxt, y, dt):
     """The error indicator of [a, b] (module docstring); 0 when b - a <= 1."""
-    H = b - a
-    if H <= 1:
+    if b - a <= 1:
         return 0.0
-    s = 0.0
-    k = 0
+    T = (b - a) * dt * (y[a] + y[b]) / 2
+    if a > 0 and b < last:
+        p = prv[a]
+        q = nxt[b]
+        ql = _cubic_share(a, b, p, p, y[a], y[b], y[p], y[p], dt, 1)
+        qr = _cubic_share(a, b, q, q, y[a], y[b], y[q], y[q], dt, 1)
+        c4 = _cubic_share(a, b, p, q, y[a], y[b], y[p], y[q], dt, 2)
+        e2 = (abs(ql - T) + abs(qr - T)) / 2
+        e3 = (abs(c4 - ql) + abs(c4 - qr)) / 2
+        return math.sqrt(e2 * e3)
     if a > 0:
         p = prv[a]
-        s += abs(_d2(a, b, p, y[a], y[b], y[p]))
-        k += 1
+        return abs(_cubic_share(a, b, p, p, y[a], y[b], y[p], y[p], dt, 1) - T)
     if b < last:
         q = nxt[b]
-        s += abs(_d2(a, b, q, y[a], y[b], y[q]))
-        k += 1
-    if k == 0:
-        return 0.0
-    return dt * (s / k) * (H - 1.0 / H) / 6.0
+        return abs(_cubic_share(a, b, q, q, y[a], y[b], y[q], y[q], dt, 1) - T)
+    return 0.0
 
 
 @_jit

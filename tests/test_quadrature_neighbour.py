@@ -1,0 +1,271 @@
+"""Tests of neighbour refinement (mcquad.quadrature.neighbour).
+
+The compiled sampler is compared with a slow, obvious pure-Python reference of
+the same algorithm (a sorted list of pivots, every indicator recomputed at
+every step, the same expressions), with polynomials it must integrate exactly
+against G, with smooth analytic signals, and with the existing fixed-schedule
+rules on the pivots it chose.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from reference import signals
+
+from mcquad import quadrature as q
+from mcquad.errors import InvalidArgument
+
+LENGTHS = (1, 2, 3, 4, 5, 6, 7, 9, 17, 100, 1000)
+SETTINGS = [(1.0, 1.0), (0.01, 1.0), (3.0, 0.999), (1.0, 0.9)]
+
+
+# -- the slow reference --------------------------------------------------------------------------
+
+def _lam(a, b, nodes, y, dt):
+    """Λ of the module docstring: the trapezoid sum at unit spacing of the polynomial through
+    (a, b, *nodes) over [a, b] (nodes: 0, 1 or 2 extra indices)."""
+    H = b - a
+    T = H * dt * (y[a] + y[b]) / 2
+    if not nodes or H == 1:
+        return T
+    c = nodes[0]
+    t2 = (c - a) / H
+    f01 = y[b] - y[a]
+    f12 = (y[c] - y[b]) / (t2 - 1.0)
+    d2 = (f12 - f01) / t2
+    corr = d2 * (1.0 / H - H) / 6.0
+    if len(nodes) == 2:
+        d = nodes[1]
+        t3 = (d - a) / H
+        f23 = (y[d] - y[c]) / (t3 - t2)
+        f123 = (f23 - f12) / (t3 - 1.0)
+        d3 = (f123 - d2) / t3
+        corr += d3 * (H * (t2 / 6.0 - 1.0 / 12.0) + (1.0 - 2.0 * t2) / (12.0 * H))
+    return T + dt * corr
+
+
+def _indicator(P, k, y, dt):
+    a, b = P[k], P[k + 1]
+    if b - a <= 1:
+        return 0.0
+    T = (b - a) * dt * (y[a] + y[b]) / 2
+    left, right = k > 0, k + 2 < len(P)
+    if left and right:
+        p, r = P[k - 1], P[k + 2]
+        ql, qr, c4 = _lam(a, b, [p], y, dt), _lam(a, b, [r], y, dt), _lam(a, b, [p, r], y, dt)
+        return math.sqrt((abs(ql - T) + abs(qr - T)) / 2 * ((abs(c4 - ql) + abs(c4 - qr)) / 2))
+    if left:
+        return abs(_lam(a, b, [P[k - 1]], y, dt) - T)
+    if right:
+        return abs(_lam(a, b, [P[k + 2]], y, dt) - T)
+    return 0.0
+
+
+def neighbour_ref(r, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cubic"):
+    """(value, pivots) by the module docstring's algorithm, O(n^2), reading r only at the pivots."""
+    L = len(r)
+    y = {}
+
+    def observe(i):
+        x = float(r[i])
+        y[i] = x if gamma == 1.0 else gamma ** (i * dt) * x
+
+    observe(0)
+    if L == 1:
+        return 0.0, [0]
+    mp = L if max_points is None else min(max_points, L)
+    P = [0, L - 1] if mp < 3 or L < 3 else [0, (L - 1) // 2, L - 1]
+    for i in P[1:]:
+        observe(i)
+    tol = tol or 0.0
+    while len(P) < mp:
+        errs = [_indicator(P, k, y, dt) for k in range(len(P) - 1)]
+        if tol > 0 and sum(errs) <= tol:
+            break
+        cand = [k for k in range(len(P) - 1) if P[k + 1] - P[k] >= 2]
+        if not cand:
+            break
+        k = max(cand, key=lambda k: (errs[k], -P[k]))  # largest; ties: leftmost
+        c = (P[k] + P[k + 1]) // 2
+        observe(c)
+        P.insert(k + 1, c)
+    n = len(P)
+    if rule == "simpson":
+        return q.fixed(_dense(y, L), P, dt=dt, rule="simpson").value, P  # y is already weighted
+    s = 0.0
+    for k in range(n - 1):
+        a, b = P[k], P[k + 1]
+        if rule == "trapezoid" or n == 2:
+            s += (b - a) * dt * (y[a] + y[b]) / 2
+        elif n == 3:
+            s += _lam(a, b, [P[2] if k == 0 else P[0]], y, dt)
+        elif k == 0:
+            s += _lam(a, b, [P[2], P[3]], y, dt)
+        elif k == n - 2:
+            s += _lam(a, b, [P[k - 1], P[k - 2]], y, dt)
+        else:
+            s += _lam(a, b, [P[k - 1], P[k + 2]], y, dt)
+    return s, P
+
+
+def _dense(y, L):
+    """The observed weighted values at their indices, 0 elsewhere (never read by Simpson)."""
+    out = np.zeros(L)
+    for i, v in y.items():
+        out[i] = v
+    return out
+
+
+# -- against the reference -----------------------------------------------------------------------
+
+@pytest.mark.parametrize("L", LENGTHS)
+@pytest.mark.parametrize("dt,gamma", SETTINGS)
+def test_matches_reference(L, dt, gamma):
+    rng = np.random.default_rng(L)
+    for name, r in signals(rng, L).items():
+        for mp in (2, 3, 4, 5, 9, 33, L + 5):
+            res = q.neighbour(r, max_points=mp, dt=dt, gamma=gamma)
+            value, piv = neighbour_ref(r, max_points=mp, dt=dt, gamma=gamma)
+            assert res.pivots.tolist() == piv, (name, mp)
+            assert res.value == pytest.approx(value, rel=1e-12, abs=1e-12 * dt), (name, mp)
+
+
+@pytest.mark.parametrize("rule", ["trapezoid", "simpson"])
+def test_rules_match_reference_and_fixed_schedule(rule):
+    rng = np.random.default_rng(5)
+    for L in (2, 3, 5, 17, 500):
+        for name, r in signals(rng, L).items():
+            for mp in (2, 3, 6, 40):
+                res = q.neighbour(r, max_points=mp, rule=rule, dt=0.5, gamma=0.99)
+                value, piv = neighbour_ref(r, max_points=mp, rule=rule, dt=0.5, gamma=0.99)
+                assert res.pivots.tolist() == piv
+                assert res.value == pytest.approx(value, rel=1e-12, abs=1e-12)
+                # the pivots do not depend on the rule; the value is the rule over them
+                cubic = q.neighbour(r, max_points=mp, dt=0.5, gamma=0.99)
+                assert res.pivots.tolist() == cubic.pivots.tolist()
+                fixed = q.fixed(r, res.pivots, rule=rule, dt=0.5, gamma=0.99).value
+                assert res.value == pytest.approx(fixed, rel=1e-12, abs=1e-12)
+
+
+def test_tolerance_matches_reference_and_stops_earlier_for_larger_tol():
+    rng = np.random.default_rng(2)
+    r = signals(rng, 3000)["smooth"]
+    counts = []
+    for tol in (1e1, 1e-1, 1e-3, 1e-5):
+        res = q.neighbour(r, tol=tol)
+        value, piv = neighbour_ref(r, tol=tol)
+        assert res.pivots.tolist() == piv
+        assert res.value == pytest.approx(value, rel=1e-12)
+        counts.append(res.n_points)
+        both = q.neighbour(r, tol=tol, max_points=res.n_points - 1)
+        assert both.n_points == res.n_points - 1  # the budget binds first
+    assert counts == sorted(counts) and counts[0] < counts[-1]
+
+
+# -- exactness and convergence -------------------------------------------------------------------
+
+@pytest.mark.parametrize("dt", [1.0, 0.02])
+def test_exact_for_cubic_rates_against_G(dt):
+    """Λ is the trapezoid sum of the interpolating cubic: exact against G for cubic rates."""
+    x = np.arange(2001.0)
+    polys = {1: 3.0 - 0.002 * x, 2: (x - 700.0) ** 2 / 1e6, 3: ((x - 300.0) / 1000) ** 3 - (x / 2000) ** 2}
+    for deg, r in polys.items():
+        G = q.full(r, dt=dt)
+        for mp in range(max(deg + 1, 2), 40):
+            res = q.neighbour(r, max_points=mp, dt=dt)
+            assert res.value == pytest.approx(G, rel=1e-11, abs=1e-11), (deg, mp)
+    quartic = ((x - 1000.0) / 1000) ** 4
+    assert q.neighbour(quartic, max_points=30).value != pytest.approx(q.full(quartic), rel=1e-11)
+
+
+@pytest.mark.parametrize("f", [np.sin, np.exp, lambda t: 1.0 / (1.0 + t * t)])
+def test_converges_to_G_on_smooth_signals(f):
+    r = f(np.linspace(0.0, 3.0, 20001))
+    G = q.full(r)
+    errs = [abs(q.neighbour(r, max_points=n).value - G) for n in (9, 33, 129)]
+    assert errs[0] < 1e-3 * abs(G)
+    assert errs[1] < errs[0] / 20 and errs[2] < errs[1] / 20  # high order: 4x the points, > 20x smaller
+    # better than the uniform trapezoid on as many points (sin, exp: > 600x; this Runge-like one: 5x)
+    assert errs[1] < abs(q.uniform(r, (len(r) - 1) // 32).value - G) / 4
+
+
+def test_every_sample_observed_without_limit():
+    rng = np.random.default_rng(3)
+    for name, r in signals(rng, 300).items():
+        res = q.neighbour(r, max_points=10_000)
+        assert res.pivots.tolist() == list(range(300)), name
+        assert res.value == pytest.approx(q.full(r), rel=1e-12, abs=1e-12)
+        assert q.neighbour(r, tol=0.0).n_points == 300
+
+
+# -- accounting ----------------------------------------------------------------------------------
+
+def test_reads_only_the_pivots():
+    """Changing every unobserved sample changes nothing: each index read is a pivot (charged)."""
+    rng = np.random.default_rng(4)
+    r = signals(rng, 5000)["smooth"]
+    for mp in (2, 3, 7, 64, 300):
+        for rule in ("cubic", "trapezoid", "simpson"):
+            res = q.neighbour(r, max_points=mp, rule=rule)
+            other = np.full_like(r, 1e9)
+            other[res.pivots] = r[res.pivots]
+            again = q.neighbour(other, max_points=mp, rule=rule)
+            assert again.value == res.value and again.pivots.tolist() == res.pivots.tolist()
+
+
+@pytest.mark.parametrize("L", LENGTHS)
+def test_point_accounting(L):
+    rng = np.random.default_rng(L + 1)
+    for name, r in signals(rng, L).items():
+        for mp in (2, 3, 4, 10, 100, 10_000):
+            res = q.neighbour(r, max_points=mp)
+            p = res.pivots
+            assert res.n_points == len(p) == min(mp, L)
+            assert p[0] == 0 and p[-1] == L - 1
+            assert np.all(np.diff(p) > 0)
+
+
+def test_short_trajectories():
+    assert q.neighbour([2.0], max_points=5).value == 0.0
+    assert q.neighbour([2.0], max_points=5).pivots.tolist() == [0]
+    res = q.neighbour([1.0, 3.0], max_points=2, dt=0.5)
+    assert (res.value, res.pivots.tolist()) == (1.0, [0, 1])
+    r = [1.0, 5.0, 2.0]
+    two = q.neighbour(r, max_points=2)
+    assert (two.value, two.pivots.tolist()) == (3.0, [0, 2])  # the trapezoid over the ends
+    three = q.neighbour(r, max_points=3)
+    assert three.pivots.tolist() == [0, 1, 2] and three.value == q.full(r)
+
+
+# -- batch form ----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("parallel", [False, True])
+def test_many_equals_single(parallel):
+    rng = np.random.default_rng(6)
+    trajs = [signals(rng, L)[k] for L in (1, 2, 3, 50, 999) for k in ("smooth", "noise", "float32")]
+    for kw in ({"max_points": 17}, {"tol": 1e-2}, {"tol": 1e-2, "max_points": 9, "rule": "simpson"},
+               {"max_points": 5, "rule": "trapezoid", "dt": 0.1, "gamma": 0.95}):
+        values, counts = q.neighbour_many(trajs, parallel=parallel, **kw)
+        single = [q.neighbour(r, **kw) for r in trajs]
+        assert values.tolist() == [s.value for s in single]
+        assert counts.tolist() == [s.n_points for s in single]
+
+
+def test_bad_arguments_are_one_clear_error():
+    r = np.ones(10)
+    cases = [({"max_points": 1}, "max_points"), ({"max_points": 2.5}, "max_points"),
+             ({"max_points": True}, "max_points"), ({}, "tol or max_points"), ({"tol": -1.0}, "tol"),
+             ({"max_points": 5, "rule": "bogus"}, "rule"), ({"max_points": 5, "dt": 0.0}, "dt"),
+             ({"max_points": 5, "gamma": 1.5}, "gamma")]
+    for kw, word in cases:
+        with pytest.raises(InvalidArgument, match=word):
+            q.neighbour(r, **kw)
+        with pytest.raises(InvalidArgument, match=word):
+            q.neighbour_many([r], **kw)
+    with pytest.raises(InvalidArgument, match="finite"):
+        q.neighbour([1.0, np.nan, 2.0], max_points=3)
+    assert q.neighbour(r, max_points=4.0).n_points == 4
