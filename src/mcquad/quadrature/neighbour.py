@@ -61,7 +61,10 @@ so ``n_points == min(max_points, L)`` whenever the tolerance does not stop it.
 - ``"simpson"``: the composite Simpson of :mod:`.simpson` over the pivots.
 
 Every reward is read through :func:`_values` (indices in, weighted rates
-out), once per observed index.
+out), once per observed index.  Work memory: five (L,) arrays per trajectory
+(the pivots as a linked list over the grid, their values, the indicators) and
+a heap of at most ``4 max_points + 8`` entries (stale ones dropped lazily), so
+a run costs ``O(n log n)`` after the O(1) allocation.
 """
 
 from __future__ import annotations
