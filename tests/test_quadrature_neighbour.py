@@ -16,6 +16,7 @@ import pytest
 
 from reference import signals
 
+from mcquad import TrajectorySet
 from mcquad import quadrature as q
 from mcquad.errors import InvalidArgument
 
@@ -253,6 +254,9 @@ def test_many_equals_single(parallel):
         single = [q.neighbour(r, **kw) for r in trajs]
         assert values.tolist() == [s.value for s in single]
         assert counts.tolist() == [s.n_points for s in single]
+    ts = TrajectorySet.from_list(trajs[:6], dtype=np.float64)
+    values, counts = q.neighbour_many(ts, max_points=7, parallel=parallel)
+    assert values.tolist() == [q.neighbour(np.asarray(r, np.float64), max_points=7).value for r in trajs[:6]]
 
 
 def test_bad_arguments_are_one_clear_error():
