@@ -63,6 +63,7 @@ def methods(L):
         "global simpson": (mps, lambda ts, m: q.global_adaptive_many(ts, max_points=int(m), rule="simpson")),
         "causal trapezoid": (tols, lambda ts, t: q.causal_many(ts, t)),
         "causal simpson": (tols, lambda ts, t: q.causal_many(ts, t, rule="simpson")),
+        "neighbour (cubic)": (mps, lambda ts, m: q.neighbour_many(ts, max_points=int(m))),
     }
 
 

@@ -44,8 +44,9 @@ largest indicator (ties: the leftmost) among those with ``H >= 2`` and observe
 its midpoint ``(a + b)//2``, recomputing the indicators of the four intervals
 whose neighbours changed, until (checked before each observation) no interval
 has ``H >= 2``, ``n == max_points``, or ``tol > 0`` and the sum of the
-indicators is ``<= tol`` (a running sum; the indicator estimates the
-trapezoid's error, so as a bound on the cubic's error it is conservative).
+indicators is ``<= tol`` (a running sum; the indicator is of the size of
+the lower-order rules' errors, so where the signal is resolved it overstates
+the cubic's error: the tolerance is conservative).
 ``tol = None`` (or 0) never stops on the tolerance, so ``max_points >= L``
 (or None) observes every sample.  Each step observes exactly one new index,
 so ``n_points == min(max_points, L)`` whenever the tolerance does not stop it.
