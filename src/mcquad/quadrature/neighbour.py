@@ -62,10 +62,11 @@ so ``n_points == min(max_points, L)`` whenever the tolerance does not stop it.
 - ``"simpson"``: the composite Simpson of :mod:`.simpson` over the pivots.
 
 Every reward is read through :func:`_values` (indices in, weighted rates
-out), once per observed index.  Work memory: five (L,) arrays per trajectory
-(the pivots as a linked list over the grid, their values, the indicators) and
-a heap of at most ``4 max_points + 8`` entries (stale ones dropped lazily), so
-a run costs ``O(n log n)`` after the O(1) allocation.
+out), once per observed index.  Work memory is proportional to the budget,
+not to L: the pivots as a linked list of slots (index, value, indicator) and
+a heap of at most ``4 max_points + 8`` entries (stale ones dropped lazily); a
+run costs ``O(n log n)``.  (The Simpson value alone writes the n values into
+an (L,) scratch array, touching n of its entries.)
 """
 
 from __future__ import annotations
@@ -127,46 +128,53 @@ def _cubic_share(a, b, c, d, ya, yb, yc, yd, dt, m):
 
 
 @_jit
-def _indicator(a, b, last, prv, nxt, y, dt):
-    """The error indicator of [a, b] (module docstring); 0 when b - a <= 1."""
+def _indicator(sa, last, ix, prv, nxt, yv, dt):
+    """The error indicator (module docstring) of the interval from slot sa to the next pivot; 0 when H <= 1.
+
+    Pivots live in slots (the order they were observed): index ``ix[s]``, value ``yv[s]``, neighbours
+    ``prv[s]``/``nxt[s]`` (slots), so the work arrays are as long as the budget, not the trajectory.
+    """
+    sb = nxt[sa]
+    a = ix[sa]
+    b = ix[sb]
     if b - a <= 1:
         return 0.0
-    T = (b - a) * dt * (y[a] + y[b]) / 2
+    ya = yv[sa]
+    yb = yv[sb]
+    T = (b - a) * dt * (ya + yb) / 2
     if a > 0 and b < last:
-        p = prv[a]
-        q = nxt[b]
-        ql = _cubic_share(a, b, p, p, y[a], y[b], y[p], y[p], dt, 1)
-        qr = _cubic_share(a, b, q, q, y[a], y[b], y[q], y[q], dt, 1)
-        c4 = _cubic_share(a, b, p, q, y[a], y[b], y[p], y[q], dt, 2)
+        sp = prv[sa]
+        sq = nxt[sb]
+        p = ix[sp]
+        q = ix[sq]
+        ql = _cubic_share(a, b, p, p, ya, yb, yv[sp], yv[sp], dt, 1)
+        qr = _cubic_share(a, b, q, q, ya, yb, yv[sq], yv[sq], dt, 1)
+        c4 = _cubic_share(a, b, p, q, ya, yb, yv[sp], yv[sq], dt, 2)
         e2 = (abs(ql - T) + abs(qr - T)) / 2
         e3 = (abs(c4 - ql) + abs(c4 - qr)) / 2
         return math.sqrt(e2 * e3)
     if a > 0:
-        p = prv[a]
-        return abs(_cubic_share(a, b, p, p, y[a], y[b], y[p], y[p], dt, 1) - T)
+        sp = prv[sa]
+        return abs(_cubic_share(a, b, ix[sp], ix[sp], ya, yb, yv[sp], yv[sp], dt, 1) - T)
     if b < last:
-        q = nxt[b]
-        return abs(_cubic_share(a, b, q, q, y[a], y[b], y[q], y[q], dt, 1) - T)
+        sq = nxt[sb]
+        return abs(_cubic_share(a, b, ix[sq], ix[sq], ya, yb, yv[sq], yv[sq], dt, 1) - T)
     return 0.0
 
 
 @_jit
-def _observe(r, i, dt, gamma, y):
-    one = np.empty(1, np.int64)
-    one[0] = i
-    y[i] = _values(r, one, dt, gamma)[0]
+def _update(sa, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size):
+    """Recompute the indicator of the interval starting at slot sa and push it.
 
-
-@_jit
-def _update(a, last, prv, nxt, y, dt, err, ver, esum, he, hi, hj, hv, size):
-    """Recompute the indicator of the interval starting at pivot a and push it (lazy deletion by version)."""
-    b = nxt[a]
-    e = _indicator(a, b, last, prv, nxt, y, dt)
-    esum += e - err[a]
-    err[a] = e
-    ver[a] += 1
-    if b - a >= 2:
-        size = _heap_push(he, hi, hj, hv, size, e, a, ver[a], 0.0)
+    Heap entries are (indicator, left index, slot, version): ordered by the indicator, ties by the
+    left index (leftmost first); an entry whose version is no longer the slot's is stale and skipped.
+    """
+    e = _indicator(sa, last, ix, prv, nxt, yv, dt)
+    esum += e - err[sa]
+    err[sa] = e
+    ver[sa] += 1
+    if ix[nxt[sa]] - ix[sa] >= 2:
+        size = _heap_push(he, hi, hj, hv, size, e, ix[sa], sa, float(ver[sa]))
     return esum, size
 
 
@@ -182,97 +190,110 @@ def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
             piv[0] = 0
         return 0.0, 1
     last = L - 1
-    prv = np.empty(L, np.int64)
-    nxt = np.empty(L, np.int64)
-    y = np.empty(L, np.float64)
-    err = np.empty(L, np.float64)
-    ver = np.empty(L, np.int64)
-    start = np.empty(3 if (max_points >= 3 and L >= 3) else 2, np.int64)
-    start[0] = 0
-    start[-1] = last
-    if start.shape[0] == 3:
-        start[1] = last // 2
-    ys = _values(r, start, dt, gamma)
-    n = start.shape[0]
-    for k in range(n):
-        i = start[k]
-        y[i] = ys[k]
-        err[i] = 0.0
-        ver[i] = 0
-        if k > 0:
-            prv[i] = start[k - 1]
-        if k < n - 1:
-            nxt[i] = start[k + 1]
-    cap = 4 * max_points + 8
+    m = max_points
+    ix = np.empty(m, np.int64)
+    prv = np.empty(m, np.int64)
+    nxt = np.empty(m, np.int64)
+    yv = np.empty(m, np.float64)
+    err = np.empty(m, np.float64)  # entries are set when a slot is filled: nothing O(L) is touched
+    ver = np.empty(m, np.int64)
+    err[:3] = 0.0
+    ver[:3] = 0
+    n = 3 if (m >= 3 and L >= 3) else 2
+    ix[0] = 0
+    ix[1] = last
+    if n == 3:
+        ix[2] = last // 2
+    yv[:n] = _values(r, ix[:n], dt, gamma)
+    if n == 3:  # slots 0, 2, 1 from left to right
+        nxt[0], prv[2], nxt[2], prv[1] = 2, 0, 1, 2
+    else:
+        nxt[0], prv[1] = 1, 0
+    cap = 4 * m + 8
     he = np.empty(cap, np.float64)
     hi = np.empty(cap, np.int64)
     hj = np.empty(cap, np.int64)
     hv = np.empty(cap, np.float64)
     size = 0
     esum = 0.0
-    for k in range(n - 1):
-        esum, size = _update(start[k], last, prv, nxt, y, dt, err, ver, esum, he, hi, hj, hv, size)
-    while n < max_points and not (tol > 0.0 and esum <= tol):
-        while size > 0 and hj[0] != ver[hi[0]]:  # drop stale entries
+    esum, size = _update(0, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+    if n == 3:
+        esum, size = _update(2, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+    one = np.empty(1, np.int64)
+    while n < m and not (tol > 0.0 and esum <= tol):
+        while size > 0 and hv[0] != ver[hj[0]]:  # drop stale entries
             size = _heap_pop(he, hi, hj, hv, size)
         if size == 0:
             break
-        a = hi[0]
+        sa = hj[0]
         size = _heap_pop(he, hi, hj, hv, size)
-        b = nxt[a]
-        c = (a + b) // 2
-        _observe(r, c, dt, gamma, y)
+        sb = nxt[sa]
+        sc = n
+        one[0] = (ix[sa] + ix[sb]) // 2
+        ix[sc] = one[0]
+        yv[sc] = _values(r, one, dt, gamma)[0]
+        err[sc] = 0.0
+        ver[sc] = 0
         n += 1
-        nxt[a] = c
-        prv[c] = a
-        nxt[c] = b
-        prv[b] = c
-        err[c] = 0.0
-        ver[c] = 0
-        if a > 0:
-            esum, size = _update(prv[a], last, prv, nxt, y, dt, err, ver, esum, he, hi, hj, hv, size)
-        esum, size = _update(a, last, prv, nxt, y, dt, err, ver, esum, he, hi, hj, hv, size)
-        esum, size = _update(c, last, prv, nxt, y, dt, err, ver, esum, he, hi, hj, hv, size)
-        if b < last:
-            esum, size = _update(b, last, prv, nxt, y, dt, err, ver, esum, he, hi, hj, hv, size)
+        nxt[sa] = sc
+        prv[sc] = sa
+        nxt[sc] = sb
+        prv[sb] = sc
+        if ix[sa] > 0:
+            esum, size = _update(prv[sa], last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+        esum, size = _update(sa, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+        esum, size = _update(sc, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+        if ix[sb] < last:
+            esum, size = _update(sb, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
         if size + 4 > cap:  # compact: keep the live entries only
-            m = 0
+            k2 = 0
             for k in range(size):
-                if hj[k] == ver[hi[k]]:
-                    he[m], hi[m], hj[m], hv[m] = he[k], hi[k], hj[k], hv[k]
-                    m += 1
+                if hv[k] == ver[hj[k]]:
+                    he[k2], hi[k2], hj[k2], hv[k2] = he[k], hi[k], hj[k], hv[k]
+                    k2 += 1
             size = 0
-            for k in range(m):
-                size = _heap_push(he, hi, hj, hv, size, he[k], hi[k], hj[k], 0.0)
-    p = np.empty(n, np.int64)
-    i = 0
+            for k in range(k2):
+                size = _heap_push(he, hi, hj, hv, size, he[k], hi[k], hj[k], hv[k])
+    p = np.empty(n, np.int64)  # pivots left to right, and their values
+    y = np.empty(n, np.float64)
+    s = 0
     for k in range(n):
-        p[k] = i
-        if i < last:
-            i = nxt[i]
+        p[k] = ix[s]
+        y[k] = yv[s]
+        if k < n - 1:
+            s = nxt[s]
     if record:
         piv[:n] = p
     if rule == 2:
-        return _composite(y, p, n, dt, 1.0), n  # y is already weighted
-    s = 0.0
+        return _simpson_over(p, y, n, L, dt), n
+    total = 0.0
     for k in range(n - 1):
         a = p[k]
         b = p[k + 1]
         if rule == 1 or n == 2:
-            s += (b - a) * dt * (y[a] + y[b]) / 2
+            total += (b - a) * dt * (y[k] + y[k + 1]) / 2
             continue
         if n == 3:  # the quadratic through all three pivots
-            c = p[2] if k == 0 else p[0]
-            s += _cubic_share(a, b, c, c, y[a], y[b], y[c], y[c], dt, 1)
+            j = 2 if k == 0 else 0
+            total += _cubic_share(a, b, p[j], p[j], y[k], y[k + 1], y[j], y[j], dt, 1)
             continue
         if k == 0:
-            c, d = p[2], p[3]
+            jc, jd = 2, 3
         elif k == n - 2:
-            c, d = p[k - 1], p[k - 2]
+            jc, jd = k - 1, k - 2
         else:
-            c, d = p[k - 1], p[k + 2]
-        s += _cubic_share(a, b, c, d, y[a], y[b], y[c], y[d], dt, 2)
-    return s, n
+            jc, jd = k - 1, k + 2
+        total += _cubic_share(a, b, p[jc], p[jd], y[k], y[k + 1], y[jc], y[jd], dt, 2)
+    return total, n
+
+
+@_jit
+def _simpson_over(p, y, n, L, dt):
+    """The composite Simpson of :mod:`.simpson` over pivots p with (already weighted) values y."""
+    dense = np.empty(L, np.float64)  # read at the pivots only
+    for k in range(n):
+        dense[p[k]] = y[k]
+    return _composite(dense, p, n, dt, 1.0)
 
 
 @_jit
