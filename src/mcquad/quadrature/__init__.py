@@ -10,6 +10,8 @@ Pure functions over arrays: no I/O, environments or plots.
   versions over a TrajectorySet or a sequence of 1-D arrays, returning
   ``(values, n_points)`` arrays bitwise equal to the single versions.
 - :func:`h_hat` — Eq. 16, the mean step implied by adaptive point counts.
+- :func:`neighbour` / :func:`neighbour_many` — global refinement by a neighbour curvature indicator, valued
+  by neighbour cubics (:mod:`.neighbour`), with a point budget and/or a tolerance.
 - :data:`RULES` / :func:`register_rule` — pluggable rules (``"trapezoid"`` built in).
 - :func:`mcquad.quadrature.validate.validate` — every argument check, in one function.
 
