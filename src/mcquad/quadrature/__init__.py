@@ -10,6 +10,8 @@ Pure functions over arrays: no I/O, environments or plots.
   versions over a TrajectorySet or a sequence of 1-D arrays, returning
   ``(values, n_points)`` arrays bitwise equal to the single versions.
 - :func:`h_hat` — Eq. 16, the mean step implied by adaptive point counts.
+- :func:`neighbour` / :func:`neighbour_many` — global refinement by a neighbour curvature indicator, valued
+  by neighbour cubics (:mod:`.neighbour`), with a point budget and/or a tolerance.
 - :data:`RULES` / :func:`register_rule` — pluggable rules (``"trapezoid"`` built in).
 - :func:`mcquad.quadrature.validate.validate` — every argument check, in one function.
 - :class:`RewardSource`, :class:`ArraySource`, :class:`CallbackSource` — where the
@@ -33,9 +35,10 @@ from . import compiled as _compiled  # noqa: F401,E402  (registers the "trapezoi
 from .causal import causal, causal_many
 from .global_adaptive import global_adaptive, global_adaptive_many
 from .schedule import fixed, fixed_many
+from .neighbour import neighbour, neighbour_many
 from .sources import ArraySource, CallbackSource, RewardSource
 
 __all__ = ["QuadResult", "full", "uniform", "adaptive", "full_many", "uniform_many", "adaptive_many",
            "uniform_many_hs", "adaptive_many_tols", "h_hat", "RULES", "Rule", "register_rule", "get_rule",
            "global_adaptive", "global_adaptive_many", "causal", "causal_many", "fixed", "fixed_many",
-           "RewardSource", "ArraySource", "CallbackSource"]
+           "neighbour", "neighbour_many", "RewardSource", "ArraySource", "CallbackSource"]

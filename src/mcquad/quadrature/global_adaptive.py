@@ -44,61 +44,10 @@ import numpy as np
 
 from ..errors import InvalidArgument
 from .compiled import coarse, node, node_cost
-from .kernels import jit, jit_parallel, use_parallel
+from .kernels import heap_pop, heap_push, jit, jit_parallel, use_parallel
 from . import lazy
 from .validate import finite_results, validate
 
-@jit
-def _before(e1, i1, e2, i2):
-    """Heap order: larger error first, then the leftmost interval (a strict total order)."""
-    return e1 > e2 or (e1 == e2 and i1 < i2)
-
-
-@jit
-def _heap_push(he, hi, hj, hv, size, e, i, j, v):
-    k = size
-    while k > 0:
-        p = (k - 1) // 2
-        if not _before(e, i, he[p], hi[p]):
-            break
-        he[k] = he[p]
-        hi[k] = hi[p]
-        hj[k] = hj[p]
-        hv[k] = hv[p]
-        k = p
-    he[k] = e
-    hi[k] = i
-    hj[k] = j
-    hv[k] = v
-    return size + 1
-
-
-@jit
-def _heap_pop(he, hi, hj, hv, size):
-    """Remove the top entry (the caller has read it); returns the new size."""
-    size -= 1
-    e, i, j, v = he[size], hi[size], hj[size], hv[size]
-    k = 0
-    while True:
-        a = 2 * k + 1
-        if a >= size:
-            break
-        b = a + 1
-        if b < size and _before(he[b], hi[b], he[a], hi[a]):
-            a = b
-        if not _before(he[a], hi[a], e, i):
-            break
-        he[k] = he[a]
-        hi[k] = hi[a]
-        hj[k] = hj[a]
-        hv[k] = hv[a]
-        k = a
-    if size > 0:
-        he[k] = e
-        hi[k] = i
-        hj[k] = j
-        hv[k] = v
-    return size
 
 
 @jit
@@ -138,7 +87,7 @@ def _global_core(r, tol, max_points, dt, gamma, code, root_mid, record, piv):
             lv[nl] = v
             nl += 1
         else:
-            size = _heap_push(he, hi, hj, hv, size, e, 0, last, v)
+            size = heap_push(he, hi, hj, hv, size, e, 0, last, v)
             esum = e
     else:
         li[nl] = 0
@@ -146,7 +95,7 @@ def _global_core(r, tol, max_points, dt, gamma, code, root_mid, record, piv):
         nl += 1
     while size > 0 and n < max_points and not (tol > 0.0 and esum <= tol):
         e, i, j = he[0], hi[0], hj[0]
-        size = _heap_pop(he, hi, hj, hv, size)
+        size = heap_pop(he, hi, hj, hv, size)
         esum -= e
         c = (i + j) // 2
         left = max_points - n
@@ -163,7 +112,7 @@ def _global_core(r, tol, max_points, dt, gamma, code, root_mid, record, piv):
                     lv[nl] = v
                     nl += 1
                 else:
-                    size = _heap_push(he, hi, hj, hv, size, ec, a, b, v)
+                    size = heap_push(he, hi, hj, hv, size, ec, a, b, v)
                     esum += ec
             else:
                 li[nl] = a

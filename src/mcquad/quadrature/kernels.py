@@ -106,3 +106,58 @@ def trapezoid_over(r, piv, n, dt, gamma):
         a = b
         wa = wb
     return s
+
+
+# -- the max-heap of intervals of the global samplers (error, leftmost first) --------------------
+
+@jit
+def heap_before(e1, i1, e2, i2):
+    """Heap order: larger error first, then the leftmost interval (a strict total order)."""
+    return e1 > e2 or (e1 == e2 and i1 < i2)
+
+
+@jit
+def heap_push(he, hi, hj, hv, size, e, i, j, v):
+    k = size
+    while k > 0:
+        p = (k - 1) // 2
+        if not heap_before(e, i, he[p], hi[p]):
+            break
+        he[k] = he[p]
+        hi[k] = hi[p]
+        hj[k] = hj[p]
+        hv[k] = hv[p]
+        k = p
+    he[k] = e
+    hi[k] = i
+    hj[k] = j
+    hv[k] = v
+    return size + 1
+
+
+@jit
+def heap_pop(he, hi, hj, hv, size):
+    """Remove the top entry (the caller has read it); returns the new size."""
+    size -= 1
+    e, i, j, v = he[size], hi[size], hj[size], hv[size]
+    k = 0
+    while True:
+        a = 2 * k + 1
+        if a >= size:
+            break
+        b = a + 1
+        if b < size and heap_before(he[b], hi[b], he[a], hi[a]):
+            a = b
+        if not heap_before(he[a], hi[a], e, i):
+            break
+        he[k] = he[a]
+        hi[k] = hi[a]
+        hj[k] = hj[a]
+        hv[k] = hv[a]
+        k = a
+    if size > 0:
+        he[k] = e
+        hi[k] = i
+        hj[k] = j
+        hv[k] = v
+    return size

@@ -1,0 +1,381 @@
+"""Neighbour refinement: global refinement by a curvature estimate from adjacent intervals, valued by cubics.
+
+A sampler over one trajectory ``r[0..L-1]`` (rates at ``t_i = i*dt``, weights
+``w_i = gamma**(i*dt)``, integrand ``y_i = w_i r_i``).  It keeps the observed
+indices as a sorted list (pivots) and the intervals between adjacent pivots.
+
+**Local model.**  For an interval ``[a, b]`` (``H = b - a`` samples) with a
+further observed index ``c`` outside it, write ``t = (x - a)/H`` and take the
+divided differences of ``y`` over the nodes ``t = 0, 1, (c - a)/H, ...``.  The
+interpolating polynomial ``p`` through the interval's ends and ``m`` such
+neighbours gives the interval's share of G (the trapezoid over *every* sample
+in ``[a, b]``) as the trapezoid sum of ``p`` at unit spacing, which by
+Euler-Maclaurin is exactly ``∫_a^b p + (p'(b) - p'(a))/12`` for a cubic::
+
+    Λ = T + dt * (d2 (1/H - H)/6 + d3 (H (t2/6 - 1/12) + (1 - 2 t2)/(12 H)))
+
+with ``T = H dt (y_a + y_b)/2`` the interval's trapezoid, ``d2 = y[0, 1, t2]``
+and ``d3 = y[0, 1, t2, t3]`` (``d3 = 0`` for the quadratic).  ``H == 1`` gives
+``Λ == T``: an interval whose samples are all observed is exact.
+
+**Error indicator** (what decides where to look next), in value units
+(reward x time), so comparable between intervals.  With ``T`` the
+interval's trapezoid, ``Λl``/``Λr`` the quadratic's ``Λ`` through its ends and
+its left neighbour ``prv(a)`` / right neighbour ``nxt(b)``, and ``Λ4`` the
+cubic through all four::
+
+    e2 = (|Λl - T| + |Λr - T|) / 2        the trapezoid's error, ≈ H^3 |y''| dt / 12
+    e3 = (|Λ4 - Λl| + |Λ4 - Λr|) / 2      the quadratics' error, ∝ H^4 |y'''| dt
+    e  = sqrt(e2 * e3)
+
+At the two ends of the trajectory (one neighbour only) ``e = |Λl - T|`` or
+``|Λr - T|``; ``e = 0`` when ``H <= 1``.  ``e2`` alone is a curvature loss (as
+python-adaptive's Learner1D uses): robust with few points, but it places
+points for the trapezoid; ``e3`` alone tracks the higher-order value better
+with many points but is fooled by coincidences with few.  Their geometric
+mean was measured best of these over 5-200 points per trajectory on
+CartPole-smooth and Pendulum rewards (benchmarks/peers.py).  Splitting an
+interval cuts its error several-fold, so the largest indicator is also about
+the largest expected gain per point.
+
+**Algorithm.**  Observe ``0`` and ``L-1`` (and ``(L-1)//2`` when the budget
+allows 3 points and ``L >= 3``); then repeatedly pick the interval with the
+largest indicator (ties: the leftmost) among those with ``H >= 2`` and observe
+its midpoint ``(a + b)//2``, recomputing the indicators of the four intervals
+whose neighbours changed, until (checked before each observation) no interval
+has ``H >= 2``, ``n == max_points``, or ``tol > 0`` and the sum of the
+indicators is ``<= tol`` (a running sum; the indicator is of the size of
+the lower-order rules' errors, so where the signal is resolved it overstates
+the cubic's error: the tolerance is conservative).
+``tol = None`` (or 0) never stops on the tolerance, so ``max_points >= L``
+(or None) observes every sample.  Each step observes exactly one new index,
+so ``n_points == min(max_points, L)`` whenever the tolerance does not stop it.
+
+**Value** (``rule``), over the observed pivots, each read once:
+
+- ``"cubic"`` (default): the sum of ``Λ`` over the intervals, with the cubic
+  through the interval's ends, its left and its right neighbour (at the ends
+  of the trajectory the two nearest neighbours on the one side; the quadratic
+  when only 3 pivots exist, the trapezoid with 2).  Exact against G for
+  reward rates that are cubic polynomials of the index.
+- ``"trapezoid"``: the trapezoid over the pivots (the paper's estimate).
+- ``"simpson"``: the composite Simpson of :mod:`.simpson` over the pivots.
+
+Every reward is read through :func:`_values` (indices in, weighted rates
+out), once per observed index.  Work memory is proportional to the budget,
+not to L: the pivots as a linked list of slots (index, value, indicator) and
+a heap of at most ``4 max_points + 8`` entries (stale ones dropped lazily); a
+run costs ``O(n log n)``.  (The Simpson value alone writes the n values into
+an (L,) scratch array, touching n of its entries.)
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numba
+import numpy as np
+
+from ..errors import InvalidArgument
+from .kernels import heap_pop, heap_push, use_parallel
+from .simpson import composite
+from .validate import validate
+
+_jit = numba.njit(cache=True, nogil=True)
+
+VALUE_CODES = {"cubic": 0, "trapezoid": 1, "simpson": 2}
+
+
+@_jit
+def _values(r, idx, dt, gamma):
+    """The weighted rates ``w_i r_i`` (float64) at the indices ``idx`` (int64 array): the one reward read."""
+    out = np.empty(idx.shape[0], np.float64)
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        x = np.float64(r[i])
+        out[k] = x if gamma == 1.0 else gamma ** (i * dt) * x
+    return out
+
+
+@_jit
+def _d2(a, b, c, ya, yb, yc):
+    """Second divided difference of y over t = 0 (a), 1 (b), (c - a)/(b - a) (c outside [a, b])."""
+    H = b - a
+    t2 = (c - a) / H
+    return ((yc - yb) / (t2 - 1.0) - (yb - ya)) / t2
+
+
+@_jit
+def _cubic_share(a, b, c, d, ya, yb, yc, yd, dt, m):
+    """Λ of the module docstring for [a, b] with m extra nodes (0: c, d unused; 1: c; 2: c and d)."""
+    H = b - a
+    T = H * dt * (ya + yb) / 2
+    if m == 0 or H == 1:
+        return T
+    t2 = (c - a) / H
+    f01 = yb - ya
+    f12 = (yc - yb) / (t2 - 1.0)
+    d2 = (f12 - f01) / t2
+    corr = d2 * (1.0 / H - H) / 6.0
+    if m == 2:
+        t3 = (d - a) / H
+        f23 = (yd - yc) / (t3 - t2)
+        f123 = (f23 - f12) / (t3 - 1.0)
+        d3 = (f123 - d2) / t3
+        corr += d3 * (H * (t2 / 6.0 - 1.0 / 12.0) + (1.0 - 2.0 * t2) / (12.0 * H))
+    return T + dt * corr
+
+
+@_jit
+def _indicator(sa, last, ix, prv, nxt, yv, dt):
+    """The error indicator (module docstring) of the interval from slot sa to the next pivot; 0 when H <= 1.
+
+    Pivots live in slots (the order they were observed): index ``ix[s]``, value ``yv[s]``, neighbours
+    ``prv[s]``/``nxt[s]`` (slots), so the work arrays are as long as the budget, not the trajectory.
+    """
+    sb = nxt[sa]
+    a = ix[sa]
+    b = ix[sb]
+    if b - a <= 1:
+        return 0.0
+    ya = yv[sa]
+    yb = yv[sb]
+    T = (b - a) * dt * (ya + yb) / 2
+    if a > 0 and b < last:
+        sp = prv[sa]
+        sq = nxt[sb]
+        p = ix[sp]
+        q = ix[sq]
+        ql = _cubic_share(a, b, p, p, ya, yb, yv[sp], yv[sp], dt, 1)
+        qr = _cubic_share(a, b, q, q, ya, yb, yv[sq], yv[sq], dt, 1)
+        c4 = _cubic_share(a, b, p, q, ya, yb, yv[sp], yv[sq], dt, 2)
+        e2 = (abs(ql - T) + abs(qr - T)) / 2
+        e3 = (abs(c4 - ql) + abs(c4 - qr)) / 2
+        return math.sqrt(e2 * e3)
+    if a > 0:
+        sp = prv[sa]
+        return abs(_cubic_share(a, b, ix[sp], ix[sp], ya, yb, yv[sp], yv[sp], dt, 1) - T)
+    if b < last:
+        sq = nxt[sb]
+        return abs(_cubic_share(a, b, ix[sq], ix[sq], ya, yb, yv[sq], yv[sq], dt, 1) - T)
+    return 0.0
+
+
+@_jit
+def _update(sa, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size):
+    """Recompute the indicator of the interval starting at slot sa and push it.
+
+    Heap entries are (indicator, left index, slot, version): ordered by the indicator, ties by the
+    left index (leftmost first); an entry whose version is no longer the slot's is stale and skipped.
+    """
+    e = _indicator(sa, last, ix, prv, nxt, yv, dt)
+    esum += e - err[sa]
+    err[sa] = e
+    ver[sa] += 1
+    if ix[nxt[sa]] - ix[sa] >= 2:
+        size = heap_push(he, hi, hj, hv, size, e, ix[sa], sa, float(ver[sa]))
+    return esum, size
+
+
+@_jit
+def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
+    """One trajectory: (value, n_points); the sorted pivots into ``piv`` when ``record``.
+
+    ``max_points`` is already clipped to [2, L]; ``piv`` holds >= max_points entries.
+    """
+    L = r.shape[0]
+    if L == 1:
+        if record:
+            piv[0] = 0
+        return 0.0, 1
+    last = L - 1
+    m = max_points
+    ix = np.empty(m, np.int64)
+    prv = np.empty(m, np.int64)
+    nxt = np.empty(m, np.int64)
+    yv = np.empty(m, np.float64)
+    err = np.empty(m, np.float64)  # entries are set when a slot is filled: nothing O(L) is touched
+    ver = np.empty(m, np.int64)
+    err[:3] = 0.0
+    ver[:3] = 0
+    n = 3 if (m >= 3 and L >= 3) else 2
+    ix[0] = 0
+    ix[1] = last
+    if n == 3:
+        ix[2] = last // 2
+    yv[:n] = _values(r, ix[:n], dt, gamma)
+    if n == 3:  # slots 0, 2, 1 from left to right
+        nxt[0], prv[2], nxt[2], prv[1] = 2, 0, 1, 2
+    else:
+        nxt[0], prv[1] = 1, 0
+    cap = 4 * m + 8
+    he = np.empty(cap, np.float64)
+    hi = np.empty(cap, np.int64)
+    hj = np.empty(cap, np.int64)
+    hv = np.empty(cap, np.float64)
+    size = 0
+    esum = 0.0
+    esum, size = _update(0, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+    if n == 3:
+        esum, size = _update(2, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+    one = np.empty(1, np.int64)
+    while n < m and not (tol > 0.0 and esum <= tol):
+        while size > 0 and hv[0] != ver[hj[0]]:  # drop stale entries
+            size = heap_pop(he, hi, hj, hv, size)
+        if size == 0:
+            break
+        sa = hj[0]
+        size = heap_pop(he, hi, hj, hv, size)
+        sb = nxt[sa]
+        sc = n
+        one[0] = (ix[sa] + ix[sb]) // 2
+        ix[sc] = one[0]
+        yv[sc] = _values(r, one, dt, gamma)[0]
+        err[sc] = 0.0
+        ver[sc] = 0
+        n += 1
+        nxt[sa] = sc
+        prv[sc] = sa
+        nxt[sc] = sb
+        prv[sb] = sc
+        if ix[sa] > 0:
+            esum, size = _update(prv[sa], last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+        esum, size = _update(sa, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+        esum, size = _update(sc, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+        if ix[sb] < last:
+            esum, size = _update(sb, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+        if size + 4 > cap:  # compact: keep the live entries only
+            k2 = 0
+            for k in range(size):
+                if hv[k] == ver[hj[k]]:
+                    he[k2], hi[k2], hj[k2], hv[k2] = he[k], hi[k], hj[k], hv[k]
+                    k2 += 1
+            size = 0
+            for k in range(k2):
+                size = heap_push(he, hi, hj, hv, size, he[k], hi[k], hj[k], hv[k])
+    p = np.empty(n, np.int64)  # pivots left to right, and their values
+    y = np.empty(n, np.float64)
+    s = 0
+    for k in range(n):
+        p[k] = ix[s]
+        y[k] = yv[s]
+        if k < n - 1:
+            s = nxt[s]
+    if record:
+        piv[:n] = p
+    if rule == 2:
+        return _simpson_over(p, y, n, L, dt), n
+    total = 0.0
+    for k in range(n - 1):
+        a = p[k]
+        b = p[k + 1]
+        if rule == 1 or n == 2:
+            total += (b - a) * dt * (y[k] + y[k + 1]) / 2
+            continue
+        if n == 3:  # the quadratic through all three pivots
+            j = 2 if k == 0 else 0
+            total += _cubic_share(a, b, p[j], p[j], y[k], y[k + 1], y[j], y[j], dt, 1)
+            continue
+        if k == 0:
+            jc, jd = 2, 3
+        elif k == n - 2:
+            jc, jd = k - 1, k - 2
+        else:
+            jc, jd = k - 1, k + 2
+        total += _cubic_share(a, b, p[jc], p[jd], y[k], y[k + 1], y[jc], y[jd], dt, 2)
+    return total, n
+
+
+@_jit
+def _simpson_over(p, y, n, L, dt):
+    """The composite Simpson of :mod:`.simpson` over pivots p with (already weighted) values y."""
+    dense = np.empty(L, np.float64)  # read at the pivots only
+    for k in range(n):
+        dense[p[k]] = y[k]
+    return composite(dense, p, n, dt, 1.0)
+
+
+@_jit
+def _many_serial(rewards, offsets, tol, max_points, dt, gamma, rule):
+    S = offsets.shape[0] - 1
+    values = np.empty(S, np.float64)
+    counts = np.empty(S, np.int64)
+    dummy = np.empty(1, np.int64)
+    for s in range(S):
+        r = rewards[offsets[s]:offsets[s + 1]]
+        mp = min(max_points, r.shape[0])
+        values[s], counts[s] = _neighbour_core(r, tol, mp, dt, gamma, rule, False, dummy)
+    return values, counts
+
+
+@numba.njit(cache=True, nogil=True, parallel=True)
+def _many_parallel(rewards, offsets, tol, max_points, dt, gamma, rule):
+    S = offsets.shape[0] - 1
+    values = np.empty(S, np.float64)
+    counts = np.empty(S, np.int64)
+    dummy = np.empty(1, np.int64)  # never written: record is False
+    for s in numba.prange(S):
+        r = rewards[offsets[s]:offsets[s + 1]]
+        mp = min(max_points, r.shape[0])
+        values[s], counts[s] = _neighbour_core(r, tol, mp, dt, gamma, rule, False, dummy)
+    return values, counts
+
+
+# -- public functions ---------------------------------------------------------------------------
+
+def _check(tol, max_points, rule):
+    """(tol as float, max_points as int or None, rule code); InvalidArgument naming the argument."""
+    name = getattr(rule, "name", rule)
+    if not isinstance(name, str) or name not in VALUE_CODES:
+        valid = ", ".join(repr(k) for k in VALUE_CODES)
+        raise InvalidArgument(f"rule {rule!r} is not supported by neighbour (valid: {valid})")
+    if tol is None and max_points is None:
+        raise InvalidArgument("neighbour needs tol or max_points (got neither)")
+    tol = 0.0 if tol is None else validate(tol=tol).tol
+    if max_points is not None:
+        if isinstance(max_points, numbers.Real) and not isinstance(max_points, numbers.Integral) \
+                and math.isfinite(max_points) and float(max_points).is_integer():
+            max_points = int(max_points)  # 40.0 is accepted as 40, as h is; 40.5 is not
+        bad = isinstance(max_points, (bool, np.bool_)) or not isinstance(max_points, numbers.Integral)
+        if bad or max_points < 2:
+            raise InvalidArgument(f"max_points must be an integer >= 2, got {max_points!r}")
+        max_points = int(max_points)
+    return tol, max_points, VALUE_CODES[name]
+
+
+def neighbour(rewards, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cubic"):
+    """Neighbour refinement of one trajectory (see the module docstring).
+
+    rewards : (L,) reward rate at ``t_i = i*dt``; max_points : int point budget
+    (>= 2; >= L means no limit) or None; tol : >= 0 target for the sum of the
+    error indicators, in value units (reward x time), or None; at least one of
+    the two is required.  rule : ``"cubic"``, ``"trapezoid"`` or ``"simpson"``,
+    the value over the pivots (the pivots do not depend on it).
+    Returns a :class:`~mcquad.quadrature.QuadResult` (``n_points == len(pivots)``).
+    """
+    from .core import QuadResult
+
+    a = validate(rewards=rewards, dt=dt, gamma=gamma)
+    tol, max_points, code = _check(tol, max_points, rule)
+    L = a.rewards.shape[0]
+    mp = L if max_points is None else min(max_points, L)
+    piv = np.empty(mp, np.int64)
+    value, n = _neighbour_core(a.rewards, tol, mp, a.dt, a.gamma, code, True, piv)
+    return QuadResult(float(value), int(n), piv[:n].copy())
+
+
+def neighbour_many(trajectories, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cubic",
+                   parallel=False):
+    """Neighbour refinement of S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
+
+    trajectories : a TrajectorySet, a sequence of 1-D reward arrays, or an (S, L)
+    array; ``max_points`` is per trajectory.  Equal to :func:`neighbour` one
+    trajectory at a time (bitwise), whether ``parallel`` or not.
+    """
+    a = validate(trajectories=trajectories, dt=dt, gamma=gamma)
+    tol, max_points, code = _check(tol, max_points, rule)
+    rg = a.ragged
+    mp = np.iinfo(np.int64).max if max_points is None else max_points
+    kernel = _many_parallel if use_parallel(parallel) else _many_serial
+    return kernel(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, code)
