@@ -62,8 +62,8 @@ def _serial_with_steps(jobs, horizon: int, desc: str, progress: bool) -> list:
         return job[-1] is not None and Path(job[-1]).is_file()
 
     out = []
-    with tqdm(total=horizon * sum(len(job[2]) for job in jobs), unit="step", unit_scale=True, desc=desc,
-              initial=horizon * sum(len(job[2]) for job in jobs if on_disk(job)),  # resumed: not in the rate
+    with tqdm(total=horizon and horizon * sum(len(job[2]) for job in jobs), unit="step", unit_scale=True, desc=desc,
+              initial=(horizon or 0) * sum(len(job[2]) for job in jobs if on_disk(job)),  # resumed: not in the rate
               disable=not progress, leave=False, dynamic_ncols=True, smoothing=0.05) as bar:
         for job in jobs:
             out.append(_chunk_job(job) if on_disk(job) else _chunk_job(job, on_steps=bar.update))
@@ -89,7 +89,8 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
 
     Parameters
     ----------
-    env_id : an ``mcquad/...`` environment id.
+    env_id : an ``mcquad/...`` environment id, or any other registered Gymnasium id (simulated
+        through :mod:`mcquad.envs.gymnasium_any`, rewards per step, ``dt`` the env's time step).
     policy : a policy name (see :func:`mcquad.policies.available`) or a callable
         (callables need ``engine="serial"`` unless picklable).
     n_starts : number of start states S (reset seeds ``seed0 .. seed0 + S - 1``).

@@ -41,13 +41,19 @@ def env_ids() -> list[str]:
 
 
 def env_class(env_id: str):
-    """The Env class registered under ``env_id`` (raises InvalidArgument for an unknown id)."""
+    """The batched env class for ``env_id``: an mcquad env's own class, else (any other id registered
+    with Gymnasium) :func:`mcquad.envs.gymnasium_any.adapter`; InvalidArgument for an unknown id."""
     from importlib import import_module
 
     from ..errors import InvalidArgument
 
     if env_id not in _ENVS:
-        raise InvalidArgument(f"unknown env {env_id!r}; known: {', '.join(_ENVS)}")
+        if isinstance(env_id, str) and env_id in gymnasium.registry:
+            from .gymnasium_any import adapter
+
+            return adapter(env_id)
+        raise InvalidArgument(f"unknown env {env_id!r}: neither an mcquad env ({', '.join(_ENVS)}) "
+                              "nor a registered Gymnasium id")
     module, name = _ENVS[env_id].split(":")
     return getattr(import_module(module), name)
 

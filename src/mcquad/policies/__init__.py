@@ -5,7 +5,8 @@ of each row (time-invariant policies ignore it; a policy that needs it raises
 :class:`~mcquad.errors.InvalidArgument` without it).  Actions are
 ``(batch,)`` ints for discrete envs or ``(batch, act_dim)`` floats.
 
-Shipped policies are loaded by name with :func:`load`.  Trained DAU weights
+Shipped policies are loaded by name with :func:`load`, which also takes the specs of
+:mod:`.loaders`: ``module:attr``, ``path/to/file.py:attr``, ``sb3:model.zip``, ``onnx:policy.onnx``.  Trained DAU weights
 ship as small ``.npz`` files in ``mcquad/policies/weights`` and load without
 torch.
 """
@@ -35,9 +36,14 @@ def available() -> list[str]:
 
 
 def load(name: str):
-    """The shipped policy called ``name`` (e.g. ``"cartpole/drop"``, ``"dau/Hopper"``)."""
+    """The shipped policy called ``name`` (e.g. ``"cartpole/drop"``, ``"dau/Hopper"``), or the one a
+    :mod:`.loaders` spec names (``"mypkg.mod:policy"``, ``"sb3:model.zip"``, ...)."""
     if not isinstance(name, str):
         raise InvalidArgument(f"policy name must be a string, got {type(name).__name__}")
+    from .loaders import is_spec, load_spec
+
+    if is_spec(name):
+        return load_spec(name)
     if name in _BUILTIN:
         module, factory = _BUILTIN[name].split(":")
         return getattr(import_module(module), factory)()
@@ -45,7 +51,8 @@ def load(name: str):
         from .mlp import load_npz
 
         return load_npz(WEIGHTS_DIR / f"{name[4:]}.npz", name=name)
-    raise InvalidArgument(f"unknown policy {name!r}; available: {', '.join(available())}")
+    raise InvalidArgument(f"unknown policy {name!r}; available: {', '.join(available())}, "
+                          "or module:attr, file.py:attr, sb3:model.zip, onnx:policy.onnx")
 
 
 def fingerprint(name: str) -> str | None:
