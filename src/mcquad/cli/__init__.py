@@ -10,7 +10,7 @@ from importlib import import_module
 from ..errors import McquadError
 
 # modules under mcquad.cli, each providing register(subparsers)
-_COMMAND_MODULES = ("data", "experiment", "train", "minari_io")
+_COMMAND_MODULES = ("data", "experiment", "train", "minari_io", "evaluate", "import_rewards")
 
 
 def build_parser() -> argparse.ArgumentParser:

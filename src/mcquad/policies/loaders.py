@@ -46,15 +46,22 @@ def load_spec(spec: str):
         return _sb3(rest)
     if kind == "onnx":
         return _onnx(rest)
-    obj = _attr(kind, rest, spec)
-    return _build(obj, spec)
+    return _build(load_attr(spec, "policy"), spec)
 
 
-def _attr(where: str, attr: str, spec: str):
+def load_attr(spec: str, what: str = "policy"):
+    """The object ``module:attr`` or ``path/to/file.py:attr`` names (``what`` names it in errors)."""
+    where, _, attr = spec.rpartition(":")
+    if not where or not attr:
+        raise InvalidArgument(f"{what} {spec!r}: expected module:attr or path/to/file.py:attr")
+    return _attr(where, attr, spec, what)
+
+
+def _attr(where: str, attr: str, spec: str, what: str):
     if where.endswith(".py"):
         path = Path(where)
         if not path.is_file():
-            raise InvalidArgument(f"policy {spec!r}: no file {where!r}")
+            raise InvalidArgument(f"{what} {spec!r}: no file {where!r}")
         name = f"_mcquad_policy_{abs(hash(str(path.resolve())))}"
         module = sys.modules.get(name)
         if module is None:
@@ -63,18 +70,18 @@ def _attr(where: str, attr: str, spec: str):
             try:
                 loader_spec.loader.exec_module(module)
             except Exception as e:
-                raise InvalidArgument(f"policy {spec!r}: importing {where!r} failed: "
+                raise InvalidArgument(f"{what} {spec!r}: importing {where!r} failed: "
                                       f"{type(e).__name__}: {e}") from None
             sys.modules[name] = module
     else:
         try:
             module = importlib.import_module(where)
         except ImportError as e:
-            raise InvalidArgument(f"policy {spec!r}: cannot import module {where!r} ({e})") from None
+            raise InvalidArgument(f"{what} {spec!r}: cannot import module {where!r} ({e})") from None
     obj = module
     for part in attr.split("."):
         if not hasattr(obj, part):
-            raise InvalidArgument(f"policy {spec!r}: {where!r} has no attribute {attr!r}")
+            raise InvalidArgument(f"{what} {spec!r}: {where!r} has no attribute {attr!r}")
         obj = getattr(obj, part)
     return obj
 

@@ -1,0 +1,429 @@
+"""Evaluate a policy in an environment under an observation budget: :func:`evaluate`.
+
+Trajectory ``m`` is simulated from ``reset(seed=seed + m)`` (simulation is cheap; rewards are the
+cost).  A sampler (the ``method``) decides which time points of each trajectory are observed; each
+observed point costs one unit of the budget.  With ``reward=fn`` the rewards are computed only at
+those points: while simulating, each step's ``(obs, action, next_obs)`` is recorded, and ``fn``
+is called lazily on the batches of steps the sampler requests (through
+:class:`mcquad.quadrature.sources.CallbackSource`, each step at most once).
+
+**Budget rule.**  Trajectories are taken in order m = 0, 1, 2, ...; the estimate uses the longest
+prefix whose points fit in the budget, as the budgeted estimator of :mod:`mcquad.estimator`
+does.  A method whose cost depends on the trajectory's length only (``uniform``, ``shared``'s
+schedule) stops before the first trajectory that does not fit, without observing it.  Any other
+method attempts it with the remaining budget as the reward source's cap; if it needs more, it is
+dropped and evaluation stops.  The points it observed before the cap are real reward
+evaluations: they are counted in ``points_used`` (and in ``points_dropped``), never in the
+estimate.  So ``points_used <= budget`` always and, with ``reward=fn``, ``points_used`` is
+exactly the number of ``fn`` evaluations.  With ``reward=None`` (the env's own rewards, which
+come with the simulation) a trajectory's cost is known before it is charged, so the one that
+does not fit costs nothing; the estimate is the same as with a ``fn`` returning the env's rewards.
+
+**Interval.**  ``[ci_low, ci_high]`` is the Student-t interval ``mean ± t_{(1+c)/2, M-1} s/√M``
+over the M per-trajectory estimates, treated as i.i.d.  It covers the sampling error of the
+Monte-Carlo mean only: the quadrature's own bias (observing a trajectory at some points, not
+all) is not in it.  ``method="auto"`` estimates that bias from its pilot and reports it
+(``bias_estimate``, ``bias_se``); for a biased method at a large budget the interval can be
+narrower than the bias.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field, replace
+
+import numpy as np
+
+from . import quadrature as quad
+from .errors import BudgetExhausted, InvalidArgument
+
+# name -> (parameter name, base sampler, options, cost depends on L only)
+METHODS = {
+    "uniform": ("h", "uniform", {}, True),
+    "uniform-simpson": ("h", "uniform", {"rule": "simpson"}, True),
+    "adaptive": ("tol", "adaptive", {}, False),
+    "adaptive-coarse": ("tol", "adaptive", {"accept": "coarse"}, False),
+    "adaptive-simpson": ("tol", "adaptive", {"rule": "simpson"}, False),
+    "global": ("max_points", "global", {}, False),
+    "global-simpson": ("max_points", "global", {"rule": "simpson"}, False),
+    "causal": ("tol", "causal", {}, False),
+    "causal-simpson": ("tol", "causal", {"rule": "simpson"}, False),
+    "shared": ("n", "shared", {}, True),
+    "learner1d": ("max_points", "learner1d", {}, False),
+    "auto": ("pilot_fraction", "auto", {}, False),
+}
+
+
+@dataclass(frozen=True, eq=False)
+class Evaluation:
+    """The result of :func:`evaluate`.
+
+    value : the estimate V̂, the mean of ``estimates`` (NaN when no trajectory fit the budget).
+    ci_low, ci_high : the Student-t interval at ``confidence`` over ``estimates`` (NaN when M < 2).
+    n_trajectories : M, trajectories in the estimate.
+    points_used : observations charged (<= budget): the estimate's, the pilot's, and those of a
+        dropped trajectory (``points_dropped``); with ``reward=fn``, the evaluations of ``fn``.
+    points_per_trajectory : ``points_used / n_trajectories``.
+    method, param : the method that produced the estimates and its parameter (auto: its choice).
+    estimates : (M,) per-trajectory return estimates; n_points : (M,) points each observed;
+    seeds : (M,) their reset seeds.
+    requested : the method asked for (``"auto"`` or the same as ``method``).
+    bias_estimate, bias_se : auto's estimate of the chosen method's bias per trajectory, and its
+        standard error (None for other methods).
+    """
+
+    value: float
+    ci_low: float
+    ci_high: float
+    n_trajectories: int
+    points_used: int
+    points_per_trajectory: float
+    method: str
+    param: float
+    estimates: np.ndarray = field(repr=False)
+    n_points: np.ndarray = field(repr=False)
+    seeds: np.ndarray = field(repr=False)
+    budget: int = 0
+    confidence: float = 0.95
+    interval: str = "student-t"
+    points_dropped: int = 0
+    requested: str = ""
+    bias_estimate: float | None = None
+    bias_se: float | None = None
+    dt: float = 1.0
+    gamma: float = 1.0
+    env: str = ""
+
+    def to_dict(self, arrays: bool = False) -> dict:
+        """The fields as JSON-ready Python values (the arrays only when ``arrays``)."""
+        d = asdict(self)
+        for k in ("estimates", "n_points", "seeds"):
+            d[k] = d[k].tolist() if arrays else None
+            if not arrays:
+                del d[k]
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+def student_t_interval(estimates, confidence: float) -> tuple[float, float]:
+    """``mean ± t s / sqrt(M)`` over (M,) estimates; (NaN, NaN) when M < 2."""
+    from scipy import stats
+
+    x = np.asarray(estimates, np.float64)
+    if len(x) < 2:
+        return math.nan, math.nan
+    half = stats.t.ppf((1 + confidence) / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x))
+    return float(x.mean() - half), float(x.mean() + half)
+
+
+# -- samplers ----------------------------------------------------------------------------------
+
+def run_sampler(base: str, param, trajectories, *, dt: float, gamma: float, options: dict):
+    """``(values (S,), n_points (S,))`` of one sampler on arrays or a reward source."""
+    if base == "uniform":
+        return quad.uniform_many(trajectories, int(param), dt=dt, gamma=gamma, **options)
+    if base == "adaptive":
+        return quad.adaptive_many(trajectories, float(param), dt=dt, gamma=gamma, **options)
+    if base == "global":
+        return quad.global_adaptive_many(trajectories, max_points=int(param), dt=dt, gamma=gamma, **options)
+    if base == "causal":
+        return quad.causal_many(trajectories, float(param), dt=dt, gamma=gamma, **options)
+    if base == "fixed":
+        return quad.fixed_many(trajectories, param, dt=dt, gamma=gamma, **options)
+    if base == "learner1d":
+        from .peers.learner1d import learner1d_many
+
+        return learner1d_many(trajectories, int(param), dt=dt, gamma=gamma)
+    raise InvalidArgument(f"unknown sampler {base!r}")
+
+
+class _Stream:
+    """Trajectories ``seed, seed+1, ...`` simulated in chunks, handed out one at a time.
+
+    ``next()`` -> ``(seed, rewards source of that one trajectory, length)``.  With a reward
+    function the source is lazy (a CallbackSource over the recorded steps, capped by the caller);
+    without, the env's rewards.
+    """
+
+    def __init__(self, cls, policy, env_kwargs, horizon, seed, reward, chunk=16):
+        self.cls, self.policy, self.kw, self.horizon = cls, policy, env_kwargs, horizon
+        self.reward, self.next_seed, self.chunk = reward, int(seed), chunk
+        self.buffer: list = []
+        self.n_calls = 0
+
+    def _fill(self):
+        seeds = np.arange(self.next_seed, self.next_seed + self.chunk, dtype=np.int64)
+        self.next_seed += self.chunk
+        self.chunk = min(2 * self.chunk, 256)
+        if self.reward is None:
+            eps = self.cls.rollout_batch(seeds, self.policy, horizon=self.horizon, **self.kw)
+        else:
+            eps = self.cls.rollout_record(seeds, self.policy, horizon=self.horizon, **self.kw)
+        self.buffer.extend(zip(seeds.tolist(), eps))
+
+    def next(self):
+        if not self.buffer:
+            self._fill()
+        return self.buffer.pop(0)
+
+    def source(self, episode, cap):
+        """The rewards of one trajectory as a sampler input: arrays, or a lazy source capped at ``cap``."""
+        if self.reward is None:
+            return [episode]
+        from .quadrature.sources import CallbackSource
+
+        fn = self.reward
+
+        def values(traj, idx):
+            self.n_calls += 1
+            out = np.asarray(fn(episode.obs[idx], episode.actions[idx], episode.next_obs[idx]), np.float64)
+            return out.reshape(-1) if out.size == len(idx) else out
+
+        return CallbackSource(np.array([len(episode)]), values, max_evaluations=int(cap))
+
+
+def _spend(stream: _Stream, base, param, options, known_cost, remaining: int, *, dt, gamma):
+    """Observe trajectories until the budget rule stops: ``(estimates, n_points, seeds, dropped points)``."""
+    est, pts, seeds = [], [], []
+    cost_of = {}
+    while remaining > 0:
+        seed, ep = stream.next()
+        L = len(ep)
+        if known_cost:
+            if L not in cost_of:
+                cost_of[L] = int(run_sampler(base, param, [np.zeros(L)], dt=dt, gamma=gamma, options=options)[1][0])
+            if cost_of[L] > remaining:
+                return est, pts, seeds, 0
+        src = stream.source(ep, remaining)
+        try:
+            v, n = run_sampler(base, param, src, dt=dt, gamma=gamma, options=options)
+        except BudgetExhausted:
+            return est, pts, seeds, int(src.n_evaluations)
+        n = int(n[0])
+        if n > remaining:  # env rewards: known before charging, so the misfit costs nothing
+            return est, pts, seeds, 0
+        est.append(float(v[0]))
+        pts.append(n)
+        seeds.append(seed)
+        remaining -= n
+    return est, pts, seeds, 0
+
+
+# -- auto ----------------------------------------------------------------------------------------
+
+def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, n_pilot=8, probes=4, rng):
+    """Pilot, choose (mcquad.experiments.auto.choose), spend: see :func:`evaluate`'s ``method="auto"``."""
+    from .experiments.auto import _surrogates, choose
+
+    eps, seeds, sources = [], [], []
+    for _ in range(n_pilot):
+        seed, ep = stream.next()
+        eps.append(ep)
+        seeds.append(seed)
+    mean_len = float(np.mean([len(e) for e in eps]))
+    per = int(np.clip(pilot_fraction * budget // n_pilot, 3, min(257, max(3, int(mean_len // 8)))))
+    spent, pvals, pivs, full = 0, [], [], []
+    d1, d2 = [], []
+    for ep in eps:
+        L = len(ep)
+        src = _Recorder(stream.source(ep, max(budget - spent, 0)) if stream.reward is not None else ep)
+        try:
+            v, n = quad.global_adaptive_many(src, max_points=per, dt=dt, gamma=gamma)
+            if L >= 3 and probes:  # the noise probe of auto._probe_noise, on the same source
+                i = rng.integers(0, L - 2, size=probes)
+                r0, r1, r2 = (src.values(np.zeros(probes, np.int64), i + k) for k in range(3))
+                d1.append(r1 - r0)
+                d2.append(r2 - r0)
+        except BudgetExhausted:
+            spent += src.n_evaluations
+            return None, spent
+        spent += src.n_evaluations
+        pvals.append(float(v[0]))
+        pivs.append(np.array(sorted(src.first_seen), np.int64))
+        full.append(src.dense(L))
+        sources.append(src)
+    noise = 0.0
+    if d1:
+        v1, v2 = ((np.median(np.abs(np.concatenate(d))) / 0.6745) ** 2 for d in (d1, d2))
+        noise = float(np.sqrt(max(0.0, v1 - v2 / 2)))
+    # _surrogates reads each trajectory only at its pivots, which the pilot has observed.
+    sur = _surrogates(full, range(len(full)), pivs, noise, rng)
+    if spent > budget:
+        return None, spent
+    _, _, _, rows = choose(sur, per, budget - spent, float(np.var(pvals, ddof=1)), dt=dt, gamma=gamma)
+    # mlmc's estimate is not one return per trajectory, so it is left out here.
+    family, param, bias, bias_se, *_, keep, _ = min((r for r in rows if r[0] != "mlmc"), key=lambda r: r[-1])
+    return (family, param, keep, bias, bias_se, pvals, [len(p) for p in pivs], seeds), spent
+
+
+class _Recorder:
+    """A one-trajectory reward source that remembers what was read (for the pilot's pivots)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.lengths = inner.lengths if hasattr(inner, "lengths") else np.array([len(inner)])
+        self.seen: dict[int, float] = {}
+        self.first_seen: list[int] = []
+
+    @property
+    def n_evaluations(self) -> int:
+        return len(self.seen)
+
+    def values(self, traj, idx):
+        idx = np.asarray(idx, np.int64)
+        if hasattr(self.inner, "values"):
+            out = self.inner.values(np.asarray(traj, np.int64), idx)
+        else:
+            out = np.asarray(self.inner, np.float64)[idx]
+        for i, v in zip(idx.tolist(), out.tolist()):
+            if i not in self.seen:
+                self.seen[i] = v
+                self.first_seen.append(i)
+        return out
+
+    def dense(self, L):
+        r = np.zeros(L)
+        for i, v in self.seen.items():
+            r[i] = v
+        return r
+
+
+# -- the function --------------------------------------------------------------------------------
+
+def _resolve_env(env, dt, env_kwargs, lazy):
+    """The batched env class to simulate ``env`` with, and its name."""
+    from .envs import _ENVS, env_class
+    from .envs.gymnasium_any import adapter
+
+    if isinstance(env, str):
+        if env in _ENVS and lazy:  # the fast simulators record no observations: step the Env
+            return adapter(env, dt=dt or env_class(env).trajectory_dt(**env_kwargs)), env
+        if env in _ENVS:
+            return env_class(env), env
+        cls = adapter(env, dt=dt)
+        return cls, env
+    cls = adapter(env, dt=dt)
+    return cls, cls.env_id
+
+
+def _check(budget, gamma, confidence, seed):
+    if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 1:
+        raise InvalidArgument(f"budget must be a positive integer, got {budget!r}")
+    if not (isinstance(gamma, (int, float)) and 0 < gamma <= 1):
+        raise InvalidArgument(f"gamma must be in (0, 1], got {gamma!r}")
+    if not (isinstance(confidence, float) and 0 < confidence < 1):
+        raise InvalidArgument(f"confidence must be a float in (0, 1), got {confidence!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InvalidArgument(f"seed must be a non-negative integer, got {seed!r}")
+
+
+def evaluate(env, policy, *, budget: int, method: str = "auto", param=None, reward=None, gamma: float = 1.0,
+             dt: float | None = None, seed: int = 0, confidence: float = 0.95, env_kwargs: dict | None = None,
+             horizon: int | None = None, options: dict | None = None) -> Evaluation:
+    """Estimate the value of ``policy`` in ``env`` from at most ``budget`` reward observations.
+
+    Parameters
+    ----------
+    env : an mcquad env id, any registered Gymnasium id, a ``gymnasium.Env`` or a factory of one.
+    policy : a shipped policy name, a spec (``module:attr``, ``file.py:attr``, ``sb3:model.zip``,
+        ``onnx:policy.onnx``) or a callable ``policy(obs, t=None)`` (batched or single; see
+        :mod:`mcquad.policies.loaders`).
+    budget : B, observations the whole evaluation may charge (pilot included).
+    method : one of :data:`METHODS` (``uniform``, ``adaptive``, ``global``, ``causal``, their
+        ``-simpson`` / ``-coarse`` variants, ``shared``, ``learner1d``, ``auto``).
+    param : the method's parameter (``h``, ``tol`` in value units, ``max_points``, ``n``; auto:
+        the share of B its pilot may use, default 0.2); required except for auto.
+    reward : None (the env's reward) or ``fn(obs (k, *obs_shape), action (k, *act_shape),
+        next_obs (k, *obs_shape)) -> (k,)`` rewards, called only for observed steps.
+    gamma : discount per unit of time, weight ``gamma**(i*dt)``; dt : time per step when the env
+        has no ``unwrapped.dt`` (see :mod:`mcquad.envs.gymnasium_any`).
+    seed : trajectory m starts from ``reset(seed=seed + m)``.
+    confidence : level of the Student-t interval.
+    env_kwargs : keyword arguments of the env (``gymnasium.make(id, **env_kwargs)``).
+    horizon : at most this many steps per trajectory (default: the env's own limit).
+    options : extra options of the sampler (e.g. ``{"min_step": 2}`` for causal).
+
+    Returns an :class:`Evaluation`; the module docstring states the budget rule and the interval.
+    """
+    _check(budget, gamma, confidence, seed)
+    if method not in METHODS:
+        raise InvalidArgument(f"unknown method {method!r}; known: {', '.join(METHODS)}")
+    if reward is not None and not callable(reward):
+        raise InvalidArgument(f"reward must be None or a callable fn(obs, action, next_obs), got {type(reward).__name__}")
+    pname, base, opts, known_cost = METHODS[method]
+    if param is None and method != "auto":
+        raise InvalidArgument(f"method {method!r} needs param (its {pname})")
+    if pname in ("h", "max_points", "n") and param is not None and (
+            isinstance(param, bool) or not isinstance(param, (int, float, np.integer)) or float(param) != int(param)):
+        raise InvalidArgument(f"method {method!r}: param ({pname}) must be an integer, got {param!r}")
+    opts = {**opts, **(options or {})}
+    env_kwargs = dict(env_kwargs or {})
+    from .policies import resolve
+
+    policy = resolve(policy)
+    cls, env_name = _resolve_env(env, dt, env_kwargs, reward is not None)
+    step_dt = float(cls.trajectory_dt(**env_kwargs))
+    stream = _Stream(cls, policy, env_kwargs, horizon, seed, reward)
+    common = dict(budget=int(budget), confidence=confidence, requested=method, dt=step_dt, gamma=float(gamma),
+                  env=str(env_name))
+    spent, extra_est, extra_pts, extra_seeds = 0, [], [], []
+    bias = bias_se = None
+    if method == "auto":
+        f = 0.2 if param is None else float(param)
+        if not 0 < f < 1:
+            raise InvalidArgument(f"auto's param (pilot_fraction) must be in (0, 1), got {param!r}")
+        rng = np.random.default_rng(seed)
+        chosen, spent = _auto(stream, int(budget), f, dt=step_dt, gamma=float(gamma), rng=rng)
+        if chosen is None:
+            return _result([], [], [], spent, "auto", f, spent, common)
+        family, param, keep, bias, bias_se, pvals, pcounts, pseeds = chosen
+        method = family
+        pname, base, opts, known_cost = METHODS[family]
+        if keep:
+            extra_est, extra_pts, extra_seeds = pvals, pcounts, pseeds
+    sampler_param = param
+    if method == "shared":
+        base, sampler_param, spent, extra_est, extra_pts, extra_seeds = _shared(
+            stream, int(param), int(budget), opts, dt=step_dt, gamma=float(gamma))
+        if base is None:
+            return _result([], [], [], spent, "shared", param, spent, common)
+    est, pts, seeds, dropped = _spend(stream, base, sampler_param, opts, known_cost, int(budget) - spent,
+                                      dt=step_dt, gamma=float(gamma))
+    used = spent + sum(pts) + dropped
+    out = _result(extra_est + est, extra_pts + pts, extra_seeds + seeds, used, method, param, dropped, common)
+    return replace(out, bias_estimate=bias, bias_se=bias_se)
+
+
+def _shared(stream, n, budget, opts, *, dt, gamma, pilot=4):
+    """``shared``: a pilot of ``pilot`` trajectories by global adaptive within 2n points, whose pivots give
+    one schedule of n points (:func:`mcquad.experiments.methods_extra.schedule_from_pilots`) for the rest."""
+    from .experiments.methods_extra import schedule_from_pilots
+
+    if n < 2:
+        raise InvalidArgument(f"shared needs n >= 2, got {n}")
+    spent, est, pts, seeds, pivs = 0, [], [], [], []
+    for _ in range(pilot):
+        seed, ep = stream.next()
+        src = _Recorder(stream.source(ep, budget - spent) if stream.reward is not None else ep)
+        try:
+            v, k = quad.global_adaptive_many(src, max_points=2 * n, dt=dt, gamma=gamma, **opts)
+        except BudgetExhausted:
+            return None, n, spent + src.n_evaluations, [], [], []
+        if spent + int(k[0]) > budget:
+            return None, n, spent, [], [], []
+        spent += int(k[0])
+        est.append(float(v[0]))
+        pts.append(int(k[0]))
+        seeds.append(seed)
+        pivs.append(sorted(src.first_seen))
+    return "fixed", schedule_from_pilots(pivs, n), spent, est, pts, seeds
+
+
+def _result(est, pts, seeds, used, method, param, dropped, common) -> Evaluation:
+    est = np.asarray(est, np.float64)
+    M = len(est)
+    lo, hi = student_t_interval(est, common["confidence"])
+    return Evaluation(value=float(est.mean()) if M else math.nan, ci_low=lo, ci_high=hi, n_trajectories=M,
+                      points_used=int(used), points_per_trajectory=used / M if M else math.nan, method=method,
+                      param=float(param) if param is not None else math.nan, estimates=est,
+                      n_points=np.asarray(pts, np.int64), seeds=np.asarray(seeds, np.int64),
+                      points_dropped=int(dropped), **common)
