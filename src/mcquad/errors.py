@@ -20,3 +20,10 @@ class DataError(McquadError):
 
 class OutputExists(McquadError):
     """An output directory already holds a different run (pass ``force``/``--force`` to replace it)."""
+
+
+class BudgetExhausted(McquadError):
+    """A reward source was asked for more evaluations than its ``max_evaluations`` allows.
+
+    Raised before the reward function is called, so evaluations never exceed the cap.
+    """
