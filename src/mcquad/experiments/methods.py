@@ -62,3 +62,13 @@ register_method(Method("uniform", "h", per_start=_uniform))
 register_method(Method("adaptive", "tol", per_start=_adaptive))
 
 from . import methods_extra as _methods_extra  # noqa: E402,F401  (registers global, causal, shared, auto)
+
+
+def _learner1d(ts, max_points, *, dt, gamma, **options):
+    from ..peers.learner1d import learner1d_many  # python-adaptive: an optional dependency
+
+    return learner1d_many(ts, int(max_points), dt=dt, gamma=gamma)
+
+
+# python-adaptive's Learner1D (curvature loss) on the reward grid: a peer, not an mcquad sampler.
+register_method(Method("learner1d", "max_points", per_start=_learner1d))

@@ -83,10 +83,11 @@ def learner1d_many(trajectories, max_points: int, *, dt: float = 1.0, gamma: flo
         (``lengths`` and ``values(traj, idx)``; each reward is then requested once, when observed).
     """
     from .. import quadrature as quad
+    from ..quadrature.sources import is_lazy
 
     if isinstance(max_points, bool) or not isinstance(max_points, (int, np.integer)) or max_points < 2:
         raise InvalidArgument(f"learner1d max_points must be an integer >= 2, got {max_points!r}")
-    lazy = hasattr(trajectories, "values") and hasattr(trajectories, "lengths") and not hasattr(trajectories, "offsets")
+    lazy = is_lazy(trajectories)
     if lazy:
         lengths = np.asarray(trajectories.lengths)
     else:
