@@ -37,20 +37,20 @@ import numpy as np
 from . import quadrature as quad
 from .errors import BudgetExhausted, InvalidArgument
 
-# name -> (parameter name, base sampler, options, cost depends on L only)
+# name -> (parameter name, base sampler, its options)
 METHODS = {
-    "uniform": ("h", "uniform", {}, True),
-    "uniform-simpson": ("h", "uniform", {"rule": "simpson"}, True),
-    "adaptive": ("tol", "adaptive", {}, False),
-    "adaptive-coarse": ("tol", "adaptive", {"accept": "coarse"}, False),
-    "adaptive-simpson": ("tol", "adaptive", {"rule": "simpson"}, False),
-    "global": ("max_points", "global", {}, False),
-    "global-simpson": ("max_points", "global", {"rule": "simpson"}, False),
-    "causal": ("tol", "causal", {}, False),
-    "causal-simpson": ("tol", "causal", {"rule": "simpson"}, False),
-    "shared": ("n", "shared", {}, True),
-    "learner1d": ("max_points", "learner1d", {}, False),
-    "auto": ("pilot_fraction", "auto", {}, False),
+    "uniform": ("h", "uniform", {}),
+    "uniform-simpson": ("h", "uniform", {"rule": "simpson"}),
+    "adaptive": ("tol", "adaptive", {}),
+    "adaptive-coarse": ("tol", "adaptive", {"accept": "coarse"}),
+    "adaptive-simpson": ("tol", "adaptive", {"rule": "simpson"}),
+    "global": ("max_points", "global", {}),
+    "global-simpson": ("max_points", "global", {"rule": "simpson"}),
+    "causal": ("tol", "causal", {}),
+    "causal-simpson": ("tol", "causal", {"rule": "simpson"}),
+    "shared": ("n", "shared", {}),
+    "learner1d": ("max_points", "learner1d", {}),
+    "auto": ("pilot_fraction", "auto", {}),
 }
 
 
@@ -137,74 +137,100 @@ def run_sampler(base: str, param, trajectories, *, dt: float, gamma: float, opti
 
 
 class _Stream:
-    """Trajectories ``seed, seed+1, ...`` simulated in chunks, handed out one at a time.
+    """Trajectories ``seed, seed+1, ...``, simulated in chunks, handed out in order as ``(seed, episode)``.
 
-    ``next()`` -> ``(seed, rewards source of that one trajectory, length)``.  With a reward
-    function the source is lazy (a CallbackSource over the recorded steps, capped by the caller);
-    without, the env's rewards.
+    An episode is the env's (L,) rewards, or with a reward function the recorded steps
+    (:class:`mcquad.envs.gymnasium_any.Episode`).
     """
 
     def __init__(self, cls, policy, env_kwargs, horizon, seed, reward, chunk=16):
         self.cls, self.policy, self.kw, self.horizon = cls, policy, env_kwargs, horizon
         self.reward, self.next_seed, self.chunk = reward, int(seed), chunk
         self.buffer: list = []
-        self.n_calls = 0
 
-    def _fill(self):
-        seeds = np.arange(self.next_seed, self.next_seed + self.chunk, dtype=np.int64)
-        self.next_seed += self.chunk
-        self.chunk = min(2 * self.chunk, 256)
+    def peek(self, k: int) -> list:
+        """The next ``k`` (seed, episode) pairs, simulating more when needed (not consumed)."""
+        while len(self.buffer) < k:
+            seeds = np.arange(self.next_seed, self.next_seed + self.chunk, dtype=np.int64)
+            self.next_seed += self.chunk
+            self.chunk = min(2 * self.chunk, 256)
+            run = self.cls.rollout_batch if self.reward is None else self.cls.rollout_record
+            self.buffer.extend(zip(seeds.tolist(), run(seeds, self.policy, horizon=self.horizon, **self.kw)))
+        return self.buffer[:k]
+
+    def take(self, k: int) -> list:
+        out = self.peek(k)
+        del self.buffer[:k]
+        return out
+
+    def source(self, episodes, cap: int):
+        """Sampler input for ``episodes``: their reward arrays, or a lazy source capped at ``cap`` evaluations.
+
+        The lazy source calls the reward function once per request of the sampler, on the
+        requested steps of all the episodes together.
+        """
         if self.reward is None:
-            eps = self.cls.rollout_batch(seeds, self.policy, horizon=self.horizon, **self.kw)
-        else:
-            eps = self.cls.rollout_record(seeds, self.policy, horizon=self.horizon, **self.kw)
-        self.buffer.extend(zip(seeds.tolist(), eps))
-
-    def next(self):
-        if not self.buffer:
-            self._fill()
-        return self.buffer.pop(0)
-
-    def source(self, episode, cap):
-        """The rewards of one trajectory as a sampler input: arrays, or a lazy source capped at ``cap``."""
-        if self.reward is None:
-            return [episode]
+            return list(episodes)
         from .quadrature.sources import CallbackSource
 
         fn = self.reward
+        offsets = np.concatenate([[0], np.cumsum([len(e) for e in episodes])]).astype(np.int64)
+        obs, act, nxt = (np.concatenate([getattr(e, k) for e in episodes]) for k in ("obs", "actions", "next_obs"))
 
         def values(traj, idx):
-            self.n_calls += 1
-            out = np.asarray(fn(episode.obs[idx], episode.actions[idx], episode.next_obs[idx]), np.float64)
-            return out.reshape(-1) if out.size == len(idx) else out
+            flat = offsets[traj] + idx
+            return np.asarray(fn(obs[flat], act[flat], nxt[flat]), np.float64).reshape(-1)
 
-        return CallbackSource(np.array([len(episode)]), values, max_evaluations=int(cap))
+        return CallbackSource(np.diff(offsets), values, max_evaluations=int(cap))
 
 
-def _spend(stream: _Stream, base, param, options, known_cost, remaining: int, *, dt, gamma):
-    """Observe trajectories until the budget rule stops: ``(estimates, n_points, seeds, dropped points)``."""
-    est, pts, seeds = [], [], []
-    cost_of = {}
+def _cost_bound(base, param, L: int, cache: dict, *, dt, gamma, options) -> tuple[int, bool]:
+    """``(the most points the sampler can observe on L samples, whether that is its exact cost)``."""
+    if base in ("uniform", "fixed"):  # the pivots depend on L only
+        key = (base, L)
+        if key not in cache:
+            cache[key] = int(run_sampler(base, param, [np.zeros(L)], dt=dt, gamma=gamma, options=options)[1][0])
+        return cache[key], True
+    if base in ("global", "learner1d"):
+        return min(L, int(param)), False
+    return L, False
+
+
+def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma):
+    """Observe trajectories until the budget rule stops: ``(estimates, n_points, seeds, dropped points)``.
+
+    Trajectories go to the sampler in batches whose most possible points fit in what is left, so
+    a batch never runs out; a single trajectory that might not fit is attempted alone (capped).
+    """
+    est, pts, seeds, cache = [], [], [], {}
+    kw = dict(dt=dt, gamma=gamma, options=options)
     while remaining > 0:
-        seed, ep = stream.next()
-        L = len(ep)
-        if known_cost:
-            if L not in cost_of:
-                cost_of[L] = int(run_sampler(base, param, [np.zeros(L)], dt=dt, gamma=gamma, options=options)[1][0])
-            if cost_of[L] > remaining:
+        batch, room = [], remaining
+        while True:
+            (seed, ep), = stream.peek(len(batch) + 1)[-1:]
+            bound, exact = _cost_bound(base, param, len(ep), cache, **kw)
+            if bound > room:
+                break
+            batch.append((seed, ep))
+            room -= bound
+            if len(batch) >= 256:
+                break
+        if not batch:
+            if exact:  # its cost is known: stop before it, observing nothing
                 return est, pts, seeds, 0
-        src = stream.source(ep, remaining)
+            batch = [(seed, ep)]  # attempted alone with what is left
+        stream.take(len(batch))
+        src = stream.source([ep for _, ep in batch], remaining)
         try:
-            v, n = run_sampler(base, param, src, dt=dt, gamma=gamma, options=options)
+            v, n = run_sampler(base, param, src, **kw)
         except BudgetExhausted:
             return est, pts, seeds, int(src.n_evaluations)
-        n = int(n[0])
-        if n > remaining:  # env rewards: known before charging, so the misfit costs nothing
+        if n.sum() > remaining:  # the env's rewards: the cost is known before it is charged
             return est, pts, seeds, 0
-        est.append(float(v[0]))
-        pts.append(n)
-        seeds.append(seed)
-        remaining -= n
+        est += v.tolist()
+        pts += n.tolist()
+        seeds += [s for s, _ in batch]
+        remaining -= int(n.sum())
     return est, pts, seeds, 0
 
 
@@ -216,7 +242,7 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, n_p
 
     eps, seeds, sources = [], [], []
     for _ in range(n_pilot):
-        seed, ep = stream.next()
+        (seed, ep), = stream.take(1)
         eps.append(ep)
         seeds.append(seed)
     mean_len = float(np.mean([len(e) for e in eps]))
@@ -225,7 +251,7 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, n_p
     d1, d2 = [], []
     for ep in eps:
         L = len(ep)
-        src = _Recorder(stream.source(ep, max(budget - spent, 0)) if stream.reward is not None else ep)
+        src = _Recorder(stream.source([ep], max(budget - spent, 0)) if stream.reward is not None else ep)
         try:
             v, n = quad.global_adaptive_many(src, max_points=per, dt=dt, gamma=gamma)
             if L >= 3 and probes:  # the noise probe of auto._probe_noise, on the same source
@@ -296,13 +322,18 @@ def _resolve_env(env, dt, env_kwargs, lazy):
 
     if isinstance(env, str):
         if env in _ENVS and lazy:  # the fast simulators record no observations: step the Env
-            return adapter(env, dt=dt or env_class(env).trajectory_dt(**env_kwargs)), env
+            return adapter(env, dt=dt or _trajectory_dt(env_class(env), env_kwargs)), env
         if env in _ENVS:
             return env_class(env), env
         cls = adapter(env, dt=dt)
         return cls, env
     cls = adapter(env, dt=dt)
     return cls, cls.env_id
+
+
+def _trajectory_dt(cls, env_kwargs) -> float:
+    """The env's time per sample, as collect() stores it (1.0, time in steps, unless the class says)."""
+    return float(getattr(cls, "trajectory_dt", lambda **kw: 1.0)(**env_kwargs))
 
 
 def _check(budget, gamma, confidence, seed):
@@ -349,7 +380,7 @@ def evaluate(env, policy, *, budget: int, method: str = "auto", param=None, rewa
         raise InvalidArgument(f"unknown method {method!r}; known: {', '.join(METHODS)}")
     if reward is not None and not callable(reward):
         raise InvalidArgument(f"reward must be None or a callable fn(obs, action, next_obs), got {type(reward).__name__}")
-    pname, base, opts, known_cost = METHODS[method]
+    pname, base, opts = METHODS[method]
     if param is None and method != "auto":
         raise InvalidArgument(f"method {method!r} needs param (its {pname})")
     if pname in ("h", "max_points", "n") and param is not None and (
@@ -361,7 +392,7 @@ def evaluate(env, policy, *, budget: int, method: str = "auto", param=None, rewa
 
     policy = resolve(policy)
     cls, env_name = _resolve_env(env, dt, env_kwargs, reward is not None)
-    step_dt = float(cls.trajectory_dt(**env_kwargs))
+    step_dt = _trajectory_dt(cls, env_kwargs)
     stream = _Stream(cls, policy, env_kwargs, horizon, seed, reward)
     common = dict(budget=int(budget), confidence=confidence, requested=method, dt=step_dt, gamma=float(gamma),
                   env=str(env_name))
@@ -377,7 +408,7 @@ def evaluate(env, policy, *, budget: int, method: str = "auto", param=None, rewa
             return _result([], [], [], spent, "auto", f, spent, common)
         family, param, keep, bias, bias_se, pvals, pcounts, pseeds = chosen
         method = family
-        pname, base, opts, known_cost = METHODS[family]
+        pname, base, opts = METHODS[family]
         if keep:
             extra_est, extra_pts, extra_seeds = pvals, pcounts, pseeds
     sampler_param = param
@@ -386,7 +417,7 @@ def evaluate(env, policy, *, budget: int, method: str = "auto", param=None, rewa
             stream, int(param), int(budget), opts, dt=step_dt, gamma=float(gamma))
         if base is None:
             return _result([], [], [], spent, "shared", param, spent, common)
-    est, pts, seeds, dropped = _spend(stream, base, sampler_param, opts, known_cost, int(budget) - spent,
+    est, pts, seeds, dropped = _spend(stream, base, sampler_param, opts, int(budget) - spent,
                                       dt=step_dt, gamma=float(gamma))
     used = spent + sum(pts) + dropped
     out = _result(extra_est + est, extra_pts + pts, extra_seeds + seeds, used, method, param, dropped, common)
@@ -402,8 +433,8 @@ def _shared(stream, n, budget, opts, *, dt, gamma, pilot=4):
         raise InvalidArgument(f"shared needs n >= 2, got {n}")
     spent, est, pts, seeds, pivs = 0, [], [], [], []
     for _ in range(pilot):
-        seed, ep = stream.next()
-        src = _Recorder(stream.source(ep, budget - spent) if stream.reward is not None else ep)
+        (seed, ep), = stream.take(1)
+        src = _Recorder(stream.source([ep], budget - spent) if stream.reward is not None else ep)
         try:
             v, k = quad.global_adaptive_many(src, max_points=2 * n, dt=dt, gamma=gamma, **opts)
         except BudgetExhausted:

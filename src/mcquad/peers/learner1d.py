@@ -43,72 +43,78 @@ def _loss(L: int):
     return loss
 
 
-def learner1d_pivots(get, L: int, max_points: int) -> np.ndarray:
-    """Sorted unique indices Learner1D observes on one trajectory of ``L`` samples.
+class _Run:
+    """Learner1D on one trajectory of ``L`` samples, one snapped index at a time."""
 
-    get : ``get(i) -> float``, the reward at index i (called once per distinct index).
-    """
-    try:
+    def __init__(self, L: int, max_points: int):
         from adaptive import Learner1D
-    except ImportError:
-        raise InvalidArgument("learner1d needs python-adaptive (pip install 'mcquad[adaptive]')") from None
-    if L == 1:
-        get(0)
-        return np.zeros(1, np.int64)
-    learner = Learner1D(lambda x: None, bounds=(0, L - 1), loss_per_interval=_loss(L))
-    seen: list[int] = []
-    while len(seen) < min(max_points, L):
-        (x,), (gain,) = learner.ask(1, tell_pending=False)
-        if len(seen) >= 2 and gain == 0:
-            break  # every interval is at the resolution floor
+
+        self.L, self.max_points, self.seen = L, min(max_points, L), []
+        self.learner = Learner1D(lambda x: None, bounds=(0, L - 1), loss_per_interval=_loss(L)) if L > 1 else None
+
+    def ask(self) -> int | None:
+        """The next index to observe, or None when done."""
+        seen = self.seen
+        if self.learner is None:
+            return None if seen else 0
+        if len(seen) >= self.max_points:
+            return None
+        (x,), (gain,) = self.learner.ask(1, tell_pending=False)
+        if len(seen) < 2:  # the bounds, first
+            return int(round(x))
+        if gain == 0:
+            return None  # every interval is at the resolution floor
         k = bisect.bisect_left(seen, x)
-        if len(seen) < 2:
-            i = int(round(x))
-        else:
-            lo, hi = seen[max(k - 1, 0)], seen[min(k, len(seen) - 1)]
-            if hi - lo <= 1:
-                break
-            i = int(min(max(round(x), lo + 1), hi - 1))
-        if i in seen:  # only while the bounds are being placed
-            break
-        learner.tell(float(i), float(get(i)))
-        bisect.insort(seen, i)
-    return np.asarray(seen, np.int64)
+        lo, hi = seen[max(k - 1, 0)], seen[min(k, len(seen) - 1)]
+        if hi - lo <= 1:
+            return None
+        return int(min(max(round(x), lo + 1), hi - 1))
+
+    def tell(self, i: int, value: float) -> None:
+        if self.learner is not None:
+            self.learner.tell(float(i), value)
+        bisect.insort(self.seen, i)
 
 
 def learner1d_many(trajectories, max_points: int, *, dt: float = 1.0, gamma: float = 1.0):
     """Learner1D on S trajectories within ``max_points`` each: ``(values (S,) float64, n_points (S,) int64)``.
 
     trajectories : a sequence of 1-D reward arrays, a TrajectorySet, or a reward source
-        (``lengths`` and ``values(traj, idx)``; each reward is then requested once, when observed).
+        (``lengths`` and ``values(traj, idx)``).  The S learners run in lock-step: each round
+        fetches the next index of every unfinished trajectory with one ``values`` call, so a
+        lazy source evaluates each observed reward once, in batches of up to S.
     """
     from .. import quadrature as quad
-    from ..quadrature.sources import is_lazy
+    from ..quadrature.sources import ArraySource, is_lazy
 
     if isinstance(max_points, bool) or not isinstance(max_points, (int, np.integer)) or max_points < 2:
         raise InvalidArgument(f"learner1d max_points must be an integer >= 2, got {max_points!r}")
-    lazy = is_lazy(trajectories)
-    if lazy:
-        lengths = np.asarray(trajectories.lengths)
-    else:
-        trajectories = [np.asarray(r, np.float64) for r in trajectories]
-        lengths = np.array([len(r) for r in trajectories])
-    values = np.empty(len(lengths))
-    counts = np.empty(len(lengths), np.int64)
-    for s, L in enumerate(lengths.tolist()):
-        seen = {}
-
-        def get(i, s=s):
-            if lazy:
-                v = float(trajectories.values(np.array([s]), np.array([i]))[0])
-            else:
-                v = float(trajectories[s][i])
-            seen[i] = v
-            return v
-
-        piv = learner1d_pivots(get, L, int(max_points))
-        r = np.zeros(L)
-        r[piv] = [seen[i] for i in piv.tolist()]
+    try:
+        import adaptive  # noqa: F401
+    except ImportError:
+        raise InvalidArgument("learner1d needs python-adaptive (pip install 'mcquad[adaptive]')") from None
+    source = trajectories if is_lazy(trajectories) else ArraySource(trajectories)
+    lengths = np.asarray(source.lengths).tolist()
+    runs = [_Run(L, int(max_points)) for L in lengths]
+    observed = [dict() for _ in runs]
+    live = list(range(len(runs)))
+    while live:
+        asks = [(s, runs[s].ask()) for s in live]
+        asks = [(s, i) for s, i in asks if i is not None]
+        if not asks:
+            break
+        traj = np.array([s for s, _ in asks], np.int64)
+        idx = np.array([i for _, i in asks], np.int64)
+        for s, i, v in zip(traj.tolist(), idx.tolist(), source.values(traj, idx).tolist()):
+            runs[s].tell(i, v)
+            observed[s][i] = v
+        live = traj.tolist()
+    values = np.empty(len(runs))
+    counts = np.empty(len(runs), np.int64)
+    for s, run in enumerate(runs):
+        piv = np.asarray(run.seen, np.int64)
+        r = np.zeros(run.L)
+        r[piv] = [observed[s][i] for i in run.seen]
         values[s] = quad.fixed(r, piv, dt=dt, gamma=gamma).value
         counts[s] = len(piv)
     return values, counts
