@@ -191,3 +191,57 @@ def test_bad_arguments_name_themselves(kw, match):
 def test_no_trajectory_fits():
     res = evaluate("Pendulum-v1", pd_policy, budget=5, method="uniform", param=1, horizon=H)
     assert res.n_trajectories == 0 and np.isnan(res.value) and res.points_used == 0
+
+
+@pytest.fixture
+def user_module(tmp_path, monkeypatch):
+    (tmp_path / "user_defs.py").write_text(
+        "import numpy as np\n"
+        "N = [0]\n"
+        "def policy(obs, t=None):\n"
+        "    return np.clip(-8.0 * obs[..., 1:2] - 2.0 * obs[..., 2:3], -2.0, 2.0)\n"
+        "def reward(obs, action, next_obs):\n"
+        "    N[0] += len(obs)\n"
+        "    return -np.abs(obs[:, 2]).astype(np.float64)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield tmp_path
+    import sys
+
+    sys.modules.pop("user_defs", None)
+
+
+def test_cli_prints_the_estimate_and_json_on_the_last_line(user_module, capsys):
+    import json
+
+    from mcquad.cli import main
+
+    argv = ["evaluate", "Pendulum-v1", "--policy", f"{user_module}/user_defs.py:policy", "--budget", "300",
+            "--method", "global", "--param", "9", "--reward", "user_defs:reward", "--env-kwargs",
+            f"max_episode_steps={H}", "--seed", "4", "--json"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out.strip().splitlines()
+    d = json.loads(out[-1])
+    assert d["method"] == "global" and d["param"] == 9 and d["points_used"] <= 300
+    assert "interval" in out[0] and "trajectories" in out[1]
+    import user_defs
+
+    assert user_defs.N[0] == d["points_used"]
+    want = evaluate("Pendulum-v1", "user_defs:policy", budget=300, method="global", param=9, seed=4,
+                    reward=user_defs.reward, env_kwargs={"max_episode_steps": H})
+    assert d["value"] == want.value
+
+
+@pytest.mark.parametrize("extra, match", [
+    (["--method", "uniform"], "needs param"),
+    (["--policy", "nope.py:policy"], "no file"),
+    (["--reward", "user_defs:nope"], "no attribute"),
+    (["--budget", "0"], "budget"),
+    (["--env-kwargs", "nope=1"], "env kwargs"),
+])
+def test_cli_bad_input_is_one_line(user_module, capsys, extra, match):
+    from mcquad.cli import main
+
+    argv = ["evaluate", "Pendulum-v1", "--policy", "user_defs:policy", "--budget", "100"] + extra
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and match in err
