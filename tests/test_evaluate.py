@@ -93,6 +93,8 @@ def test_evaluations_equal_points_charged_within_budget(method):
         assert fn.evaluations == res.points_used <= budget, (method, budget)
         if res.n_trajectories:
             assert res.points_used >= res.n_points.sum()
+        assert evaluate("Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method],
+                        horizon=H).points_used <= budget
 
 
 def test_a_trajectory_that_does_not_fit():

@@ -17,7 +17,8 @@ evaluations: they are counted in ``points_used`` (and in ``points_dropped``), ne
 estimate.  So ``points_used <= budget`` always and, with ``reward=fn``, ``points_used`` is
 exactly the number of ``fn`` evaluations.  With ``reward=None`` (the env's own rewards, which
 come with the simulation) a trajectory's cost is known before it is charged, so the one that
-does not fit costs nothing; the estimate is the same as with a ``fn`` returning the env's rewards.
+does not fit costs nothing (pilots of ``auto`` and ``shared`` are charged what they observed either
+way); the estimate is the same as with a ``fn`` returning the env's rewards.
 
 **Interval.**  ``[ci_low, ci_high]`` is the Student-t interval ``mean ± t_{(1+c)/2, M-1} s/√M``
 over the M per-trajectory estimates, treated as i.i.d.  It covers the sampling error of the
@@ -163,16 +164,22 @@ class _Stream:
         del self.buffer[:k]
         return out
 
-    def source(self, episodes, cap: int):
+    def source(self, episodes, cap: int, *, lazy: bool = False):
         """Sampler input for ``episodes``: their reward arrays, or a lazy source capped at ``cap`` evaluations.
 
-        The lazy source calls the reward function once per request of the sampler, on the
-        requested steps of all the episodes together.
+        The lazy source (always with a reward function; with the env's rewards when ``lazy``)
+        answers each request of the sampler with one call, on the requested steps of all the
+        episodes together.
         """
-        if self.reward is None:
-            return list(episodes)
         from .quadrature.sources import CallbackSource
 
+        if self.reward is None and not lazy:
+            return list(episodes)
+        if self.reward is None:
+            flat_rewards = np.concatenate(episodes)
+            offsets = np.concatenate([[0], np.cumsum([len(e) for e in episodes])]).astype(np.int64)
+            return CallbackSource(np.diff(offsets), lambda traj, idx: flat_rewards[offsets[traj] + idx],
+                                  max_evaluations=int(cap))
         fn = self.reward
         offsets = np.concatenate([[0], np.cumsum([len(e) for e in episodes])]).astype(np.int64)
         obs, act, nxt = (np.concatenate([getattr(e, k) for e in episodes]) for k in ("obs", "actions", "next_obs"))
@@ -251,7 +258,7 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, n_p
     d1, d2 = [], []
     for ep in eps:
         L = len(ep)
-        src = _Recorder(stream.source([ep], max(budget - spent, 0)) if stream.reward is not None else ep)
+        src = _Recorder(stream.source([ep], budget - spent, lazy=True))
         try:
             v, n = quad.global_adaptive_many(src, max_points=per, dt=dt, gamma=gamma)
             if L >= 3 and probes:  # the noise probe of auto._probe_noise, on the same source
@@ -273,8 +280,6 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, n_p
         noise = float(np.sqrt(max(0.0, v1 - v2 / 2)))
     # _surrogates reads each trajectory only at its pivots, which the pilot has observed.
     sur = _surrogates(full, range(len(full)), pivs, noise, rng)
-    if spent > budget:
-        return None, spent
     _, _, _, rows = choose(sur, per, budget - spent, float(np.var(pvals, ddof=1)), dt=dt, gamma=gamma)
     # mlmc's estimate is not one return per trajectory, so it is left out here.
     family, param, bias, bias_se, *_, keep, _ = min((r for r in rows if r[0] != "mlmc"), key=lambda r: r[-1])
@@ -282,24 +287,21 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, n_p
 
 
 class _Recorder:
-    """A one-trajectory reward source that remembers what was read (for the pilot's pivots)."""
+    """A one-trajectory lazy reward source that remembers what was read (the pilot's pivots)."""
 
     def __init__(self, inner):
         self.inner = inner
-        self.lengths = inner.lengths if hasattr(inner, "lengths") else np.array([len(inner)])
+        self.lengths = inner.lengths
         self.seen: dict[int, float] = {}
         self.first_seen: list[int] = []
 
     @property
     def n_evaluations(self) -> int:
-        return len(self.seen)
+        return self.inner.n_evaluations
 
     def values(self, traj, idx):
         idx = np.asarray(idx, np.int64)
-        if hasattr(self.inner, "values"):
-            out = self.inner.values(np.asarray(traj, np.int64), idx)
-        else:
-            out = np.asarray(self.inner, np.float64)[idx]
+        out = self.inner.values(np.asarray(traj, np.int64), idx)
         for i, v in zip(idx.tolist(), out.tolist()):
             if i not in self.seen:
                 self.seen[i] = v
@@ -434,13 +436,11 @@ def _shared(stream, n, budget, opts, *, dt, gamma, pilot=4):
     spent, est, pts, seeds, pivs = 0, [], [], [], []
     for _ in range(pilot):
         (seed, ep), = stream.take(1)
-        src = _Recorder(stream.source([ep], budget - spent) if stream.reward is not None else ep)
+        src = _Recorder(stream.source([ep], budget - spent, lazy=True))
         try:
             v, k = quad.global_adaptive_many(src, max_points=2 * n, dt=dt, gamma=gamma, **opts)
         except BudgetExhausted:
             return None, n, spent + src.n_evaluations, [], [], []
-        if spent + int(k[0]) > budget:
-            return None, n, spent, [], [], []
         spent += int(k[0])
         est.append(float(v[0]))
         pts.append(int(k[0]))
