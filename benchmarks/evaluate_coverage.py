@@ -29,9 +29,20 @@ POLICY = """import numpy as np
 def policy(obs, t=None):
     return np.clip(-8.0 * obs[..., 1:2] - 2.0 * obs[..., 2:3], -2.0, 2.0)
 """
-PARAMS = {"uniform": 8, "uniform-simpson": 8, "adaptive": 0.01, "adaptive-coarse": 0.01, "adaptive-simpson": 0.01,
-          "global": 17, "global-simpson": 17, "causal": 0.001, "causal-simpson": 0.001, "shared": 17,
-          "learner1d": 17, "auto": 0.2}
+PARAMS = {
+    "uniform": 8,
+    "uniform-simpson": 8,
+    "adaptive": 0.01,
+    "adaptive-coarse": 0.01,
+    "adaptive-simpson": 0.01,
+    "global": 17,
+    "global-simpson": 17,
+    "causal": 0.001,
+    "causal-simpson": 0.001,
+    "shared": 17,
+    "learner1d": 17,
+    "auto": 0.2,
+}
 
 
 def main():
@@ -48,23 +59,47 @@ def main():
 
     t0 = time.perf_counter()
     cls = env_class("Pendulum-v1")
-    returns = np.concatenate([quad.full_many(cls.rollout_batch(np.arange(s, s + 1000), pd.policy), dt=cls.fine_dt())
-                              for s in range(10**7, 10**7 + args.reference, 1000)])
+    returns = np.concatenate(
+        [
+            quad.full_many(cls.rollout_batch(np.arange(s, s + 1000), pd.policy), dt=cls.fine_dt())
+            for s in range(10**7, 10**7 + args.reference, 1000)
+        ]
+    )
     v, se = returns.mean(), returns.std(ddof=1) / np.sqrt(len(returns))
-    print(f"full-grid value {v:.4f} ± {se:.4f} (standard error; {len(returns)} trajectories, "
-          f"{time.perf_counter() - t0:.0f} s)")
+    print(
+        f"full-grid value {v:.4f} ± {se:.4f} (standard error; {len(returns)} trajectories, "
+        f"{time.perf_counter() - t0:.0f} s)"
+    )
     covered = 0
     for k in range(args.runs):
-        cmd = [sys.executable, "-m", "mcquad", "evaluate", "Pendulum-v1", "--policy", f"{tmp}/pd.py:policy",
-               "--budget", str(args.budget), "--method", args.method, "--seed", str(k * 10**5), "--json"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "mcquad",
+            "evaluate",
+            "Pendulum-v1",
+            "--policy",
+            f"{tmp}/pd.py:policy",
+            "--budget",
+            str(args.budget),
+            "--method",
+            args.method,
+            "--seed",
+            str(k * 10**5),
+            "--json",
+        ]
         if args.method != "auto":
             cmd += ["--param", str(PARAMS[args.method])]
-        d = json.loads(subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()[-1])
+        d = json.loads(
+            subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()[-1]
+        )
         hit = d["ci_low"] <= v <= d["ci_high"]
         covered += hit
-        print(f"  seed {k * 10**5:>9,}: {d['value']:.4f} [{d['ci_low']:.4f}, {d['ci_high']:.4f}] "
-              f"{'covers' if hit else 'MISSES'}; {d['method']} {d['param']:.4g}, M = {d['n_trajectories']}, "
-              f"{d['points_used']:,} points")
+        print(
+            f"  seed {k * 10**5:>9,}: {d['value']:.4f} [{d['ci_low']:.4f}, {d['ci_high']:.4f}] "
+            f"{'covers' if hit else 'MISSES'}; {d['method']} {d['param']:.4g}, M = {d['n_trajectories']}, "
+            f"{d['points_used']:,} points"
+        )
     print(f"{covered} of {args.runs} intervals cover the full-grid value")
 
     class Counting:
@@ -73,14 +108,16 @@ def main():
         def __call__(self, obs, action, next_obs):
             self.n += len(obs)
             th = np.arctan2(obs[:, 1], obs[:, 0])
-            return -(th ** 2 + 0.1 * obs[:, 2] ** 2 + 0.001 * np.clip(action[:, 0], -2, 2) ** 2)
+            return -(th**2 + 0.1 * obs[:, 2] ** 2 + 0.001 * np.clip(action[:, 0], -2, 2) ** 2)
 
     print(f"\ncounting reward fn at B = {args.budget:,}:")
     for method, p in PARAMS.items():
         fn = Counting()
         r = evaluate("Pendulum-v1", pd.policy, budget=args.budget, method=method, param=p, reward=fn, seed=7)
-        print(f"  {method:17s} evaluations {fn.n:6,} == points charged {r.points_used:6,} <= B: "
-              f"{fn.n == r.points_used <= args.budget}  (M = {r.n_trajectories}, dropped {r.points_dropped})")
+        print(
+            f"  {method:17s} evaluations {fn.n:6,} == points charged {r.points_used:6,} <= B: "
+            f"{fn.n == r.points_used <= args.budget}  (M = {r.n_trajectories}, dropped {r.points_dropped})"
+        )
     assert set(PARAMS) == set(METHODS)
 
 

@@ -25,11 +25,11 @@ from mcquad.evaluate import METHODS, run_sampler
 GRIDS = {
     "uniform": [1, 2, 4, 8, 16, 32, 64],
     "uniform-simpson": [2, 4, 8, 16, 32, 64],
-    "adaptive": [10.0 ** k for k in range(-4, 1)],
-    "adaptive-simpson": [10.0 ** k for k in range(-5, 0)],
+    "adaptive": [10.0**k for k in range(-4, 1)],
+    "adaptive-simpson": [10.0**k for k in range(-5, 0)],
     "global": [3, 5, 9, 17, 33, 65],
     "global-simpson": [3, 5, 9, 17, 33, 65],
-    "causal": [10.0 ** k for k in range(-5, 0)],
+    "causal": [10.0**k for k in range(-5, 0)],
     "learner1d": [3, 5, 9, 17, 33, 65],
 }
 
@@ -49,8 +49,10 @@ def main():
     pool = cls.rollout_batch(np.arange(10**6, 10**6 + args.pool), pd_policy)
     dt = cls.fine_dt()
     truth = float(quad.full_many(pool, dt=dt).mean())
-    print(f"Pendulum-v1, PD policy: pool of {args.pool} trajectories x {len(pool[0])} steps, dt {dt}, "
-          f"full-grid value {truth:.4f} (simulated in {time.perf_counter() - t0:.0f} s)")
+    print(
+        f"Pendulum-v1, PD policy: pool of {args.pool} trajectories x {len(pool[0])} steps, dt {dt}, "
+        f"full-grid value {truth:.4f} (simulated in {time.perf_counter() - t0:.0f} s)"
+    )
 
     def error(method, param, budget):
         _, base, opts = METHODS[method]
@@ -66,7 +68,9 @@ def main():
         rows[method] = (err, p, pts, time.perf_counter() - t1)
     ref = rows["learner1d"][0]
     print(f"\nB = {args.budget:,}, {args.trials} trials, each method at its best parameter:")
-    print(f"  {'method':17s} {'mean |error|':>12s} {'/ learner1d':>11s} {'param':>8s} {'points/traj':>11s} {'s':>6s}")
+    print(
+        f"  {'method':17s} {'mean |err|':>11s} {'/ l1d':>6s} {'param':>8s} {'points/traj':>11s} {'s':>6s}"
+    )
     for method, (err, p, pts, secs) in sorted(rows.items(), key=lambda kv: kv[1][0]):
         print(f"  {method:17s} {err:12.4f} {err / ref:10.2f}x {p:8.3g} {pts:11.1f} {secs:6.1f}")
     best = min(rows, key=lambda m: rows[m][0])
@@ -75,13 +79,19 @@ def main():
     full = [error("uniform", 1, b)[0] for b in budgets]
     target = rows[best][0]
     need = next((b for b, e in zip(budgets, full) if e <= target), None)
-    print(f"\nevery step observed: mean |error| {', '.join(f'{e:.4f} at B={b:,}' for b, e in zip(budgets, full))}")
+    print(
+        f"\nevery step observed: mean |err| {', '.join(f'{e:.4f} at B={b:,}' for b, e in zip(budgets, full))}"
+    )
     if need:
-        print(f"{best} at B = {args.budget:,} reaches {target:.4f}; every-step evaluation needs B = {need:,} "
-              f"for that error: {need / args.budget:.0f}x the reward calls")
+        print(
+            f"{best} at B = {args.budget:,} reaches {target:.4f}; every-step evaluation needs B = {need:,} "
+            f"for that error: {need / args.budget:.0f}x the reward calls"
+        )
     else:
-        print(f"{best} at B = {args.budget:,} reaches {target:.4f}; every-step evaluation does not reach it "
-              f"by B = {budgets[-1]:,} (> {budgets[-1] / args.budget:.0f}x the reward calls)")
+        print(
+            f"{best} at B = {args.budget:,} reaches {target:.4f}; every-step evaluation does not reach it "
+            f"by B = {budgets[-1]:,} (> {budgets[-1] / args.budget:.0f}x the reward calls)"
+        )
 
 
 if __name__ == "__main__":

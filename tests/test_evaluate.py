@@ -12,9 +12,20 @@ from mcquad.errors import InvalidArgument
 from mcquad.evaluate import METHODS, evaluate, run_sampler
 
 H = 41  # short Pendulum episodes keep these tests fast
-PARAMS = {"uniform": 4, "uniform-simpson": 4, "adaptive": 0.01, "adaptive-coarse": 0.01, "adaptive-simpson": 0.001,
-          "global": 9, "global-simpson": 9, "causal": 0.001, "causal-simpson": 0.001, "learner1d": 9,
-          "shared": 9, "auto": 0.2}
+PARAMS = {
+    "uniform": 4,
+    "uniform-simpson": 4,
+    "adaptive": 0.01,
+    "adaptive-coarse": 0.01,
+    "adaptive-simpson": 0.001,
+    "global": 9,
+    "global-simpson": 9,
+    "causal": 0.001,
+    "causal-simpson": 0.001,
+    "learner1d": 9,
+    "shared": 9,
+    "auto": 0.2,
+}
 
 
 def pd_policy(obs, t=None):
@@ -24,7 +35,7 @@ def pd_policy(obs, t=None):
 def cost(obs, action, next_obs):
     """A reward of the step, in float64 (a stand-in for an expensive reward model)."""
     th = np.arctan2(obs[:, 1].astype(np.float64), obs[:, 0])
-    return -(th ** 2 + 0.1 * next_obs[:, 2].astype(np.float64) ** 2 + 0.001 * action[:, 0] ** 2)
+    return -(th**2 + 0.1 * next_obs[:, 2].astype(np.float64) ** 2 + 0.001 * action[:, 0] ** 2)
 
 
 class Counting:
@@ -62,8 +73,14 @@ def test_env_rewards_path_is_the_samplers_on_the_rollouts():
 def test_mcquad_env_uses_its_fast_simulator():
     kw = {"refine": 2, "reward": "smooth"}
     res = evaluate("mcquad/CartPole-v0", "cartpole/drop", budget=300, method="global", param=9, env_kwargs=kw)
-    ts = collect("mcquad/CartPole-v0", "cartpole/drop", res.n_trajectories, env_kwargs=kw, progress=False,
-                 engine="serial")
+    ts = collect(
+        "mcquad/CartPole-v0",
+        "cartpole/drop",
+        res.n_trajectories,
+        env_kwargs=kw,
+        progress=False,
+        engine="serial",
+    )
     want, _ = quad.global_adaptive_many(ts, max_points=9, dt=ts.dt)
     np.testing.assert_array_equal(res.estimates, want)
 
@@ -72,8 +89,9 @@ def test_mcquad_env_uses_its_fast_simulator():
 def test_lazy_reward_equals_the_array_path_and_counts_exactly(method):
     budget = 300
     fn = Counting()
-    res = evaluate("Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method], reward=fn,
-                   horizon=H)
+    res = evaluate(
+        "Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method], reward=fn, horizon=H
+    )
     eps = env_class("Pendulum-v1").rollout_record(np.arange(res.n_trajectories + 1), pd_policy, horizon=H)
     arrays = [cost(e.obs, e.actions, e.next_obs) for e in eps]
     want, counts = reference(method, budget, arrays, 0.05)
@@ -88,13 +106,18 @@ def test_lazy_reward_equals_the_array_path_and_counts_exactly(method):
 def test_evaluations_equal_points_charged_within_budget(method):
     for budget in (57, 400):
         fn = Counting()
-        res = evaluate("Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method], reward=fn,
-                       horizon=H)
+        res = evaluate(
+            "Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method], reward=fn, horizon=H
+        )
         assert fn.evaluations == res.points_used <= budget, (method, budget)
         if res.n_trajectories:
             assert res.points_used >= res.n_points.sum()
-        assert evaluate("Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method],
-                        horizon=H).points_used <= budget
+        assert (
+            evaluate(
+                "Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method], horizon=H
+            ).points_used
+            <= budget
+        )
 
 
 def test_a_trajectory_that_does_not_fit():
@@ -152,8 +175,13 @@ def test_single_observation_policy_and_factory_env():
         return np.clip([-8.0 * obs[1] - 2.0 * obs[2]], -2.0, 2.0)
 
     a = evaluate("Pendulum-v1", single, budget=200, method="uniform", param=8, horizon=H)
-    b = evaluate(lambda: gymnasium.make("Pendulum-v1", max_episode_steps=H), pd_policy, budget=200,
-                 method="uniform", param=8)
+    b = evaluate(
+        lambda: gymnasium.make("Pendulum-v1", max_episode_steps=H),
+        pd_policy,
+        budget=200,
+        method="uniform",
+        param=8,
+    )
     np.testing.assert_allclose(a.estimates, b.estimates, rtol=1e-6)
 
 
@@ -204,7 +232,8 @@ def user_module(tmp_path, monkeypatch):
         "    return np.clip(-8.0 * obs[..., 1:2] - 2.0 * obs[..., 2:3], -2.0, 2.0)\n"
         "def reward(obs, action, next_obs):\n"
         "    N[0] += len(obs)\n"
-        "    return -np.abs(obs[:, 2]).astype(np.float64)\n")
+        "    return -np.abs(obs[:, 2]).astype(np.float64)\n"
+    )
     monkeypatch.syspath_prepend(str(tmp_path))
     yield tmp_path
     import sys
@@ -217,9 +246,25 @@ def test_cli_prints_the_estimate_and_json_on_the_last_line(user_module, capsys):
 
     from mcquad.cli import main
 
-    argv = ["evaluate", "Pendulum-v1", "--policy", f"{user_module}/user_defs.py:policy", "--budget", "300",
-            "--method", "global", "--param", "9", "--reward", "user_defs:reward", "--env-kwargs",
-            f"max_episode_steps={H}", "--seed", "4", "--json"]
+    argv = [
+        "evaluate",
+        "Pendulum-v1",
+        "--policy",
+        f"{user_module}/user_defs.py:policy",
+        "--budget",
+        "300",
+        "--method",
+        "global",
+        "--param",
+        "9",
+        "--reward",
+        "user_defs:reward",
+        "--env-kwargs",
+        f"max_episode_steps={H}",
+        "--seed",
+        "4",
+        "--json",
+    ]
     assert main(argv) == 0
     out = capsys.readouterr().out.strip().splitlines()
     d = json.loads(out[-1])
@@ -228,18 +273,29 @@ def test_cli_prints_the_estimate_and_json_on_the_last_line(user_module, capsys):
     import user_defs
 
     assert user_defs.N[0] == d["points_used"]
-    want = evaluate("Pendulum-v1", "user_defs:policy", budget=300, method="global", param=9, seed=4,
-                    reward=user_defs.reward, env_kwargs={"max_episode_steps": H})
+    want = evaluate(
+        "Pendulum-v1",
+        "user_defs:policy",
+        budget=300,
+        method="global",
+        param=9,
+        seed=4,
+        reward=user_defs.reward,
+        env_kwargs={"max_episode_steps": H},
+    )
     assert d["value"] == want.value
 
 
-@pytest.mark.parametrize("extra, match", [
-    (["--method", "uniform"], "needs param"),
-    (["--policy", "nope.py:policy"], "no file"),
-    (["--reward", "user_defs:nope"], "no attribute"),
-    (["--budget", "0"], "budget"),
-    (["--env-kwargs", "nope=1"], "env kwargs"),
-])
+@pytest.mark.parametrize(
+    "extra, match",
+    [
+        (["--method", "uniform"], "needs param"),
+        (["--policy", "nope.py:policy"], "no file"),
+        (["--reward", "user_defs:nope"], "no attribute"),
+        (["--budget", "0"], "budget"),
+        (["--env-kwargs", "nope=1"], "env kwargs"),
+    ],
+)
 def test_cli_bad_input_is_one_line(user_module, capsys, extra, match):
     from mcquad.cli import main
 

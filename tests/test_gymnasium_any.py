@@ -122,7 +122,8 @@ def test_collect_any_gymnasium_id(tmp_path):
     (tmp_path / "pend_policy.py").write_text(
         "import numpy as np\n"
         "def policy(obs, t=None):\n"
-        "    return np.clip(-8.0 * obs[..., 1:2] - 2.0 * obs[..., 2:3], -2.0, 2.0)\n")
+        "    return np.clip(-8.0 * obs[..., 1:2] - 2.0 * obs[..., 2:3], -2.0, 2.0)\n"
+    )
     ts = collect("Pendulum-v1", f"{tmp_path}/pend_policy.py:policy", 3, seed0=5, progress=False)
     assert ts.dt == 0.05 and list(ts.seeds) == [5, 6, 7]
     for s in range(3):

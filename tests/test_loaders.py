@@ -24,7 +24,8 @@ def policy_file(tmp_path):
         "class Greedy:\n"
         "    def __call__(self, obs, t=None):\n"
         "        return -obs[..., 2:3]\n"
-        "NOT_CALLABLE = 3\n")
+        "NOT_CALLABLE = 3\n"
+    )
     return f
 
 
@@ -38,16 +39,19 @@ def test_file_module_and_factory_specs(policy_file, monkeypatch):
     sys.modules.pop("my_policies", None)
 
 
-@pytest.mark.parametrize("spec, match", [
-    ("{f}:nope", "no attribute 'nope'"),
-    ("{f}:NOT_CALLABLE", "not a callable"),
-    ("{d}/missing.py:linear", "no file"),
-    ("no_such_module_xyz:policy", "cannot import module"),
-    ("sb3:{d}/missing.zip", "no file"),
-    ("onnx:{d}/missing.onnx", "no file"),
-    ("onnx:{f}", "onnxruntime cannot load"),
-    ("nope/x", "unknown policy"),
-])
+@pytest.mark.parametrize(
+    "spec, match",
+    [
+        ("{f}:nope", "no attribute 'nope'"),
+        ("{f}:NOT_CALLABLE", "not a callable"),
+        ("{d}/missing.py:linear", "no file"),
+        ("no_such_module_xyz:policy", "cannot import module"),
+        ("sb3:{d}/missing.zip", "no file"),
+        ("onnx:{d}/missing.onnx", "no file"),
+        ("onnx:{f}", "onnxruntime cannot load"),
+        ("nope/x", "unknown policy"),
+    ],
+)
 def test_bad_specs_say_what_is_wrong(spec, match, policy_file):
     with pytest.raises(InvalidArgument, match=match):
         load(spec.format(f=policy_file, d=policy_file.parent))
@@ -91,10 +95,12 @@ def test_onnx_policy_matches_its_graph(tmp_path):
 
     W = np.array([[1.0], [-2.0], [0.5]], np.float32)
     graph = helper.make_graph(
-        [helper.make_node("MatMul", ["obs", "W"], ["act"])], "linear",
+        [helper.make_node("MatMul", ["obs", "W"], ["act"])],
+        "linear",
         [helper.make_tensor_value_info("obs", TensorProto.FLOAT, [None, 3])],
         [helper.make_tensor_value_info("act", TensorProto.FLOAT, [None, 1])],
-        [helper.make_tensor("W", TensorProto.FLOAT, [3, 1], W.ravel().tolist())])
+        [helper.make_tensor("W", TensorProto.FLOAT, [3, 1], W.ravel().tolist())],
+    )
     model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
     model.ir_version = 8
     onnx.save(model, tmp_path / "p.onnx")

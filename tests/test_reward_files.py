@@ -14,7 +14,9 @@ TRAJ = [np.array([1.0, 2.0, 3.0]), np.array([0.5]), np.array([-1.0, 4.0])]
 
 def long_form(key="step", scale=1.0):
     rows = [(f"ep{e}", k * scale, r) for e, t in enumerate(TRAJ) for k, r in enumerate(t)]
-    return pd.DataFrame(rows, columns=["episode", key, "reward"]).sample(frac=1.0, random_state=0)  # any order
+    return pd.DataFrame(rows, columns=["episode", key, "reward"]).sample(
+        frac=1.0, random_state=0
+    )  # any order
 
 
 def check(ts, dt=1.0):
@@ -26,7 +28,7 @@ def check(ts, dt=1.0):
 def test_every_format(tmp_path):
     padded = np.full((3, 3), np.nan)
     for s, t in enumerate(TRAJ):
-        padded[s, :len(t)] = t
+        padded[s, : len(t)] = t
     np.save(tmp_path / "a.npy", padded)
     check(read_rewards(tmp_path / "a.npy"))
     flat = np.concatenate(TRAJ)
@@ -48,13 +50,27 @@ BAD = [
     ("r.npz", lambda p: np.savez(p, rewards=np.ones(3)), "lengths"),
     ("r.npz", lambda p: np.savez(p, rewards=np.ones(3), lengths=np.array([2, 2])), "split"),
     ("r.npz", lambda p: np.savez(p, rewards=np.array([1.0, np.nan]), offsets=np.array([0, 2])), "finite"),
-    ("r.csv", lambda p: pd.DataFrame({"episode": [0, 0], "step": [0, 2], "reward": [1, 2]}).to_csv(p), "missing"),
-    ("r.csv", lambda p: pd.DataFrame({"episode": [0, 0], "step": [0, 0], "reward": [1, 2]}).to_csv(p), "repeated"),
+    (
+        "r.csv",
+        lambda p: pd.DataFrame({"episode": [0, 0], "step": [0, 2], "reward": [1, 2]}).to_csv(p),
+        "missing",
+    ),
+    (
+        "r.csv",
+        lambda p: pd.DataFrame({"episode": [0, 0], "step": [0, 0], "reward": [1, 2]}).to_csv(p),
+        "repeated",
+    ),
     ("r.csv", lambda p: pd.DataFrame({"episode": [0], "reward": [1]}).to_csv(p), "columns"),
-    ("r.csv", lambda p: pd.DataFrame({"episode": [0, 0, 0], "time": [0, 1, 3], "reward": [1, 2, 3]}).to_csv(p),
-     "unequally"),
-    ("r.csv", lambda p: pd.DataFrame({"episode": [0, 0], "step": [0, 1], "reward": [1, np.nan]}).to_csv(p),
-     "finite"),
+    (
+        "r.csv",
+        lambda p: pd.DataFrame({"episode": [0, 0, 0], "time": [0, 1, 3], "reward": [1, 2, 3]}).to_csv(p),
+        "unequally",
+    ),
+    (
+        "r.csv",
+        lambda p: pd.DataFrame({"episode": [0, 0], "step": [0, 1], "reward": [1, np.nan]}).to_csv(p),
+        "finite",
+    ),
     ("r.txt", lambda p: p.write_text("1 2 3"), "unknown format"),
 ]
 
@@ -68,7 +84,9 @@ def test_bad_files_name_the_problem(tmp_path, name, write, match):
 
 def test_cli_writes_a_set_and_bad_input_is_one_line(tmp_path, capsys):
     long_form().to_csv(tmp_path / "d.csv", index=False)
-    assert main(["import-rewards", str(tmp_path / "d.csv"), "--out", str(tmp_path / "set"), "--dt", "0.1"]) == 0
+    assert (
+        main(["import-rewards", str(tmp_path / "d.csv"), "--out", str(tmp_path / "set"), "--dt", "0.1"]) == 0
+    )
     check(TrajectorySet.load(tmp_path / "set"), dt=0.1)
     capsys.readouterr()
     np.save(tmp_path / "bad.npy", np.array([[1.0, np.nan, 2.0]]))

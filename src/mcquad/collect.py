@@ -62,8 +62,9 @@ def _serial_with_steps(jobs, horizon: int, desc: str, progress: bool) -> list:
         return job[-1] is not None and Path(job[-1]).is_file()
 
     out = []
-    with tqdm(total=horizon and horizon * sum(len(job[2]) for job in jobs), unit="step", unit_scale=True, desc=desc,
-              initial=(horizon or 0) * sum(len(job[2]) for job in jobs if on_disk(job)),  # resumed: not in the rate
+    n = horizon or 0  # an env without a horizon: a bar without a total
+    with tqdm(total=n * sum(len(job[2]) for job in jobs) or None, unit="step", unit_scale=True, desc=desc,
+              initial=n * sum(len(job[2]) for job in jobs if on_disk(job)),  # resumed: not in the rate
               disable=not progress, leave=False, dynamic_ncols=True, smoothing=0.05) as bar:
         for job in jobs:
             out.append(_chunk_job(job) if on_disk(job) else _chunk_job(job, on_steps=bar.update))

@@ -118,6 +118,7 @@ def student_t_interval(estimates, confidence: float) -> tuple[float, float]:
 
 # -- samplers ----------------------------------------------------------------------------------
 
+
 def run_sampler(base: str, param, trajectories, *, dt: float, gamma: float, options: dict):
     """``(values (S,), n_points (S,))`` of one sampler on arrays or a reward source."""
     if base == "uniform":
@@ -165,7 +166,7 @@ class _Stream:
         return out
 
     def source(self, episodes, cap: int, *, lazy: bool = False):
-        """Sampler input for ``episodes``: their reward arrays, or a lazy source capped at ``cap`` evaluations.
+        """Sampler input for ``episodes``: reward arrays, or a lazy source of at most ``cap`` evaluations.
 
         The lazy source (always with a reward function; with the env's rewards when ``lazy``)
         answers each request of the sampler with one call, on the requested steps of all the
@@ -178,11 +179,16 @@ class _Stream:
         if self.reward is None:
             flat_rewards = np.concatenate(episodes)
             offsets = np.concatenate([[0], np.cumsum([len(e) for e in episodes])]).astype(np.int64)
-            return CallbackSource(np.diff(offsets), lambda traj, idx: flat_rewards[offsets[traj] + idx],
-                                  max_evaluations=int(cap))
+            return CallbackSource(
+                np.diff(offsets),
+                lambda traj, idx: flat_rewards[offsets[traj] + idx],
+                max_evaluations=int(cap),
+            )
         fn = self.reward
         offsets = np.concatenate([[0], np.cumsum([len(e) for e in episodes])]).astype(np.int64)
-        obs, act, nxt = (np.concatenate([getattr(e, k) for e in episodes]) for k in ("obs", "actions", "next_obs"))
+        obs, act, nxt = (
+            np.concatenate([getattr(e, k) for e in episodes]) for k in ("obs", "actions", "next_obs")
+        )
 
         def values(traj, idx):
             flat = offsets[traj] + idx
@@ -196,7 +202,9 @@ def _cost_bound(base, param, L: int, cache: dict, *, dt, gamma, options) -> tupl
     if base in ("uniform", "fixed"):  # the pivots depend on L only
         key = (base, L)
         if key not in cache:
-            cache[key] = int(run_sampler(base, param, [np.zeros(L)], dt=dt, gamma=gamma, options=options)[1][0])
+            cache[key] = int(
+                run_sampler(base, param, [np.zeros(L)], dt=dt, gamma=gamma, options=options)[1][0]
+            )
         return cache[key], True
     if base in ("global", "learner1d"):
         return min(L, int(param)), False
@@ -214,7 +222,7 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma):
     while remaining > 0:
         batch, room = [], remaining
         while True:
-            (seed, ep), = stream.peek(len(batch) + 1)[-1:]
+            ((seed, ep),) = stream.peek(len(batch) + 1)[-1:]
             bound, exact = _cost_bound(base, param, len(ep), cache, **kw)
             if bound > room:
                 break
@@ -243,13 +251,14 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma):
 
 # -- auto ----------------------------------------------------------------------------------------
 
+
 def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, n_pilot=8, probes=4, rng):
     """Pilot, choose (mcquad.experiments.auto.choose), spend: see :func:`evaluate`'s ``method="auto"``."""
     from .experiments.auto import _surrogates, choose
 
     eps, seeds, sources = [], [], []
     for _ in range(n_pilot):
-        (seed, ep), = stream.take(1)
+        ((seed, ep),) = stream.take(1)
         eps.append(ep)
         seeds.append(seed)
     mean_len = float(np.mean([len(e) for e in eps]))
@@ -317,6 +326,7 @@ class _Recorder:
 
 # -- the function --------------------------------------------------------------------------------
 
+
 def _resolve_env(env, dt, env_kwargs, lazy):
     """The batched env class to simulate ``env`` with, and its name."""
     from .envs import _ENVS, env_class
@@ -349,9 +359,22 @@ def _check(budget, gamma, confidence, seed):
         raise InvalidArgument(f"seed must be a non-negative integer, got {seed!r}")
 
 
-def evaluate(env, policy, *, budget: int, method: str = "auto", param=None, reward=None, gamma: float = 1.0,
-             dt: float | None = None, seed: int = 0, confidence: float = 0.95, env_kwargs: dict | None = None,
-             horizon: int | None = None, options: dict | None = None) -> Evaluation:
+def evaluate(
+    env,
+    policy,
+    *,
+    budget: int,
+    method: str = "auto",
+    param=None,
+    reward=None,
+    gamma: float = 1.0,
+    dt: float | None = None,
+    seed: int = 0,
+    confidence: float = 0.95,
+    env_kwargs: dict | None = None,
+    horizon: int | None = None,
+    options: dict | None = None,
+) -> Evaluation:
     """Estimate the value of ``policy`` in ``env`` from at most ``budget`` reward observations.
 
     Parameters
@@ -381,12 +404,21 @@ def evaluate(env, policy, *, budget: int, method: str = "auto", param=None, rewa
     if method not in METHODS:
         raise InvalidArgument(f"unknown method {method!r}; known: {', '.join(METHODS)}")
     if reward is not None and not callable(reward):
-        raise InvalidArgument(f"reward must be None or a callable fn(obs, action, next_obs), got {type(reward).__name__}")
+        raise InvalidArgument(
+            f"reward must be None or a callable fn(obs, action, next_obs), got {type(reward).__name__}"
+        )
     pname, base, opts = METHODS[method]
     if param is None and method != "auto":
         raise InvalidArgument(f"method {method!r} needs param (its {pname})")
-    if pname in ("h", "max_points", "n") and param is not None and (
-            isinstance(param, bool) or not isinstance(param, (int, float, np.integer)) or float(param) != int(param)):
+    if (
+        pname in ("h", "max_points", "n")
+        and param is not None
+        and (
+            isinstance(param, bool)
+            or not isinstance(param, (int, float, np.integer))
+            or float(param) != int(param)
+        )
+    ):
         raise InvalidArgument(f"method {method!r}: param ({pname}) must be an integer, got {param!r}")
     opts = {**opts, **(options or {})}
     env_kwargs = dict(env_kwargs or {})
@@ -396,8 +428,14 @@ def evaluate(env, policy, *, budget: int, method: str = "auto", param=None, rewa
     cls, env_name = _resolve_env(env, dt, env_kwargs, reward is not None)
     step_dt = _trajectory_dt(cls, env_kwargs)
     stream = _Stream(cls, policy, env_kwargs, horizon, seed, reward)
-    common = dict(budget=int(budget), confidence=confidence, requested=method, dt=step_dt, gamma=float(gamma),
-                  env=str(env_name))
+    common = dict(
+        budget=int(budget),
+        confidence=confidence,
+        requested=method,
+        dt=step_dt,
+        gamma=float(gamma),
+        env=str(env_name),
+    )
     spent, extra_est, extra_pts, extra_seeds = 0, [], [], []
     bias = bias_se = None
     if method == "auto":
@@ -416,11 +454,13 @@ def evaluate(env, policy, *, budget: int, method: str = "auto", param=None, rewa
     sampler_param = param
     if method == "shared":
         base, sampler_param, spent, extra_est, extra_pts, extra_seeds = _shared(
-            stream, int(param), int(budget), opts, dt=step_dt, gamma=float(gamma))
+            stream, int(param), int(budget), opts, dt=step_dt, gamma=float(gamma)
+        )
         if base is None:
             return _result([], [], [], spent, "shared", param, spent, common)
-    est, pts, seeds, dropped = _spend(stream, base, sampler_param, opts, int(budget) - spent,
-                                      dt=step_dt, gamma=float(gamma))
+    est, pts, seeds, dropped = _spend(
+        stream, base, sampler_param, opts, int(budget) - spent, dt=step_dt, gamma=float(gamma)
+    )
     used = spent + sum(pts) + dropped
     out = _result(extra_est + est, extra_pts + pts, extra_seeds + seeds, used, method, param, dropped, common)
     return replace(out, bias_estimate=bias, bias_se=bias_se)
@@ -435,7 +475,7 @@ def _shared(stream, n, budget, opts, *, dt, gamma, pilot=4):
         raise InvalidArgument(f"shared needs n >= 2, got {n}")
     spent, est, pts, seeds, pivs = 0, [], [], [], []
     for _ in range(pilot):
-        (seed, ep), = stream.take(1)
+        ((seed, ep),) = stream.take(1)
         src = _Recorder(stream.source([ep], budget - spent, lazy=True))
         try:
             v, k = quad.global_adaptive_many(src, max_points=2 * n, dt=dt, gamma=gamma, **opts)
@@ -453,8 +493,18 @@ def _result(est, pts, seeds, used, method, param, dropped, common) -> Evaluation
     est = np.asarray(est, np.float64)
     M = len(est)
     lo, hi = student_t_interval(est, common["confidence"])
-    return Evaluation(value=float(est.mean()) if M else math.nan, ci_low=lo, ci_high=hi, n_trajectories=M,
-                      points_used=int(used), points_per_trajectory=used / M if M else math.nan, method=method,
-                      param=float(param) if param is not None else math.nan, estimates=est,
-                      n_points=np.asarray(pts, np.int64), seeds=np.asarray(seeds, np.int64),
-                      points_dropped=int(dropped), **common)
+    return Evaluation(
+        value=float(est.mean()) if M else math.nan,
+        ci_low=lo,
+        ci_high=hi,
+        n_trajectories=M,
+        points_used=int(used),
+        points_per_trajectory=used / M if M else math.nan,
+        method=method,
+        param=float(param) if param is not None else math.nan,
+        estimates=est,
+        n_points=np.asarray(pts, np.int64),
+        seeds=np.asarray(seeds, np.int64),
+        points_dropped=int(dropped),
+        **common,
+    )

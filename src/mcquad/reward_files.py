@@ -36,14 +36,18 @@ def _from_npy(path: Path) -> tuple[list[np.ndarray], float | None]:
     except Exception as e:
         raise DataError(f"cannot read {str(path)!r}: {e}") from None
     if a.ndim != 2 or a.dtype.kind not in "fiu":
-        raise DataError(f"{str(path)!r}: expected a 2-D float array (S, L_max), NaN-padded; got {a.dtype} {a.shape}")
+        raise DataError(
+            f"{str(path)!r}: expected a 2-D float array (S, L_max), NaN-padded; got {a.dtype} {a.shape}"
+        )
     a = a.astype(np.float64)
     out = []
     for s, row in enumerate(a):
         nan = np.isnan(row)
         L = int(np.argmax(nan)) if nan.any() else len(row)
         if nan[L:].size and not nan[L:].all():
-            raise DataError(f"{str(path)!r}: row {s} is ragged (a number after the NaN padding at column {L})")
+            raise DataError(
+                f"{str(path)!r}: row {s} is ragged (a number after the NaN padding at column {L})"
+            )
         if L == 0:
             raise DataError(f"{str(path)!r}: row {s} is empty (NaN from the first column)")
         _finite(row[:L], f"{str(path)!r} row {s}")
@@ -58,8 +62,10 @@ def _from_npz(path: Path) -> tuple[list[np.ndarray], float | None]:
     except Exception as e:
         raise DataError(f"cannot read {str(path)!r}: {e}") from None
     if "rewards" not in arrays or ("lengths" in arrays) == ("offsets" in arrays):
-        raise DataError(f"{str(path)!r}: expected arrays 'rewards' and one of 'lengths' or 'offsets', "
-                        f"got {sorted(arrays)}")
+        raise DataError(
+            f"{str(path)!r}: expected arrays 'rewards' and one of 'lengths' or 'offsets', "
+            f"got {sorted(arrays)}"
+        )
     r = arrays["rewards"]
     if r.ndim != 1 or r.dtype.kind not in "fiu":
         raise DataError(f"{str(path)!r}: 'rewards' must be a 1-D float array, got {r.dtype} {r.shape}")
@@ -74,10 +80,12 @@ def _from_npz(path: Path) -> tuple[list[np.ndarray], float | None]:
         if offsets.ndim != 1 or offsets.dtype.kind not in "iu":
             raise DataError(f"{str(path)!r}: 'offsets' must be a 1-D integer array")
     if len(offsets) < 2 or offsets[0] != 0 or offsets[-1] != len(r) or np.any(np.diff(offsets) < 1):
-        raise DataError(f"{str(path)!r}: lengths/offsets do not split the {len(r)} rewards into non-empty "
-                        "trajectories (offsets must start at 0, increase, and end at len(rewards))")
+        raise DataError(
+            f"{str(path)!r}: lengths/offsets do not split the {len(r)} rewards into non-empty "
+            "trajectories (offsets must start at 0, increase, and end at len(rewards))"
+        )
     _finite(r, str(path))
-    return [r[offsets[s]:offsets[s + 1]] for s in range(len(offsets) - 1)], None
+    return [r[offsets[s] : offsets[s + 1]] for s in range(len(offsets) - 1)], None
 
 
 def _from_long(path: Path) -> tuple[list[np.ndarray], float | None]:
@@ -89,8 +97,10 @@ def _from_long(path: Path) -> tuple[list[np.ndarray], float | None]:
         raise DataError(f"cannot read {str(path)!r}: {e}") from None
     cols = set(df.columns)
     if not {"episode", "reward"} <= cols or ("step" in cols) == ("time" in cols):
-        raise DataError(f"{str(path)!r}: expected columns episode, reward and one of step or time; "
-                        f"got {', '.join(map(str, df.columns))}")
+        raise DataError(
+            f"{str(path)!r}: expected columns episode, reward and one of step or time; "
+            f"got {', '.join(map(str, df.columns))}"
+        )
     key = "step" if "step" in cols else "time"
     try:
         rewards = df["reward"].to_numpy(np.float64)
@@ -103,8 +113,10 @@ def _from_long(path: Path) -> tuple[list[np.ndarray], float | None]:
         x = order[k]
         if key == "step":
             if not np.array_equal(x, np.arange(len(x))):
-                raise DataError(f"{str(path)!r}: episode {ep!r} has steps {_show(x)}; expected 0, 1, ..., "
-                                f"{len(x) - 1} (a step missing or repeated)")
+                raise DataError(
+                    f"{str(path)!r}: episode {ep!r} has steps {_show(x)}; expected 0, 1, ..., "
+                    f"{len(x) - 1} (a step missing or repeated)"
+                )
         elif len(x) > 1:
             d = np.diff(x)
             if not (d > 0).all() or not np.allclose(d, d[0], rtol=1e-6, atol=0):

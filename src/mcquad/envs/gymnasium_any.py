@@ -79,8 +79,10 @@ class GymnasiumBatched:
     def _env(cls, env_kwargs):
         if cls._instance is not None:
             if env_kwargs:
-                raise InvalidArgument(f"env kwargs {sorted(env_kwargs)} cannot apply to an Env instance; "
-                                      "pass a factory or an id")
+                raise InvalidArgument(
+                    f"env kwargs {sorted(env_kwargs)} cannot apply to an Env instance; "
+                    "pass a factory or an id"
+                )
             return cls._instance
         try:
             env = cls._make(**env_kwargs)
@@ -91,12 +93,14 @@ class GymnasiumBatched:
         except gymnasium.error.Error as e:
             raise InvalidArgument(f"env {cls.env_id!r}: {e}") from None
         if not isinstance(env, gymnasium.Env):
-            raise InvalidArgument(f"env factory {cls.env_id!r} returned a {type(env).__name__}, not a gymnasium.Env")
+            raise InvalidArgument(
+                f"env factory {cls.env_id!r} returned a {type(env).__name__}, not a gymnasium.Env"
+            )
         return env
 
     @classmethod
     def fine_dt(cls, **env_kwargs) -> float:
-        """Time per step: ``unwrapped.dt``, else the ``dt`` given to :func:`adapter`, else 1 (with a notice)."""
+        """Time per step: ``unwrapped.dt``, else the ``dt`` given to :func:`adapter`, else 1 (a notice)."""
         key = json.dumps(env_kwargs, sort_keys=True, default=str)
         cache = cls.__dict__.get("_dt_cache")
         if cache is None:
@@ -111,8 +115,11 @@ class GymnasiumBatched:
             if dt is None:
                 if cls.env_id not in _NOTICED:
                     _NOTICED.add(cls.env_id)
-                    print(f"mcquad: env {cls.env_id!r} has no unwrapped.dt and no dt was given; "
-                          "time is in steps (dt = 1)", file=sys.stderr)
+                    print(
+                        f"mcquad: env {cls.env_id!r} has no unwrapped.dt and no dt was given; "
+                        "time is in steps (dt = 1)",
+                        file=sys.stderr,
+                    )
                 dt = 1.0
             dt = float(dt)
             if not (np.isfinite(dt) and dt > 0):
@@ -126,14 +133,15 @@ class GymnasiumBatched:
         return cls.fine_dt(**env_kwargs)
 
     @classmethod
-    def rollout_batch(cls, seeds, policy, *, horizon: int | None = None, on_steps=None,
-                      **env_kwargs) -> list[np.ndarray]:
+    def rollout_batch(
+        cls, seeds, policy, *, horizon: int | None = None, on_steps=None, **env_kwargs
+    ) -> list[np.ndarray]:
         """Per-step rewards ``(L_j,) float64`` of one episode per seed (the module docstring's rules)."""
         return [e.rewards for e in cls._simulate(seeds, policy, horizon, on_steps, env_kwargs, record=False)]
 
     @classmethod
     def rollout_record(cls, seeds, policy, *, horizon: int | None = None, **env_kwargs) -> list[Episode]:
-        """Like :meth:`rollout_batch`, keeping each step's ``(obs, action, next_obs)``: one Episode per seed."""
+        """Like :meth:`rollout_batch`, also keeping each step's ``(obs, action, next_obs)``: Episodes."""
         return cls._simulate(seeds, policy, horizon, None, env_kwargs, record=True)
 
     @classmethod
@@ -143,8 +151,9 @@ class GymnasiumBatched:
         seeds = np.asarray(seeds)
         if seeds.ndim != 1 or seeds.dtype.kind not in "iu" or np.any(seeds < 0):
             raise InvalidArgument("seeds must be a 1-D array of non-negative integers")
-        if horizon is not None and (isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer))
-                                    or horizon < 1):
+        if horizon is not None and (
+            isinstance(horizon, bool) or not isinstance(horizon, (int, np.integer)) or horizon < 1
+        ):
             raise InvalidArgument(f"horizon must be a positive integer, got {horizon!r}")
         dt = cls.fine_dt(**env_kwargs)
         policy = resolve(policy)
@@ -171,8 +180,10 @@ class GymnasiumBatched:
             limit = spec_limit
         obs = [np.asarray(env.reset(seed=s)[0]) for env, s in zip(envs, seeds)]
         if obs[0].dtype == object:
-            raise InvalidArgument(f"env {cls.env_id!r}: observations must be arrays, got "
-                                  f"{envs[0].observation_space}; wrap it in FlattenObservation")
+            raise InvalidArgument(
+                f"env {cls.env_id!r}: observations must be arrays, got "
+                f"{envs[0].observation_space}; wrap it in FlattenObservation"
+            )
         act_space = envs[0].action_space
         batched = as_batched(policy, np.stack(obs))
         traces = [([], [], [], []) for _ in range(n)]  # obs, actions, next_obs, rewards
@@ -223,8 +234,10 @@ def _shape_actions(actions, n, space, env_id) -> np.ndarray:
     """The policy's output as ``(n, *action_shape)`` of the space's dtype kind, or a clear error."""
     shape = space.shape or ()
     if actions.size != n * int(np.prod(shape, dtype=np.int64)):
-        raise InvalidArgument(f"env {env_id!r}: the policy returned actions of shape {actions.shape} for "
-                              f"{n} observations; expected ({n}, {', '.join(map(str, shape))}) for {space}")
+        raise InvalidArgument(
+            f"env {env_id!r}: the policy returned actions of shape {actions.shape} for "
+            f"{n} observations; expected ({n}, {', '.join(map(str, shape))}) for {space}"
+        )
     actions = actions.reshape((n, *shape))
     if isinstance(space, gymnasium.spaces.Box):
         actions = actions.astype(space.dtype, copy=False)
@@ -256,16 +269,24 @@ def adapter(env, *, dt: float | None = None, name: str | None = None) -> type[Gy
         except gymnasium.error.Error as e:
             raise InvalidArgument(f"unknown env {env!r}: {e}") from None
         env_id = env
-        attrs.update(env_id=name or env, horizon=spec.max_episode_steps,
-                     _make=staticmethod(lambda **kw: gymnasium.make(env_id, **kw)))
+        attrs.update(
+            env_id=name or env,
+            horizon=spec.max_episode_steps,
+            _make=staticmethod(lambda **kw: gymnasium.make(env_id, **kw)),
+        )
     elif isinstance(env, gymnasium.Env):
         spec = env.spec
-        attrs.update(env_id=name or (spec.id if spec else type(env.unwrapped).__name__), _instance=env,
-                     horizon=spec.max_episode_steps if spec else None)
+        attrs.update(
+            env_id=name or (spec.id if spec else type(env.unwrapped).__name__),
+            _instance=env,
+            horizon=spec.max_episode_steps if spec else None,
+        )
     elif callable(env):
         attrs.update(env_id=name or getattr(env, "__name__", type(env).__name__), _make=staticmethod(env))
     else:
-        raise InvalidArgument(f"env must be a Gymnasium id, a gymnasium.Env or a factory, got {type(env).__name__}")
+        raise InvalidArgument(
+            f"env must be a Gymnasium id, a gymnasium.Env or a factory, got {type(env).__name__}"
+        )
     cls = type(f"Gymnasium[{attrs['env_id']}]", (GymnasiumBatched,), attrs)
     if isinstance(env, str) and dt is None:
         _CLASSES[env] = cls

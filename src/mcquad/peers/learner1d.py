@@ -50,7 +50,9 @@ class _Run:
         from adaptive import Learner1D
 
         self.L, self.max_points, self.seen = L, min(max_points, L), []
-        self.learner = Learner1D(lambda x: None, bounds=(0, L - 1), loss_per_interval=_loss(L)) if L > 1 else None
+        self.learner = (
+            Learner1D(lambda x: None, bounds=(0, L - 1), loss_per_interval=_loss(L)) if L > 1 else None
+        )
 
     def ask(self) -> int | None:
         """The next index to observe, or None when done."""

@@ -6,9 +6,9 @@ of each row (time-invariant policies ignore it; a policy that needs it raises
 ``(batch,)`` ints for discrete envs or ``(batch, act_dim)`` floats.
 
 Shipped policies are loaded by name with :func:`load`, which also takes the specs of
-:mod:`.loaders`: ``module:attr``, ``path/to/file.py:attr``, ``sb3:model.zip``, ``onnx:policy.onnx``.  Trained DAU weights
-ship as small ``.npz`` files in ``mcquad/policies/weights`` and load without
-torch.
+:mod:`.loaders`: ``module:attr``, ``path/to/file.py:attr``, ``sb3:model.zip``, ``onnx:policy.onnx``.
+Trained DAU weights ship as small ``.npz`` files in ``mcquad/policies/weights``
+and load without torch.
 """
 
 from __future__ import annotations

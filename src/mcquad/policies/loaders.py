@@ -38,10 +38,12 @@ def is_spec(name: str) -> bool:
 
 
 def load_spec(spec: str):
-    """The policy named by ``spec`` (see the module docstring); raises InvalidArgument naming what is wrong."""
+    """The policy ``spec`` names (see the module docstring); InvalidArgument says what is wrong."""
     kind, _, rest = spec.partition(":")
     if not rest:
-        raise InvalidArgument(f"policy {spec!r}: expected module:attr, file.py:attr, sb3:file.zip or onnx:file.onnx")
+        raise InvalidArgument(
+            f"policy {spec!r}: expected module:attr, file.py:attr, sb3:file.zip or onnx:file.onnx"
+        )
     if kind == "sb3":
         return _sb3(rest)
     if kind == "onnx":
@@ -70,8 +72,9 @@ def _attr(where: str, attr: str, spec: str, what: str):
             try:
                 loader_spec.loader.exec_module(module)
             except Exception as e:
-                raise InvalidArgument(f"{what} {spec!r}: importing {where!r} failed: "
-                                      f"{type(e).__name__}: {e}") from None
+                raise InvalidArgument(
+                    f"{what} {spec!r}: importing {where!r} failed: {type(e).__name__}: {e}"
+                ) from None
             sys.modules[name] = module
     else:
         try:
@@ -94,9 +97,13 @@ def _build(obj, spec: str):
         try:
             obj = obj()
         except Exception as e:
-            raise InvalidArgument(f"policy {spec!r}: building the policy failed: {type(e).__name__}: {e}") from None
+            raise InvalidArgument(
+                f"policy {spec!r}: building the policy failed: {type(e).__name__}: {e}"
+            ) from None
         if not callable(obj):
-            raise InvalidArgument(f"policy {spec!r}: the factory returned a {type(obj).__name__}, not a callable")
+            raise InvalidArgument(
+                f"policy {spec!r}: the factory returned a {type(obj).__name__}, not a callable"
+            )
     return obj
 
 
@@ -105,7 +112,9 @@ def _is_factory(fn) -> bool:
         params = inspect.signature(fn).parameters.values()
     except (TypeError, ValueError):
         return False
-    positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL)]
+    positional = [
+        p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD, p.VAR_POSITIONAL)
+    ]
     return not positional
 
 
@@ -126,7 +135,9 @@ def _sb3(path: str):
         except Exception as e:  # a mismatched algorithm raises one of many types
             errors.append(f"{name}: {type(e).__name__}")
     if model is None:
-        raise InvalidArgument(f"policy sb3:{path}: no Stable-Baselines3 algorithm loads it ({'; '.join(errors)})")
+        raise InvalidArgument(
+            f"policy sb3:{path}: no Stable-Baselines3 algorithm loads it ({'; '.join(errors)})"
+        )
 
     def policy(obs, t=None):
         return model.predict(np.asarray(obs), deterministic=True)[0]
@@ -146,7 +157,9 @@ def _onnx(path: str):
     try:
         session = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
     except Exception as e:
-        raise InvalidArgument(f"policy onnx:{path}: onnxruntime cannot load it ({type(e).__name__}: {e})") from None
+        raise InvalidArgument(
+            f"policy onnx:{path}: onnxruntime cannot load it ({type(e).__name__}: {e})"
+        ) from None
     inp = session.get_inputs()[0].name
     out = session.get_outputs()[0].name
 
@@ -192,7 +205,7 @@ def _probe(policy, obs) -> bool:
     t = np.zeros(2)
     try:
         both = np.asarray(_call(policy, pair, t))
-        ones = [np.asarray(_call(policy, pair[k:k + 1], t[:1])) for k in range(2)]
+        ones = [np.asarray(_call(policy, pair[k : k + 1], t[:1])) for k in range(2)]
     except Exception:
         return False
     if both.ndim == 0 or both.shape[0] != 2 or any(o.ndim == 0 or o.shape[0] != 1 for o in ones):
