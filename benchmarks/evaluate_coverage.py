@@ -51,25 +51,29 @@ def main():
     ap.add_argument("--runs", type=int, default=20)
     ap.add_argument("--reference", type=int, default=10000)
     ap.add_argument("--method", default="auto")
+    ap.add_argument("--value", type=float, default=None, help="the full-grid value, if already known")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp())
     (tmp / "pd.py").write_text(POLICY)
     sys.path.insert(0, str(tmp))
     import pd
 
-    t0 = time.perf_counter()
-    cls = env_class("Pendulum-v1")
-    returns = np.concatenate(
-        [
-            quad.full_many(cls.rollout_batch(np.arange(s, s + 1000), pd.policy), dt=cls.fine_dt())
-            for s in range(10**7, 10**7 + args.reference, 1000)
-        ]
-    )
-    v, se = returns.mean(), returns.std(ddof=1) / np.sqrt(len(returns))
-    print(
-        f"full-grid value {v:.4f} ± {se:.4f} (standard error; {len(returns)} trajectories, "
-        f"{time.perf_counter() - t0:.0f} s)"
-    )
+    if args.value is None:
+        t0 = time.perf_counter()
+        cls = env_class("Pendulum-v1")
+        returns = np.concatenate(
+            [
+                quad.full_many(cls.rollout_batch(np.arange(s, s + 1000), pd.policy), dt=cls.fine_dt())
+                for s in range(10**7, 10**7 + args.reference, 1000)
+            ]
+        )
+        v, se = returns.mean(), returns.std(ddof=1) / np.sqrt(len(returns))
+        print(
+            f"full-grid value {v:.4f} ± {se:.4f} (standard error; {len(returns)} trajectories, "
+            f"{time.perf_counter() - t0:.0f} s)"
+        )
+    else:
+        v = args.value
     covered = 0
     for k in range(args.runs):
         cmd = [

@@ -252,17 +252,18 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma):
 # -- auto ----------------------------------------------------------------------------------------
 
 
-def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, n_pilot=8, probes=4, rng):
+def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng, n_pilot=8, max_pilots=64,
+          probes=4):
     """Pilot, choose (mcquad.experiments.auto.choose), spend: see :func:`evaluate`'s ``method="auto"``."""
     from .experiments.auto import _surrogates, choose
 
-    eps, seeds, sources = [], [], []
-    for _ in range(n_pilot):
-        ((seed, ep),) = stream.take(1)
-        eps.append(ep)
-        seeds.append(seed)
-    mean_len = float(np.mean([len(e) for e in eps]))
-    per = int(np.clip(pilot_fraction * budget // n_pilot, 3, min(257, max(3, int(mean_len // 8)))))
+    # As experiments.auto.auto_trials: each pilot trajectory within at most an eighth of its samples
+    # (257 at most), and a larger budget buys more pilot trajectories (up to max_pilots), not finer ones.
+    first = stream.peek(n_pilot)
+    cap = min(257, max(3, int(np.mean([len(e) for _, e in first]) // 8)))
+    per = int(np.clip(pilot_fraction * budget // n_pilot, 3, cap))
+    n = int(np.clip(pilot_fraction * budget // per, n_pilot, max(n_pilot, max_pilots)))
+    seeds, eps = zip(*stream.take(n))
     spent, pvals, pivs, full = 0, [], [], []
     d1, d2 = [], []
     for ep in eps:
@@ -282,7 +283,6 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, n_p
         pvals.append(float(v[0]))
         pivs.append(np.array(sorted(src.first_seen), np.int64))
         full.append(src.dense(L))
-        sources.append(src)
     noise = 0.0
     if d1:
         v1, v2 = ((np.median(np.abs(np.concatenate(d))) / 0.6745) ** 2 for d in (d1, d2))
@@ -292,7 +292,7 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, n_p
     _, _, _, rows = choose(sur, per, budget - spent, float(np.var(pvals, ddof=1)), dt=dt, gamma=gamma)
     # mlmc's estimate is not one return per trajectory, so it is left out here.
     family, param, bias, bias_se, *_, keep, _ = min((r for r in rows if r[0] != "mlmc"), key=lambda r: r[-1])
-    return (family, param, keep, bias, bias_se, pvals, [len(p) for p in pivs], seeds), spent
+    return (family, param, keep, bias, bias_se, pvals, [len(p) for p in pivs], list(seeds)), spent
 
 
 class _Recorder:
