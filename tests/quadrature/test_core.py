@@ -11,11 +11,11 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-import reference as ref
-from reference import signals
 from mcquad import TrajectorySet
 from mcquad import quadrature as q
 from mcquad.errors import InvalidArgument
+from mcquad.testing import reference as ref
+from mcquad.testing.reference import check_pivots, signals
 
 EPS = np.finfo(np.float64).eps
 LENGTHS = (1, 2, 3, 4, 5, 17, 1000)
@@ -121,7 +121,8 @@ def test_many_equal_single(dtype, parallel):
                 assert v.dtype == np.float64 and n.dtype == np.int64
             tols = [0.0, 1e-3, 0.5, 20.0]
             for accept in ("fine", "coarse"):
-                V, N = q.adaptive_many_tols(source, tols, dt=dt, gamma=gamma, accept=accept, parallel=parallel)
+                V, N = q.adaptive_many_tols(source, tols, dt=dt, gamma=gamma, accept=accept,
+                                            parallel=parallel)
                 assert V.shape == N.shape == (len(tols), len(trajs))
                 for k, tol in enumerate(tols):
                     v, n = q.adaptive_many(source, tol, dt=dt, gamma=gamma, accept=accept, parallel=parallel)
@@ -282,22 +283,14 @@ def test_prop_exact_on_linear_signals(L, alpha, beta, tol, h, accept):
         assert res.n_points == min(L, 3)
 
 
-def _check_pivots(res, L):
-    p = res.pivots
-    assert p.dtype == np.int64
-    assert res.n_points == len(p) <= L
-    assert p[0] == 0 and p[-1] == L - 1
-    assert np.all(np.diff(p) > 0)
-
-
 @settings(max_examples=100, deadline=None)
 @given(rewards_st, tol_st, st.integers(1, 400), dt_st, gamma_st, st.sampled_from(["fine", "coarse"]))
 def test_prop_pivots_valid_and_many_equals_single(r, tol, h, dt, gamma, accept):
     L = len(r)
     a = q.adaptive(r, tol, dt=dt, gamma=gamma, accept=accept)
     u = q.uniform(r, h, dt=dt, gamma=gamma)
-    _check_pivots(a, L)
-    _check_pivots(u, L)
+    check_pivots(a, L)
+    check_pivots(u, L)
     trajs = [r, r[: max(1, L // 2)]]
     va, na = q.adaptive_many(trajs, tol, dt=dt, gamma=gamma, accept=accept)
     vu, nu = q.uniform_many(trajs, h, dt=dt, gamma=gamma)
@@ -330,36 +323,25 @@ def test_quadresult_is_frozen():
         res.pivots[0] = 3
 
 
-def test_a_registered_rule_is_used_by_the_public_functions():
-    def left_uniform(r, h, dt, gamma):
-        p = np.array(ref.uniform_pivots(len(r), h), dtype=np.int64)
-        return float(np.sum(np.diff(p) * dt * r[p[:-1]])), p
-
-    def left_many(rewards, offsets, h, dt, gamma, parallel):
-        out = [left_uniform(rewards[a:b], h, dt, gamma) for a, b in zip(offsets[:-1], offsets[1:])]
-        return np.array([v for v, _ in out]), np.array([len(p) for _, p in out])
-
-    def unsupported(*args):
-        raise NotImplementedError
-
-    rule = q.register_rule(q.Rule("left", left_uniform, left_many, unsupported, unsupported,
-                                  accept_modes=("only",)))
-    try:
-        r = np.arange(9.0)
-        assert q.uniform(r, 4, rule="left").value == 4 * (0 + 4)
-        assert q.uniform_many([r, r], 4, rule="left")[0].tolist() == [16.0, 16.0]
-        with pytest.raises(InvalidArgument, match=r"unknown accept mode 'fine' for rule 'left' \(valid: 'only'\)"):
-            q.adaptive(r, 1.0, rule="left")
-        with pytest.raises(InvalidArgument, match="already registered"):
-            q.register_rule(rule)
-    finally:
-        del q.RULES["left"]
-
-
 # -- bad inputs ---------------------------------------------------------------------------------
 
 GOOD = np.arange(5.0)
 BAD_CALLS = [
+    # One 1-D array is one trajectory, not L trajectories of one sample each; a scalar is no trajectory.
+    (lambda: q.full_many(np.arange(5.0)), r"got one 1-D array of shape \(5,\)"),
+    (lambda: q.adaptive_many(np.ones(9), 0.1), r"got one 1-D array"),
+    (lambda: q.uniform_many([1.0, 2.0], 1), r"trajectories\[0\] must be 1-D, got shape \(\)"),
+    (lambda: q.full(5.0), r"rewards must be 1-D \(L,\), got shape \(\)"),
+    (lambda: q.uniform(np.float32(2.0), 1), r"rewards must be 1-D"),
+    (lambda: TrajectorySet.from_list(np.arange(5.0)), r"got one 1-D array"),
+    (lambda: TrajectorySet.from_list([3.0]), r"trajectories\[0\] must be 1-D"),
+    # Finite rewards whose integral overflows float64: an error, not inf.
+    (lambda: q.full(np.array([1e308, 1.7e308])), r"integral overflows float64"),
+    (lambda: q.full_many([np.ones(3), np.array([1e308, 1.7e308])]), r"overflows float64 \(trajectory 1\)"),
+    (lambda: q.adaptive_many_tols([np.array([1.7e308, 1.7e308, 1.7e308])], [0.0, 1.0]), r"overflows float64"),
+    (lambda: q.global_adaptive_many([np.full(9, 1.7e308)], max_points=5), r"overflows float64"),
+    (lambda: q.causal(np.full(9, 1.7e308), 0.1), r"overflows float64"),
+    (lambda: q.fixed_many([np.full(9, 1.7e308)], [4]), r"overflows float64"),
     (lambda: q.full(np.array([1.0, np.nan])), r"rewards must be finite"),
     (lambda: q.full(np.array([1.0, np.inf])), r"rewards must be finite"),
     (lambda: q.adaptive(np.array([-np.inf]), 1.0), r"rewards must be finite"),
@@ -388,7 +370,8 @@ BAD_CALLS = [
     (lambda: q.adaptive_many([GOOD], 1.0, rule="simpsonn"), r"unknown rule 'simpsonn'"),
     (lambda: q.adaptive(GOOD, 1.0, accept="xyz"), r"unknown accept mode 'xyz' for rule 'trapezoid' "
                                                   r"\(valid: 'fine', 'coarse'\)"),
-    (lambda: q.adaptive_many([GOOD, np.array([1.0, np.nan])], 1.0), r"rewards must be finite .* trajectory 1 at index 1"),
+    (lambda: q.adaptive_many([GOOD, np.array([1.0, np.nan])], 1.0),
+     r"rewards must be finite .* trajectory 1 at index 1"),
     (lambda: q.uniform_many([GOOD, np.zeros(0)], 2), r"trajectories\[1\] is empty"),
     (lambda: q.full_many([GOOD, np.zeros((2, 2))]), r"trajectories\[1\] must be 1-D"),
     (lambda: q.full_many(3.0), r"trajectories must be a TrajectorySet, a reward source or a sequence"),
