@@ -303,3 +303,11 @@ def test_cli_bad_input_is_one_line(user_module, capsys, extra, match):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and match in err
+
+
+def test_env_instance_runs_its_episodes_one_after_another():
+    a = evaluate(gymnasium.make("Pendulum-v1", max_episode_steps=H), pd_policy, budget=150, method="global",
+                 param=5, reward=cost)
+    b = evaluate("Pendulum-v1", pd_policy, budget=150, method="global", param=5, reward=cost, horizon=H)
+    np.testing.assert_array_equal(a.estimates, b.estimates)
+    assert a.env == "Pendulum-v1" and a.n_trajectories == 30
