@@ -73,8 +73,9 @@ def _serial_with_steps(jobs, horizon: int, desc: str, progress: bool) -> list:
         return job[-1] is not None and Path(job[-1]).is_file()
 
     out = []
-    total = horizon * sum(len(job[2]) for job in jobs)
-    done = horizon * sum(len(job[2]) for job in jobs if on_disk(job))  # resumed: not in the rate
+    n = horizon or 0  # an env without a horizon: a bar without a total
+    total = n * sum(len(job[2]) for job in jobs) or None
+    done = n * sum(len(job[2]) for job in jobs if on_disk(job))  # resumed: not in the rate
     with progress_bar(total, desc, progress, unit="step", unit_scale=True, initial=done,
                       smoothing=0.05) as bar:
         for job in jobs:
@@ -139,7 +140,8 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
 
     Parameters
     ----------
-    env_id : an ``mcquad/...`` environment id.
+    env_id : an ``mcquad/...`` environment id, or any other registered Gymnasium id (simulated
+        through :mod:`mcquad.envs.gymnasium_any`, rewards per step, ``dt`` the env's time step).
     policy : a policy name (see :func:`mcquad.policies.available`) or a callable
         (callables need ``engine="serial"`` unless picklable).
     n_starts : number of start states S (reset seeds ``seed0 .. seed0 + S - 1``).

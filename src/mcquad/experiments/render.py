@@ -31,6 +31,7 @@ class Roles:
     paper_uniform: tuple[str, ...]  # ... that observe uniformly
     paper_adaptive: tuple[str, ...]  # ... that observe adaptively
     tuned: tuple[str, ...]  # self-tuning: no oracle-best parameter
+    peer: tuple[str, ...]  # other libraries' samplers, for comparison
     budgeted: tuple[str, ...]  # budget-aware: their points include a pilot
 
 
@@ -46,7 +47,8 @@ def roles(df: pd.DataFrame) -> Roles:
                  paper=where(lambda m, t: m.paper and t),
                  paper_uniform=where(lambda m, t: m.paper and t and not m.adaptive),
                  paper_adaptive=where(lambda m, t: m.paper and t and m.adaptive),
-                 tuned=where(lambda m, t: m.tuned), budgeted=where(lambda m, t: m.kind == "budgeted"))
+                 tuned=where(lambda m, t: m.tuned), peer=where(lambda m, t: m.peer),
+                 budgeted=where(lambda m, t: m.kind == "budgeted"))
 
 
 def _revisions(manifest: dict) -> str:
@@ -163,7 +165,7 @@ def render_compare(out: Path, df: pd.DataFrame, manifest: dict, summary: pd.Data
     for env in envs:
         smooth = manifest["envs"][env].get("smooth_rewards", False)  # the 0.5x target is for smooth rewards
         md += [f"## {env}", "", "### Targets", "",
-               *tables.compare_targets(rows, env, smooth=smooth, paper=r.paper, tuned=r.tuned), "",
+               *tables.compare_targets(rows, env, smooth=smooth, paper=r.paper + r.peer, tuned=r.tuned), "",
                "### Best parameter of each method", "", tables.compare_table(rows, env), ""]
         for m in r.tuned:
             md += [f"### What {m} chose", "", tables.choices_table(df, env, m), ""]

@@ -38,6 +38,7 @@ class Method:
     adaptive : where it observes depends on the rewards (plotted at its mean step ĥ, Eq. 16).
     paper : one of the paper's methods (with the trapezoid rule).
     tuned : it tunes itself from the data (no oracle-best parameter to choose).
+    peer : another library's sampler, run for comparison (never counted among mcquad's methods).
     auto_grid : for ``auto``'s candidates: ``(mean_length, scale) -> [(options, values), ...]``,
         scale being the pilot's mean |return|; None: never a candidate.
     """
@@ -51,6 +52,7 @@ class Method:
     adaptive: bool = False
     paper: bool = False
     tuned: bool = False
+    peer: bool = False
     auto_grid: Callable | None = None
 
     def __post_init__(self):

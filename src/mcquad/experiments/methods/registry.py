@@ -12,12 +12,12 @@ from ...errors import InvalidArgument
 from .auto import auto_method
 from .base import Method
 from .mlmc import MLMC
+from .peers import LEARNER1D
 from .per_start import ADAPTIVE, CAUSAL, GLOBAL, UNIFORM
 from .shared import SHARED
 
-PER_START: tuple[Method, ...] = (UNIFORM, ADAPTIVE, GLOBAL, CAUSAL)
+PER_START: tuple[Method, ...] = (UNIFORM, ADAPTIVE, GLOBAL, CAUSAL, LEARNER1D)
 BUDGETED: tuple[Method, ...] = (SHARED, MLMC, auto_method(PER_START, uniform=UNIFORM, global_=GLOBAL))
-
 
 
 def _index(methods) -> dict[str, Method]:
