@@ -13,7 +13,7 @@ For each MuJoCo env, side by side in one run, over the same reset states:
   2xW MLP of the same form instead (e.g. 256, a heavier policy);
 - ``whole``: the same with the policy's matrix products taken over the whole
   batch at once (``MLPPolicy(rows=None)``, batch-variant) instead of the
-  batch-invariant fixed 16-row blocks ``collect`` uses; ``inv`` = collect / whole,
+  batch-invariant fixed-size blocks ``collect`` uses; ``inv`` = collect / whole,
   the throughput cost of batch invariance.  On a loaded machine the wall
   rates are noisy; the first table isolates the policy: CPU microseconds per
   forward of the shipped policy on one BLAS thread (as in collection) at 1,
@@ -43,7 +43,7 @@ import mujoco.batch
 import mujoco.rollout
 import numpy as np
 
-from mcquad.policies.mlp import ROWS, MLPPolicy, load_npz
+from mcquad.policies.mlp import AUTO, MLPPolicy, load_npz
 
 NAMES = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant"]
 NO_TERMINATION = {"Hopper": {"terminate_when_unhealthy": False}, "Ant": {"terminate_when_unhealthy": False}}
@@ -93,7 +93,7 @@ def physics_batch(env, seeds, steps, nthread):
     return clock.rates(len(seeds) * steps)
 
 
-def make_policy(name, env, width=None, rows=ROWS):
+def make_policy(name, env, width=None, rows=AUTO):
     """The shipped ``dau/<name>`` policy, or a random 2 x ``width`` MLP; ``rows`` as MLPPolicy's."""
     if width is None:
         from mcquad.policies import WEIGHTS_DIR
@@ -133,7 +133,7 @@ def env_cls(name):
     return env_class(f"mcquad/{name}-v0")
 
 
-def collection(cls, name, seeds, steps, kwargs, nthread, width=None, rows=ROWS):
+def collection(cls, name, seeds, steps, kwargs, nthread, width=None, rows=AUTO):
     env = cls(**kwargs)
     policy = make_policy(name, env, width, rows)
     clock = _Clock()

@@ -3,16 +3,18 @@
 import numpy as np
 import pytest
 
-from mcquad.policies.mlp import ROWS, MLPPolicy
+from mcquad.policies.mlp import MLPPolicy
 
 
-def random_mlp(act_dim=8, rows=ROWS):
-    return MLPPolicy.random(27, act_dim, width=128, seed=0, rows=rows)
+def random_mlp(act_dim=8, width=128):
+    return MLPPolicy.random(27, act_dim, width=width, seed=0)
 
 
-@pytest.mark.parametrize("act_dim", [1, 8])  # one output: a matrix-vector product per block
-def test_rows_are_batch_invariant(act_dim):
-    mlp = random_mlp(act_dim=act_dim)
+@pytest.mark.parametrize("act_dim, width", [(1, 128), (8, 128), (8, 256)])  # 1 output: matrix-vector
+def test_rows_are_batch_invariant(act_dim, width):
+    mlp = random_mlp(act_dim, width)
+    ROWS = mlp.rows
+    assert ROWS == (16 if width == 128 else 64)
     obs = np.random.default_rng(1).normal(size=(3 * ROWS + 5, mlp.obs_dim)) * 3
     alone = np.concatenate([mlp(obs[i:i + 1]) for i in range(len(obs))])
     for n in (2, ROWS - 1, ROWS, ROWS + 1, len(obs)):

@@ -17,7 +17,16 @@ import numpy as np
 from ..errors import DataError, InvalidArgument
 
 _LN_EPS = 1e-5  # torch.nn.LayerNorm default
-ROWS = 16  # rows per matrix product; see MLPPolicy
+AUTO = "auto"
+
+
+def block_rows(width: int) -> int:
+    """Rows per matrix-product block for layers of up to ``width`` units (see MLPPolicy).
+
+    Each block packs the weights afresh, so wide layers want taller blocks, and
+    small batches short ones (``benchmarks/README.md`` has the measured costs).
+    """
+    return 16 if width <= 128 else 64
 
 
 class MLPPolicy:
@@ -33,16 +42,16 @@ class MLPPolicy:
     goes through a matrix-vector kernel, a batch through blocked matrix-matrix
     code), so a row rounds differently alone than in a batch, and chaotic
     dynamics amplify the last bit into different trajectories.  Here the batch
-    is zero-padded to a multiple of ``ROWS`` (16) rows and multiplied as a stack
-    of (16, in) @ (in, out) products, so every row goes through a product of
-    the same shape whatever the batch size; the remaining operations are
+    is zero-padded to a multiple of ``rows`` rows (:func:`block_rows` of the
+    widest layer: 16 up to 128 units) and multiplied as a stack of
+    (rows, in) @ (in, out) products, so every row goes through a product of the
+    same shape whatever the batch size; the remaining operations are
     element-wise or reductions within a row.  ``rows=None`` multiplies the
     whole batch at once instead (batch-variant; ``benchmarks/collect.py``
     compares the two).
     """
 
-    def __init__(self, arrays: dict, name: str | None = None, rows: int | None = ROWS):
-        self.rows = rows
+    def __init__(self, arrays: dict, name: str | None = None, rows: int | str | None = AUTO):
         self.meta = json.loads(str(arrays["meta"]))
         self.name = name or self.meta["name"]
         self.env_id = self.meta["env_id"]
@@ -60,6 +69,7 @@ class MLPPolicy:
             w = np.asarray(arrays[f"layer{i:02d}_weight"], np.float32)
             self.layers.append((np.ascontiguousarray(w.T) if w.ndim == 2 else w,
                                 np.asarray(arrays[f"layer{i:02d}_bias"], np.float32)))
+        self.rows = block_rows(max(w.shape[1] for w, _ in self.layers if w.ndim == 2)) if rows == AUTO else rows
 
     def __call__(self, obs, t=None):
         x = np.asarray(obs, np.float64)
@@ -94,7 +104,7 @@ class MLPPolicy:
 
     @classmethod
     def random(cls, obs_dim: int, act_dim: int, width: int = 128, seed: int = 0, env_id: str = "",
-               rows: int | None = ROWS) -> MLPPolicy:
+               rows: int | str | None = AUTO) -> MLPPolicy:
         """A random actor of the exported layout: 2 x (Linear, LayerNorm, ReLU) of ``width``, Linear, tanh.
 
         Actions in [-1, 1]; for tests and benchmarks.
@@ -116,7 +126,7 @@ class MLPPolicy:
         return cls(arrays, rows=rows)
 
 
-def load_npz(path, name: str | None = None, rows: int | None = ROWS) -> MLPPolicy:
+def load_npz(path, name: str | None = None, rows: int | str | None = AUTO) -> MLPPolicy:
     """The :class:`MLPPolicy` stored in ``path`` (an exported ``.npz``)."""
     path = Path(path)
     if not path.is_file():
