@@ -118,7 +118,8 @@ def forward_cpu_us(policy, n, calls=200, rounds=5):
 
 
 def forward_table(names, width=None, sizes=(1, 10, 250)):
-    print("policy forward, CPU us per call (one BLAS thread, best of 5 x 200): blocked (collect) / whole-batch")
+    print("policy forward, CPU us per call (one BLAS thread, best of 5 x 200): "
+          "blocked (collect) / whole-batch")
     print(f"{'env':<24}" + "".join(f"{f'{n} rows':>18}" for n in sizes))
     for name in names:
         env = env_cls(name)(**NO_TERMINATION.get(name, {}))

@@ -69,7 +69,8 @@ class MLPPolicy:
             w = np.asarray(arrays[f"layer{i:02d}_weight"], np.float32)
             self.layers.append((np.ascontiguousarray(w.T) if w.ndim == 2 else w,
                                 np.asarray(arrays[f"layer{i:02d}_bias"], np.float32)))
-        self.rows = block_rows(max(w.shape[1] for w, _ in self.layers if w.ndim == 2)) if rows == AUTO else rows
+        widest = max(w.shape[1] for w, _ in self.layers if w.ndim == 2)
+        self.rows = block_rows(widest) if rows == AUTO else rows
 
     def __call__(self, obs, t=None):
         x = np.asarray(obs, np.float64)
