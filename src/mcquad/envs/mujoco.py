@@ -22,8 +22,9 @@ bit-identical to Gymnasium's ``env.step`` loop and rewards, observations and
 terminations follow from the v5 formulas, vectorised in NumPy over the batch:
 each class's ``_obs`` and ``_reward`` are the one definition of its task, used
 by collection (:meth:`rollout_batch`), by the DAU evaluator and the benchmarks
-(:meth:`rollout_episodes`, which also returns how each episode ends).  Finished rows are dropped from the calls
-(no physics is spent on them) and only rewards are kept.  Batches of 64 or
+(:meth:`rollout_episodes`, which also returns how each episode ends).
+Finished rows are dropped from the calls (no physics is spent on them) and only
+rewards are kept.  Batches of 64 or
 more run as two lanes, each stepped by its own thread with half the simulation
 threads: while one lane steps (``Batch.step`` releases the GIL) the policy
 runs on the other, so the policy's time overlaps the physics.  The policy is
