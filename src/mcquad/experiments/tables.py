@@ -155,7 +155,8 @@ def compare_targets(rows: pd.DataFrame, env: str, *, smooth: bool, paper: Sequen
     """The compare sweep's targets for one env, measured: one Markdown bullet per target.
 
     On smooth rewards, the best method not among ``paper`` (the paper's and the peers') should be
-    within 0.5× of the best paper adaptive trapezoid at every budget; every ``tuned`` method within 1.5× of the oracle-best.
+    within 0.5× of the best paper adaptive trapezoid at every budget; every ``tuned`` method within
+    1.5× of the oracle-best.
     """
     r = rows[rows["env"] == env]
     out = []
