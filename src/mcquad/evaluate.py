@@ -254,10 +254,12 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma):
 
 def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng, n_pilot=8, max_pilots=64,
           probes=4):
-    """Pilot, choose (mcquad.experiments.auto.choose), spend: see :func:`evaluate`'s ``method="auto"``."""
-    from .experiments.auto import _surrogates, choose
+    """Pilot, choose (mcquad.experiments.methods.auto.choose), spend: see :func:`evaluate`'s ``method="auto"``."""
+    from .experiments.methods.auto import _surrogates, choose
+    from .experiments.methods.per_start import GLOBAL, UNIFORM
+    from .experiments.methods.registry import PER_START
 
-    # As experiments.auto.auto_trials: each pilot trajectory within at most an eighth of its samples
+    # As experiments.methods.auto.auto_trials: each pilot trajectory within at most an eighth of its samples
     # (257 at most), and a larger budget buys more pilot trajectories (up to max_pilots), not finer ones.
     first = stream.peek(n_pilot)
     cap = min(257, max(3, int(np.mean([len(e) for _, e in first]) // 8)))
@@ -289,9 +291,13 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng
         noise = float(np.sqrt(max(0.0, v1 - v2 / 2)))
     # _surrogates reads each trajectory only at its pivots, which the pilot has observed.
     sur = _surrogates(full, range(len(full)), pivs, noise, rng)
-    _, _, _, rows = choose(sur, per, budget - spent, float(np.var(pvals, ddof=1)), dt=dt, gamma=gamma)
+    _, _, _, rows = choose(sur, per, budget - spent, float(np.var(pvals, ddof=1)), dt=dt, gamma=gamma,
+                           methods=PER_START, uniform=UNIFORM, global_=GLOBAL)
     # mlmc's estimate is not one return per trajectory, so it is left out here.
-    family, param, bias, bias_se, *_, keep, _ = min((r for r in rows if r[0] != "mlmc"), key=lambda r: r[-1])
+    cand, param, bias, bias_se, *_, keep, _ = min((r for r in rows if r[0].method.kind == "per_start"),
+                                                  key=lambda r: r[-1])
+    rule = dict(cand.options).get("rule", "trapezoid")
+    family = cand.method.name + ("" if rule == "trapezoid" else "-" + rule)
     return (family, param, keep, bias, bias_se, pvals, [len(p) for p in pivs], list(seeds)), spent
 
 
@@ -468,8 +474,8 @@ def evaluate(
 
 def _shared(stream, n, budget, opts, *, dt, gamma, pilot=4):
     """``shared``: a pilot of ``pilot`` trajectories by global adaptive within 2n points, whose pivots give
-    one schedule of n points (:func:`mcquad.experiments.methods_extra.schedule_from_pilots`) for the rest."""
-    from .experiments.methods_extra import schedule_from_pilots
+    one schedule of n points (:func:`mcquad.experiments.methods.shared.schedule_from_pilots`) for the rest."""
+    from .experiments.methods.shared import schedule_from_pilots
 
     if n < 2:
         raise InvalidArgument(f"shared needs n >= 2, got {n}")

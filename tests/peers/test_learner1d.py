@@ -77,6 +77,6 @@ def test_bad_max_points():
 
 
 def test_a_sweep_method_in_reproduce_compare():
-    assert get_method("learner1d").param == "max_points"
+    assert get_method("learner1d").parameter == "max_points" and get_method("learner1d").peer
     for quick in (False, True):
         assert "learner1d" in [m.label for m in load_spec("compare", quick=quick).methods]
