@@ -12,8 +12,6 @@ from .common import INT64_MAX, add_engine_args, add_output_args, check_engine_ar
 
 MAX_BUDGET = 2**40  # observations per trial: beyond this the draws no longer fit in memory
 MAX_TRIALS = 10**7
-# The estimate options each per-start method takes (the CLI's --rule/--accept).
-_OPTIONS = {"uniform": ("rule",), "adaptive": ("rule", "accept"), "global": ("rule",), "causal": ("rule",)}
 
 
 def register(sub) -> None:
@@ -77,13 +75,14 @@ def _estimate(args) -> int:
     if method.per_start is None:
         raise InvalidArgument(f"method {args.method!r} runs only inside a sweep (it needs the budget)")
     options = {k: v for k, v in (("rule", args.rule), ("accept", args.accept)) if v is not None}
-    known = tuple(getattr(method, "options", None) or _OPTIONS.get(args.method, ("rule",)))
+    param = method.check_value(args.param, f"--param ({method.parameter} of {args.method})")
+    known = tuple(method.options)
     for k in options:
         if k not in known:
             raise InvalidArgument(f"--{k} does not apply to method {args.method!r} "
                                   f"(it takes {', '.join('--' + o for o in known) or 'no options'})")
     ts = TrajectorySet.load(args.data)
-    values, costs = method.per_start(ts, args.param, dt=ts.dt, gamma=args.gamma, **options)
+    values, costs = method.per_start(ts, param, dt=ts.dt, gamma=args.gamma, **options)
     truth = float(np.mean(quad.full_many(ts, dt=ts.dt, gamma=args.gamma)))
     tr = budgeted_trials(values, costs, args.budget,
                          trial_generators(args.trials, args.seed, str(args.data), args.method, args.param,
