@@ -1,0 +1,116 @@
+"""The README's "Extending mcquad": each snippet runs as printed, and what it adds works end to end
+(the rule in the samplers against the built-in trapezoid, the sampler against ``fixed`` and a lazy
+source's count, both methods in a sweep, the env through ``check_batched_env`` and ``collect``)."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mcquad import quadrature as q
+from mcquad.experiments.methods import METHODS
+from mcquad.experiments.runner import run_sweep
+from mcquad.experiments.spec import parse_spec
+
+ROOT = Path(__file__).resolve().parents[1]
+SECTION = (ROOT / "README.md").read_text().split("## Extending mcquad", 1)[1].split("\n## ", 1)[0]
+
+
+def _snippet(marker: str) -> dict:
+    """Run the section's code block whose first line is ``# extending: <marker>``; its namespace."""
+    (code,) = re.findall(rf"```python\n(# extending: {marker}\b.*?)```", SECTION, re.S)
+    assert 10 <= len(code.strip().splitlines()) <= 40, marker
+    ns = {"__name__": f"readme_{marker}"}
+    exec(compile(code, f"README.md ({marker})", "exec"), ns)
+    return ns
+
+
+def _signals():
+    rng = np.random.default_rng(7)
+    t = np.arange(700)
+    return [np.array([1.5]), np.array([1.0, 3.0]), rng.normal(size=9),
+            np.sin(t / 40.0) + 0.05 * rng.normal(size=700), np.where(t[:301] < 120, 0.0, 2.0),
+            np.cumsum(rng.normal(size=97)).astype(np.float32)]
+
+
+@pytest.fixture
+def rule():
+    yield _snippet("rule")
+    q.RULES.pop("my_trapezoid", None)
+
+
+def test_the_rule_equals_the_builtin_trapezoid_in_uniform_adaptive_and_global(rule):
+    assert "my_trapezoid" in q.RULES and q.get_rule("my_trapezoid").code is None  # the generic samplers
+    calls = [lambda r, k: q.uniform(r, 7, rule=k, dt=0.5, gamma=0.9),
+             lambda r, k: q.adaptive(r, 1e-2, rule=k, dt=0.5, gamma=0.9),
+             lambda r, k: q.adaptive(r, 0.0, rule=k),
+             lambda r, k: q.global_adaptive(r, tol=1e-3, max_points=40, rule=k)]
+    for r in _signals():
+        for call in calls:
+            mine, builtin = call(r, "my_trapezoid"), call(r, "trapezoid")
+            assert np.array_equal(mine.pivots, builtin.pivots) and mine.n_points == builtin.n_points
+            assert mine.value == pytest.approx(builtin.value, rel=1e-12, abs=1e-12)
+    ts = _signals()
+    for many in (lambda k: q.adaptive_many(ts, 1e-2, rule=k),
+                 lambda k: q.global_adaptive_many(ts, max_points=9, rule=k)):
+        (v1, n1), (v2, n2) = many("my_trapezoid"), many("trapezoid")
+        assert np.array_equal(n1, n2) and np.allclose(v1, v2, rtol=1e-12, atol=1e-12)
+
+
+def test_the_sampler_is_the_trapezoid_over_its_points_and_charges_what_it_reads():
+    ns = _snippet("sampler")
+    sampler = ns["geometric_many"]
+    rng = np.random.default_rng(3)
+    ts = [rng.normal(size=L) for L in (1, 2, 50, 1000, 1000)]
+    values, n_points = sampler(ts, 20, dt=0.1, gamma=0.95)
+    assert values.dtype == np.float64 and n_points.dtype == np.int64 and n_points.tolist()[:2] == [1, 2]
+    for r, v, n in zip(ts[2:], values[2:], n_points[2:]):  # against fixed() over the same indices
+        idx = np.unique(np.geomspace(1, len(r), 20).round().astype(np.int64) - 1)
+        ref = q.fixed(r, idx, dt=0.1, gamma=0.95)
+        assert n == ref.n_points == len(idx) and v == pytest.approx(ref.value, rel=1e-12)
+    src = q.CallbackSource([len(r) for r in ts], lambda t, i: np.array([ts[a][b] for a, b in zip(t, i)]))
+    lazy_values, lazy_points = sampler(src, 20, dt=0.1, gamma=0.95)
+    assert np.array_equal(lazy_values, values) and np.array_equal(lazy_points, n_points)
+    assert src.n_evaluations == n_points.sum()  # it reads exactly what it charges
+
+
+def test_the_sampler_and_the_method_run_in_a_sweep(tmp_path, monkeypatch):
+    geometric, split = _snippet("sampler")["GEOMETRIC"], _snippet("method")["SPLIT"]
+    for m in (geometric, split):  # what the method's line in registry.py does
+        monkeypatch.setitem(METHODS, m.name, m)
+    env = dict(id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=6, budget_base=300,
+               env_kwargs={"refine": 2})
+    spec = parse_spec({"name": "ext", "trials": 4, "env": [env], "budget_multipliers": [1, 4],
+                       "method": [{"name": "geometric", "values": [8, 32]},
+                                  {"name": "split", "values": [2, 8]}]})
+    df = run_sweep(spec, tmp_path / "out", engine="serial", progress=False)
+    assert set(df["method"]) == {"geometric", "split"} and len(df) == 2 * 2 * 2 * 4
+    assert (df["points_used"] <= df["budget"]).all() and (df["points_used"] > 0).all()
+    assert np.isfinite(df["estimate"]).all()
+    err = (df["estimate"] - df["true_value"]).abs() / df["true_value"].abs()
+    assert err.max() < 0.05  # CartPole's drop policy: a nearly constant reward
+
+
+def test_the_env_passes_the_checker_and_collects_its_own_rewards():
+    import gymnasium
+
+    from mcquad.collect import collect
+    from mcquad.envs import check_batched_env, probe_policy
+
+    try:
+        decay = _snippet("env")["Decay"]  # registers my/Decay-v0 and runs check_batched_env
+        policy = probe_policy(decay())
+        check_batched_env(decay, policy, seeds=[0, 5, 9], horizon=None)  # its own horizon too
+        ts = collect("my/Decay-v0", policy, 5, seed0=3, progress=False)
+        mine = decay.rollout_batch(np.arange(3, 8), policy)
+        assert ts.lengths.tolist() == [500] * 5 and ts.dt == 0.01  # through Gymnasium: the Env's dt
+        assert all(np.array_equal(a, b) for a, b in zip(ts, mine))
+        # u = 0: x_k = x_0 (1 - dt)^k, so r_k = -x_0^2 (1 - dt)^(2k + 2)
+        (r,) = decay.rollout_batch([4], lambda obs, t: np.zeros((len(obs), 1)), horizon=50)
+        x0 = decay().reset(seed=4)[0][0]
+        assert np.allclose(r, -x0 * x0 * 0.99 ** (2 * np.arange(50) + 2), rtol=1e-12, atol=0)
+    finally:
+        gymnasium.registry.pop("my/Decay-v0", None)
