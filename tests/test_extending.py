@@ -42,12 +42,13 @@ def rule():
     q.RULES.pop("my_trapezoid", None)
 
 
-def test_the_rule_equals_the_builtin_trapezoid_in_uniform_adaptive_and_global(rule):
+def test_the_rule_equals_the_builtin_trapezoid_in_every_sampler(rule):
     assert "my_trapezoid" in q.RULES and q.get_rule("my_trapezoid").code is None  # the generic samplers
     calls = [lambda r, k: q.uniform(r, 7, rule=k, dt=0.5, gamma=0.9),
              lambda r, k: q.adaptive(r, 1e-2, rule=k, dt=0.5, gamma=0.9),
              lambda r, k: q.adaptive(r, 0.0, rule=k),
-             lambda r, k: q.global_adaptive(r, tol=1e-3, max_points=40, rule=k)]
+             lambda r, k: q.global_adaptive(r, tol=1e-3, max_points=40, rule=k),
+             lambda r, k: q.causal(r, 1e-2, rule=k), lambda r, k: q.fixed(r, [3, 4, 50, 51, 200], rule=k)]
     for r in _signals():
         for call in calls:
             mine, builtin = call(r, "my_trapezoid"), call(r, "trapezoid")
