@@ -446,7 +446,7 @@ class Trainer:
               "agent": self.agent.state_dict(), "norm": self.norm.state(),
               "opt_actor": self.opt_actor.state_dict(), "opt_critic": self.opt_critic.state_dict(),
               "t": self.t, "updates": self.updates, "credit": self.credit,
-              "sim_seconds": self.sim_seconds, "best": self.best, "best_metric": "horizon_rate",
+              "sim_seconds": self.sim_seconds, "best": self.best, "best_metric": self._best_metric(),
               "last_eval": list(self.last_eval),
               "done_returns": [float(x) for x in self.done_returns[-100:]],
               "done_lengths": [float(x) for x in self.done_lengths[-100:]],
@@ -461,6 +461,10 @@ class Trainer:
             torch.save(self.buffer.state(), self.out / "replay.tmp")
             os.replace(self.out / "replay.tmp", self.out / "replay.pt")
 
+    def _best_metric(self) -> str:
+        """What ``best`` ranks: the return rate over the evaluation horizon (see :meth:`evaluate`)."""
+        return f"horizon_rate/{task(self.cfg.env).max_episode_seconds:g}s"
+
     def _load(self, path, with_replay):
         ck = torch.load(path, weights_only=True)
         self.agent.load_state_dict(ck["agent"])
@@ -469,7 +473,8 @@ class Trainer:
         self.norm.load(ck["norm"])
         self.t, self.updates, self.credit = ck["t"], ck["updates"], ck["credit"]
         self.sim_seconds, self.best, self.last_eval = ck["sim_seconds"], ck["best"], tuple(ck["last_eval"])
-        if ck.get("best_metric") != "horizon_rate":  # older runs ranked by rate over survived time
+        if ck.get("best_metric") != self._best_metric():
+            # ranked by another measure, or over another evaluation horizon: rank again from here
             self.best = -math.inf
         self.losses = [tuple(x) for x in ck.get("losses", [])]
         pad = ck["n_done"] - len(ck["done_returns"])
