@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 hypothesis = pytest.importorskip("hypothesis")
-from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import HealthCheck, Phase, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 from hypothesis.extra import numpy as hnp  # noqa: E402
 
@@ -614,8 +614,13 @@ def _spec_test(settings_):
     return check
 
 
+# each example is a whole sweep: few of them, and a failure is reported as found, not shrunk
+# (shrinking through sweeps would outlast the watchdog)
+SPEC_FAST = settings(CLI_FAST, max_examples=25, phases=[Phase.explicit, Phase.generate])
+
+
 def test_spec_fuzz_exit_0_or_one_line_exit_2(cli_inputs):
-    _spec_test(CLI_FAST)(cli_inputs)
+    _spec_test(SPEC_FAST)(cli_inputs)
 
 
 @pytest.mark.slow

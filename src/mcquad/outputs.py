@@ -126,13 +126,14 @@ def check_target(out, what: str = "output") -> Path:
     """``out`` as a Path if a directory can be written there; else :class:`InvalidArgument`.
 
     Refused: an empty name, a NUL, a regular file (or anything but a
-    directory) at ``out`` or at one of its ancestors.  Whether the directory
+    directory) at ``out`` or at one of its ancestors.  The path is normalised
+    lexically (``a/../b`` is ``b``).  Whether the directory
     can really be created is found by :func:`made_dirs`.
     """
     s = str(out)
     if not s or "\0" in s:
         raise InvalidArgument(f"{what} must be a directory path, got {s!r}")
-    p = Path(s)
+    p = Path(os.path.normpath(s))  # "new/../out" is "out": no directory "new" made on the way
     a = p
     while not os.path.lexists(a) and a != a.parent:
         a = a.parent
