@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 
 from ..engines import ENGINES
 from ..errors import InvalidArgument
@@ -25,17 +24,6 @@ def integer(lo: int = 0, hi: int = INT64_MAX):
 
     parse.__name__ = "integer"
     return parse
-
-
-def finite(text: str) -> float:
-    """An argparse type: a finite float."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
-    if not math.isfinite(value):
-        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
-    return value
 
 
 def add_engine_args(p) -> None:
