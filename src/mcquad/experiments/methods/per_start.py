@@ -3,9 +3,12 @@
 - ``uniform`` (the paper's Algorithm 2), parameter ``h``;
 - ``adaptive`` (the paper's Algorithm 1), parameter ``tol``, option ``accept``;
 - ``global`` — global adaptive within ``max_points`` per trajectory (option ``tol``);
-- ``causal`` — causal adaptive sampling, parameter ``tol``.
+- ``causal`` — causal adaptive sampling, parameter ``tol``;
+- ``neighbour`` — global refinement by a neighbour-curvature indicator within ``max_points`` per
+  trajectory, valued by neighbour cubics (option ``rule``: ``"cubic"``, ``"trapezoid"`` or
+  ``"simpson"`` on its pivots; option ``tol``).
 
-Every one takes option ``rule`` (any registered quadrature rule, e.g. ``"simpson"``).
+Every one but ``neighbour`` takes option ``rule`` (any registered quadrature rule, e.g. ``"simpson"``).
 """
 
 from __future__ import annotations
@@ -36,6 +39,10 @@ def _causal(ts, tol, *, dt, gamma, **options):
     return quad.causal_many(ts, float(tol), dt=dt, gamma=gamma, **options)
 
 
+def _neighbour(ts, max_points, *, dt, gamma, **options):
+    return quad.neighbour_many(ts, max_points=max_points, dt=dt, gamma=gamma, **options)
+
+
 def _powers_of_two(mean_length: float) -> list[int]:
     return [2 ** k for k in range(0, int(np.log2(max(float(mean_length), 2.0))) + 1)]
 
@@ -64,3 +71,5 @@ ADAPTIVE = Method("adaptive", "tol", _TOL, per_start=_adaptive,
 GLOBAL = Method("global", "max_points", schema.integer(min=2, integral_float=True), per_start=_global,
                 options={"rule": RULE, "tol": _TOL}, adaptive=True, auto_grid=_global_grid)
 CAUSAL = Method("causal", "tol", _TOL, per_start=_causal, options={"rule": RULE}, adaptive=True)
+NEIGHBOUR = Method("neighbour", "max_points", schema.integer(min=2, integral_float=True), per_start=_neighbour,
+                   options={"rule": schema.choice(("cubic", "trapezoid", "simpson")), "tol": _TOL}, adaptive=True)

@@ -13,10 +13,10 @@ from .auto import auto_method
 from .base import Method
 from .mlmc import MLMC
 from .peers import LEARNER1D
-from .per_start import ADAPTIVE, CAUSAL, GLOBAL, UNIFORM
+from .per_start import ADAPTIVE, CAUSAL, GLOBAL, NEIGHBOUR, UNIFORM
 from .shared import SHARED
 
-PER_START: tuple[Method, ...] = (UNIFORM, ADAPTIVE, GLOBAL, CAUSAL, LEARNER1D)
+PER_START: tuple[Method, ...] = (UNIFORM, ADAPTIVE, GLOBAL, CAUSAL, NEIGHBOUR, LEARNER1D)
 BUDGETED: tuple[Method, ...] = (SHARED, MLMC, auto_method(PER_START, uniform=UNIFORM, global_=GLOBAL))
 
 
