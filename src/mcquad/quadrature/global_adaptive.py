@@ -36,8 +36,6 @@ The value is the sum of the leaves' values, left to right.
 
 from __future__ import annotations
 
-import math
-import numbers
 
 import numba
 import numpy as np
@@ -46,7 +44,7 @@ from ..errors import InvalidArgument
 from .compiled import coarse, node, node_cost
 from .kernels import heap_pop, heap_push, jit, jit_parallel, use_parallel
 from . import lazy
-from .validate import finite_results, validate
+from .validate import finite_results, point_budget, validate
 
 
 
@@ -165,15 +163,7 @@ def _check(tol, max_points, rule):
         raise InvalidArgument("global_adaptive needs tol or max_points (got neither)")
     tol = 0.0 if tol is None else validate(tol=tol).tol
     if max_points is not None:
-        lo = rule.min_points
-        if isinstance(max_points, numbers.Real) and not isinstance(max_points, numbers.Integral) \
-                and math.isfinite(max_points) and float(max_points).is_integer():
-            max_points = int(max_points)  # 40.0 is accepted as 40, as h is; 40.5 is not
-        bad = isinstance(max_points, (bool, np.bool_)) or not isinstance(max_points, numbers.Integral)
-        if bad or max_points < lo:
-            raise InvalidArgument(f"max_points must be an integer >= {lo} for rule {rule.name!r}, "
-                                  f"got {max_points!r}")
-        max_points = min(int(max_points), np.iinfo(np.int64).max)  # beyond int64: no limit at all
+        max_points = point_budget(max_points, rule.min_points, f" for rule {rule.name!r}")
     return tol, max_points
 
 

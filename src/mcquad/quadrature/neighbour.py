@@ -72,7 +72,6 @@ an (L,) scratch array, touching n of its entries.)
 from __future__ import annotations
 
 import math
-import numbers
 
 import numba
 import numpy as np
@@ -80,7 +79,7 @@ import numpy as np
 from ..errors import InvalidArgument
 from .kernels import heap_pop, heap_push, use_parallel
 from .simpson import composite
-from .validate import validate
+from .validate import point_budget, validate
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -334,13 +333,7 @@ def _check(tol, max_points, rule):
         raise InvalidArgument("neighbour needs tol or max_points (got neither)")
     tol = 0.0 if tol is None else validate(tol=tol).tol
     if max_points is not None:
-        if isinstance(max_points, numbers.Real) and not isinstance(max_points, numbers.Integral) \
-                and math.isfinite(max_points) and float(max_points).is_integer():
-            max_points = int(max_points)  # 40.0 is accepted as 40, as h is; 40.5 is not
-        bad = isinstance(max_points, (bool, np.bool_)) or not isinstance(max_points, numbers.Integral)
-        if bad or max_points < 2:
-            raise InvalidArgument(f"max_points must be an integer >= 2, got {max_points!r}")
-        max_points = int(max_points)
+        max_points = point_budget(max_points, 2)
     return tol, max_points, VALUE_CODES[name]
 
 

@@ -99,6 +99,18 @@ def _tol(tol, name: str = "tol") -> float:
     return tol
 
 
+def point_budget(max_points, lo: int, what: str = "") -> int:
+    """``max_points`` as an int ``>= lo`` (an integral float such as 40.0 is accepted, as ``h`` is;
+    beyond int64 it means no limit); InvalidArgument naming it otherwise. ``what``: e.g. `` for rule 'simpson'``."""
+    if isinstance(max_points, numbers.Real) and not isinstance(max_points, numbers.Integral) \
+            and math.isfinite(max_points) and float(max_points).is_integer():
+        max_points = int(max_points)
+    bad = isinstance(max_points, (bool, np.bool_)) or not isinstance(max_points, numbers.Integral)
+    if bad or max_points < lo:
+        raise InvalidArgument(f"max_points must be an integer >= {lo}{what}, got {max_points!r}")
+    return min(int(max_points), np.iinfo(np.int64).max)
+
+
 def _many(values, check, name: str) -> list:
     try:
         items = list(np.asarray(values, dtype=object).reshape(-1))
