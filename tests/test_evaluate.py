@@ -22,6 +22,7 @@ PARAMS = {
     "global-simpson": 9,
     "causal": 0.001,
     "causal-simpson": 0.001,
+    "neighbour": 9,
     "learner1d": 9,
     "shared": 9,
     "auto": 0.2,

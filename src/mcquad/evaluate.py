@@ -50,6 +50,7 @@ METHODS = {
     "causal": ("tol", "causal", {}),
     "causal-simpson": ("tol", "causal", {"rule": "simpson"}),
     "shared": ("n", "shared", {}),
+    "neighbour": ("max_points", "neighbour", {}),
     "learner1d": ("max_points", "learner1d", {}),
     "auto": ("pilot_fraction", "auto", {}),
 }
@@ -131,6 +132,8 @@ def run_sampler(base: str, param, trajectories, *, dt: float, gamma: float, opti
         return quad.causal_many(trajectories, float(param), dt=dt, gamma=gamma, **options)
     if base == "fixed":
         return quad.fixed_many(trajectories, param, dt=dt, gamma=gamma, **options)
+    if base == "neighbour":
+        return quad.neighbour_many(trajectories, max_points=int(param), dt=dt, gamma=gamma, **options)
     if base == "learner1d":
         from .peers.learner1d import learner1d_many
 
@@ -206,7 +209,7 @@ def _cost_bound(base, param, L: int, cache: dict, *, dt, gamma, options) -> tupl
                 run_sampler(base, param, [np.zeros(L)], dt=dt, gamma=gamma, options=options)[1][0]
             )
         return cache[key], True
-    if base in ("global", "learner1d"):
+    if base in ("global", "neighbour", "learner1d"):
         return min(L, int(param)), False
     return L, False
 
@@ -391,7 +394,7 @@ def evaluate(
         :mod:`mcquad.policies.loaders`).
     budget : B, observations the whole evaluation may charge (pilot included).
     method : one of :data:`METHODS` (``uniform``, ``adaptive``, ``global``, ``causal``, their
-        ``-simpson`` / ``-coarse`` variants, ``shared``, ``learner1d``, ``auto``).
+        ``-simpson`` / ``-coarse`` variants, ``shared``, ``neighbour``, ``learner1d``, ``auto``).
     param : the method's parameter (``h``, ``tol`` in value units, ``max_points``, ``n``; auto:
         the share of B its pilot may use, default 0.2); required except for auto.
     reward : None (the env's reward) or ``fn(obs (k, *obs_shape), action (k, *act_shape),

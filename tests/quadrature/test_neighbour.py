@@ -272,3 +272,26 @@ def test_bad_arguments_are_one_clear_error():
     with pytest.raises(InvalidArgument, match="finite"):
         q.neighbour([1.0, np.nan, 2.0], max_points=3)
     assert q.neighbour(r, max_points=4.0).n_points == 4
+
+
+@pytest.mark.parametrize("rule", ["cubic", "trapezoid", "simpson"])
+@pytest.mark.parametrize("kw", [dict(max_points=17), dict(max_points=65, tol=0.5), dict(tol=2.0),
+                                dict(max_points=3)])
+def test_lazy_source_reads_only_the_points_charged(rule, kw):
+    """Against a CallbackSource: the array path's values and counts bitwise, and one evaluation per
+    point charged (each new point of a round read once, in one request for all trajectories)."""
+    rng = np.random.default_rng(5)
+    trajs = [np.cumsum(rng.normal(size=L)) for L in (1, 2, 3, 5, 50, 400, 1000)]
+    calls = []
+
+    def fn(t, i):
+        calls.append(len(t))
+        return np.array([trajs[a][b] for a, b in zip(t, i)])
+
+    src = q.CallbackSource(np.array([len(t) for t in trajs]), fn)
+    want_v, want_n = q.neighbour_many(trajs, rule=rule, **kw)
+    got_v, got_n = q.neighbour_many(src, rule=rule, **kw)
+    np.testing.assert_array_equal(got_v, want_v)
+    np.testing.assert_array_equal(got_n, want_n)
+    assert src.n_evaluations == sum(calls) == want_n.sum()
+    assert len(calls) <= want_n.max() - 1  # one request per round, the first round three points

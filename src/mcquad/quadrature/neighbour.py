@@ -77,6 +77,7 @@ import numba
 import numpy as np
 
 from ..errors import InvalidArgument
+from . import lazy
 from .kernels import heap_pop, heap_push, use_parallel
 from .simpson import composite
 from .validate import point_budget, validate
@@ -368,7 +369,44 @@ def neighbour_many(trajectories, *, max_points=None, tol=None, dt=1.0, gamma=1.0
     """
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma)
     tol, max_points, code = _check(tol, max_points, rule)
-    rg = a.ragged
     mp = np.iinfo(np.int64).max if max_points is None else max_points
+    if a.source is not None:
+        return _lazy_many(a.source, tol, mp, a.dt, a.gamma, code)
+    rg = a.ragged
     kernel = _many_parallel if use_parallel(parallel) else _many_serial
     return kernel(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, code)
+
+
+def _lazy_many(source, tol, mp, dt, gamma, code):
+    """:func:`neighbour_many` against a lazy reward source, reading only the points it charges.
+
+    The kernel is prefix-consistent: its first k points do not depend on ``max_points``.  So round k
+    runs it with k points on the rewards read so far (the k-th, not read yet, is only placed), and
+    reads the one new point of every trajectory still refining in one request; a trajectory is done
+    when a round places no new point (its tolerance is met) or it has its budget.  The values are
+    then the kernel's on the rewards read, bitwise those of the array path.
+    """
+    obs = lazy.Observed(source)
+    caps = np.minimum(mp, obs.lengths)
+    k = np.minimum(3, caps)  # the first round places 0, L-1 and (L-1)//2
+    placed = np.zeros(len(obs), np.int64)
+    piv = np.empty(max(int(caps.max(initial=1)), 1), np.int64)
+    live = list(range(len(obs)))
+    while live:
+        request, still = [], []
+        for s in live:
+            _, n = _neighbour_core(obs.trajectory(s), tol, int(k[s]), dt, gamma, code, True, piv)
+            if n == placed[s]:
+                continue
+            request.append(obs.offsets[s] + piv[:n])  # the points read before are not read again
+            placed[s] = n
+            if n < caps[s]:
+                k[s] = n + 1
+                still.append(s)
+        if request:
+            obs.fetch(np.concatenate(request))
+        live = still
+    values, counts = _many_serial(obs.rewards, obs.offsets, tol, mp, dt, gamma, code)
+    if not np.array_equal(counts, placed) or not np.all(np.isfinite(values)):
+        raise RuntimeError("lazy neighbour observed other points than the array kernel (a bug in mcquad)")
+    return values, counts
