@@ -30,6 +30,7 @@ GRIDS = {
     "global": [3, 5, 9, 17, 33, 65],
     "global-simpson": [3, 5, 9, 17, 33, 65],
     "causal": [10.0**k for k in range(-5, 0)],
+    "neighbour": [3, 5, 9, 17, 33, 65],
     "learner1d": [3, 5, 9, 17, 33, 65],
 }
 
