@@ -16,7 +16,7 @@ sweeps integrate in seconds and the ground-truth trapezoid approximates
 ``∫_0^T r(t) dt``.
 
 **Names.**  Throughout mcquad ``horizon`` counts fine steps (samples); this
-env's length in seconds is the kwarg ``T`` (the issue's "horizon in seconds").
+env's length in seconds is the kwarg ``T`` (a horizon in seconds).
 ``horizon`` (samples) truncates it further when given.
 
 **Randomness.**  ``reset(seed=s)`` draws ``x0`` then one standard normal per
