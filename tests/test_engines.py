@@ -24,32 +24,13 @@ from mcquad.engines import run_jobs
 from mcquad.errors import DataError, InvalidArgument
 from mcquad.experiments.runner import run_sweep
 from mcquad.experiments.spec import load_spec
+from mcquad.testing.specs import cartpole_sweep
 from mcquad.trajectories import TrajectorySet
 
 BIN = Path(sys.executable).parent
 
-TINY = """
-name = "tiny"
-seed = 3
-trials = 5
-budget_multipliers = [1, 4]
-
-[[env]]
-id = "mcquad/CartPole-v0"
-label = "CartPole"
-policy = "cartpole/drop"
-n_starts = 6
-budget_base = 200
-env_kwargs = { refine = 3 }
-
-[[method]]
-name = "uniform"
-values = [1, 4, 16]
-
-[[method]]
-name = "adaptive"
-values = [0, 0.5, 8]
-"""
+TINY = cartpole_sweep("tiny", seed=3, trials=5, n_starts=6, budget_base=200, refine=3, budget_multipliers=[1, 4],
+                      methods=[{"name": "uniform", "values": [1, 4, 16]}, {"name": "adaptive", "values": [0, 0.5, 8]}])
 
 COLLECT = dict(env_id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=7,
                env_kwargs={"refine": 2}, chunk_size=2, progress=False)

@@ -32,6 +32,7 @@ from hypothesis.extra import numpy as hnp  # noqa: E402
 
 from mcquad import quadrature as q  # noqa: E402
 from mcquad.errors import DataError, InvalidArgument  # noqa: E402
+from mcquad.testing.specs import cartpole_sweep  # noqa: E402
 from mcquad.trajectories import TrajectorySet  # noqa: E402
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow],
@@ -367,24 +368,8 @@ def test_long_fuzz_quadrature_and_loaders(pristine):
 # Pools mix cheap valid values with invalid ones; valid but costly values (a million starts) are
 # left out, so a run stays within seconds.
 
-FUZZ_SPEC = """\
-name = "fuzz"
-seed = 1
-trials = 2
-budget_multipliers = [1, 2]
-
-[[env]]
-id = "mcquad/CartPole-v0"
-label = "CartPole"
-policy = "cartpole/drop"
-n_starts = 3
-budget_base = 100
-env_kwargs = { refine = 2 }
-
-[[method]]
-name = "uniform"
-values = [1, 8]
-"""
+FUZZ_SPEC = cartpole_sweep("fuzz", seed=1, trials=2, n_starts=3, budget_base=100, refine=2,
+                           methods=[{"name": "uniform", "values": [1, 8]}])
 
 bad_ints = st.sampled_from(["0", "-1", "2.5", "x", "", "1e3", str(2**63), str(10**30), "nan", "٣"])
 bad_floats = st.sampled_from(["-1", "nan", "inf", "-inf", "1e300", "2.5", "x", "", "1e-320"])

@@ -22,28 +22,16 @@ from mcquad.errors import DataError, InvalidArgument, OutputExists
 from mcquad.experiments.runner import locked, run_sweep
 from mcquad.experiments.spec import load_spec
 from mcquad.outputs import inside
+from mcquad.testing.specs import cartpole_sweep
 from mcquad.trajectories import FORMAT_VERSION, TrajectorySet
 
 MCQUAD = str(Path(sys.executable).parent / "mcquad")
 
-TINY = """
-name = "tiny"
-seed = 3
-trials = 4
-budget_multipliers = [1, 4]
 
-[[env]]
-id = "mcquad/CartPole-v0"
-label = "CartPole"
-policy = "cartpole/drop"
-n_starts = 5
-budget_base = 200
-env_kwargs = { refine = %d }
+def tiny(refine: int) -> str:
+    return cartpole_sweep("tiny", seed=3, trials=4, n_starts=5, budget_base=200, refine=refine,
+                          budget_multipliers=[1, 4], methods=[{"name": "uniform", "values": [1, 4, 16]}])
 
-[[method]]
-name = "uniform"
-values = [1, 4, 16]
-"""
 
 SMALL = dict(env_id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=4, env_kwargs={"refine": 2},
              chunk_size=2, engine="serial", progress=False)
@@ -170,8 +158,8 @@ def test_collect_cli_refuses_another_run_with_one_line(tmp_path):
 def specs(tmp_path_factory):
     d = tmp_path_factory.mktemp("specs")
     a, b = d / "a.toml", d / "b.toml"
-    a.write_text(TINY % 2)
-    b.write_text(TINY % 3)
+    a.write_text(tiny(2))
+    b.write_text(tiny(3))
     return a, b
 
 
@@ -392,7 +380,7 @@ def test_a_damaged_or_foreign_part_is_recomputed_on_resume(specs, run_a, tmp_pat
                                           ("label", "x" * 300)])
 def test_labels_cannot_lead_outside_the_output(tmp_path, field, value):
     spec = tmp_path / "evil.toml"
-    spec.write_text((TINY % 2).replace('label = "CartPole"', f'{field} = "{value}"'))
+    spec.write_text(tiny(2).replace('label = "CartPole"', f'{field} = "{value}"'))
     out = tmp_path / "a" / "out"
     with pytest.raises(InvalidArgument):
         run_sweep(load_spec(spec), out, engine="serial", progress=False)

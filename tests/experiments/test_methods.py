@@ -175,41 +175,6 @@ def test_auto_draws_its_candidates_from_the_methods_it_is_given(ts):
     assert not any(c.startswith(("adaptive", "global")) for c in res.choice)
 
 
-def test_experiments_has_no_import_cycle():
-    import ast
-    from pathlib import Path
-
-    import mcquad.experiments as pkg
-
-    root = Path(pkg.__file__).parent
-    def name(p):
-        parts = ".".join(p.relative_to(root).with_suffix("").parts)
-        return parts.removesuffix(".__init__").removesuffix("__init__")
-
-    mods = {name(p): p for p in root.rglob("*.py")}
-    graph = {}
-    for name, path in mods.items():
-        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
-        edges = set()
-        for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.level:
-                base = package.split(".") if package else []
-                base = base[:len(base) - (node.level - 1)] if node.level > 1 else base
-                target = ".".join(base + ([node.module] if node.module else []))
-                for alias in node.names:  # `from . import x` names a module
-                    sub = f"{target}.{alias.name}".lstrip(".")
-                    edges.add(sub if sub in mods else target)
-        graph[name] = edges & set(mods)
-
-    def visit(n, stack):
-        assert n not in stack, f"import cycle: {' -> '.join(stack + [n])}"
-        for m in graph.get(n, ()):
-            visit(m, stack + [n])
-
-    for n in graph:
-        visit(n, [])
-
-
 def test_a_registered_method_runs_in_a_sweep(tmp_path, monkeypatch):
     """What adding a method takes: a Method, and its entry in the registry."""
     from mcquad.experiments.methods.base import Method

@@ -11,29 +11,10 @@ from hypothesis import strategies as st
 from mcquad.cli import main
 from mcquad.errors import InvalidArgument
 from mcquad.experiments.spec import ENV_KEYS, GRID_KEYS, TOP_KEYS, EnvSpec, SweepSpec, load_spec, parse_spec
+from mcquad.testing.specs import cartpole_sweep
 
-BASE = """\
-name = "t"
-trials = 3
-budget_multipliers = [1, 2]
-
-[[env]]
-id = "mcquad/CartPole-v0"
-label = "CartPole"
-policy = "cartpole/drop"
-n_starts = 4
-budget_base = 300
-env_kwargs = { refine = 2 }
-
-[[method]]
-name = "uniform"
-values = [1, 4]
-
-[[method]]
-name = "adaptive"
-accept = "fine"
-values = [0, 0.5]
-"""
+BASE = cartpole_sweep("t", trials=3, n_starts=4, budget_base=300, refine=2, methods=[
+    {"name": "uniform", "values": [1, 4]}, {"name": "adaptive", "accept": "fine", "values": [0, 0.5]}])
 
 ENV2 = """
 [[env]]

@@ -5,8 +5,7 @@ from __future__ import annotations
 
 def register(sub) -> None:
     p = sub.add_parser("export-minari", help="write a TrajectorySet as a local Minari dataset (HDF5)",
-                       description="Write a TrajectorySet as a Minari dataset under MINARI_DATASETS_PATH "
-                                   "(rewards, sample times as observations, dt and the spec in metadata).")
+                       description=_export.__doc__)
     p.add_argument("dir", help="TrajectorySet directory")
     p.add_argument("--dataset-id", required=True, help="Minari id NAMESPACE/ENV/NAME-v0")
     p.add_argument("--force", action="store_true", help="replace an existing dataset of that id")
@@ -20,6 +19,8 @@ def register(sub) -> None:
 
 
 def _export(args) -> int:
+    """Write a TrajectorySet as a Minari dataset under MINARI_DATASETS_PATH (rewards, sample times
+    as observations, dt and the spec in metadata)."""
     from ..minari_io import export_minari
 
     ds = export_minari(args.dir, args.dataset_id, force=args.force)

@@ -118,13 +118,19 @@ def _is_factory(fn) -> bool:
     return not positional
 
 
-def _sb3(path: str):
+def _requires(scheme: str, path: str, module: str, package: str, extra: str):
+    """The module a ``scheme:path`` policy is loaded with, once ``path`` is known to be a file."""
     try:
-        import stable_baselines3 as sb3
+        mod = importlib.import_module(module)
     except ImportError:
-        raise InvalidArgument("policy sb3:...: needs stable-baselines3 (pip install 'mcquad[sb3]')") from None
+        raise InvalidArgument(f"policy {scheme}:...: needs {package} (pip install 'mcquad[{extra}]')") from None
     if not Path(path).is_file():
-        raise InvalidArgument(f"policy sb3:{path}: no file {path!r}")
+        raise InvalidArgument(f"policy {scheme}:{path}: no file {path!r}")
+    return mod
+
+
+def _sb3(path: str):
+    sb3 = _requires("sb3", path, "stable_baselines3", "stable-baselines3", "sb3")
     model = None
     errors = []
     # The algorithm is not recorded in a form we can read without unpickling; try each one.
@@ -148,12 +154,7 @@ def _sb3(path: str):
 
 
 def _onnx(path: str):
-    try:
-        import onnxruntime as ort
-    except ImportError:
-        raise InvalidArgument("policy onnx:...: needs onnxruntime (pip install 'mcquad[onnx]')") from None
-    if not Path(path).is_file():
-        raise InvalidArgument(f"policy onnx:{path}: no file {path!r}")
+    ort = _requires("onnx", path, "onnxruntime", "onnxruntime", "onnx")
     try:
         session = ort.InferenceSession(path, providers=["CPUExecutionProvider"])
     except Exception as e:

@@ -48,7 +48,7 @@ import numpy as np
 
 from ..errors import InvalidArgument
 from .compiled import composite
-from .kernels import jit, jit_parallel, use_parallel, wr
+from .kernels import batch_loop, batch_outputs, jit, wr
 from . import lazy
 from .validate import finite_results, validate
 
@@ -127,23 +127,9 @@ def _causal_core(r, tol, dt, gamma, code, p, C, period, min_step, piv):
     return composite(code, r, piv, n, dt, gamma), n
 
 
-@jit
-def _many_serial(rewards, offsets, tol, dt, gamma, code, p, C, period, min_step):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
-    for s in range(S):
-        r = rewards[offsets[s]:offsets[s + 1]]
-        piv = np.empty(r.shape[0], np.int64)
-        values[s], counts[s] = _causal_core(r, tol, dt, gamma, code, p, C, period, min_step, piv)
-    return values, counts
-
-
-@jit_parallel
-def _many_parallel(rewards, offsets, tol, dt, gamma, code, p, C, period, min_step):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
+@batch_loop
+def _many(rewards, offsets, tol, dt, gamma, code, p, C, period, min_step):
+    S, values, counts = batch_outputs(offsets)
     for s in numba.prange(S):
         r = rewards[offsets[s]:offsets[s + 1]]
         piv = np.empty(r.shape[0], np.int64)
@@ -195,7 +181,6 @@ def causal_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_s
     a = validate(trajectories=trajectories, tol=tol, dt=dt, gamma=gamma, rule=rule)
     code, p, C, period = _rule_args(a.rule)
     ms = _min_step(min_step)
-    kernel = _many_parallel if use_parallel(parallel) else _many_serial
     return lazy.run(a, lambda obs: lazy.causal_tasks(obs, a.rule, a.tol, a.dt, a.gamma, ms, _divided,
                                                      _next_step),
-                    lambda r, o: kernel(r, o, a.tol, a.dt, a.gamma, code, p, C, period, ms))
+                    lambda r, o: _many(r, o, a.tol, a.dt, a.gamma, code, p, C, period, ms, parallel=parallel))

@@ -9,9 +9,9 @@ A rule registered without a code (plain Python callables, see
 :mod:`.rules`) runs every sampler through the generic implementation of
 :mod:`.lazy` instead.
 
-Each sampler has one serial and one parallel batch loop (separate functions,
-so each has its own cache entry); each trajectory is computed by the same
-serial code either way, so results are bitwise identical.
+Each sampler's batch loop is written once as a :class:`.kernels.batch_loop`
+(compiled serial and parallel, each with its own cache entry); each trajectory
+is computed by the same serial code either way, so results are bitwise identical.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ import numba
 import numpy as np
 
 from . import simpson, trapezoid
-from .kernels import jit, jit_parallel, trapezoid_over
+from .kernels import batch_loop, batch_outputs, jit, stacks, trapezoid_over
 from .rules import Rule, register_rule
 
 TRAPEZOID = 0
@@ -71,45 +71,16 @@ def coarse(code, r, i, j, dt, gamma):
     return trapezoid.coarse(r, i, j, dt, gamma)
 
 
-@jit
-def _uniform_many_serial(code, rewards, offsets, h, dt, gamma):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
-    for s in range(S):
-        values[s], counts[s] = uniform_core(code, rewards[offsets[s] : offsets[s + 1]], h, dt, gamma)
-    return values, counts
-
-
-@jit_parallel
-def _uniform_many_parallel(code, rewards, offsets, h, dt, gamma):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
+@batch_loop
+def _uniform_many(code, rewards, offsets, h, dt, gamma):
+    S, values, counts = batch_outputs(offsets)
     for s in numba.prange(S):
         values[s], counts[s] = uniform_core(code, rewards[offsets[s] : offsets[s + 1]], h, dt, gamma)
     return values, counts
 
 
-@jit
-def _adaptive_many_serial(code, rewards, offsets, tols, dt, gamma, mode):
-    S = offsets.shape[0] - 1
-    T = tols.shape[0]
-    values = np.empty((T, S), np.float64)
-    counts = np.empty((T, S), np.int64)
-    dummy = np.empty(1, np.int64)  # never written: record is False
-    for s in range(S):
-        r = rewards[offsets[s] : offsets[s + 1]]
-        wi, wf = trapezoid.workspace()
-        for k in range(T):
-            values[k, s], counts[k, s] = adaptive_core(
-                code, r, tols[k], dt, gamma, mode, False, dummy, wi, wf
-            )
-    return values, counts
-
-
-@jit_parallel
-def _adaptive_many_parallel(code, rewards, offsets, tols, dt, gamma, mode):
+@batch_loop
+def _adaptive_many(code, rewards, offsets, tols, dt, gamma, mode):
     S = offsets.shape[0] - 1
     T = tols.shape[0]
     values = np.empty((T, S), np.float64)
@@ -117,7 +88,7 @@ def _adaptive_many_parallel(code, rewards, offsets, tols, dt, gamma, mode):
     dummy = np.empty(1, np.int64)  # never written: record is False
     for s in numba.prange(S):
         r = rewards[offsets[s] : offsets[s + 1]]
-        wi, wf = trapezoid.workspace()
+        wi, wf = stacks()
         for k in range(T):
             values[k, s], counts[k, s] = adaptive_core(
                 code, r, tols[k], dt, gamma, mode, False, dummy, wi, wf
@@ -127,14 +98,12 @@ def _adaptive_many_parallel(code, rewards, offsets, tols, dt, gamma, mode):
 
 def uniform_many(code, rewards, offsets, h, dt, gamma, parallel):
     """(values (S,), n_points (S,)) of Uniform(h) under the compiled rule ``code``."""
-    kernel = _uniform_many_parallel if parallel else _uniform_many_serial
-    return kernel(code, rewards, offsets, h, dt, gamma)
+    return _uniform_many(code, rewards, offsets, h, dt, gamma, parallel=parallel)
 
 
 def adaptive_many(code, rewards, offsets, tols, dt, gamma, mode, parallel):
     """(values (T, S), n_points (T, S)) of Adaptive(tols[k]); ``mode`` the accept mode's index."""
-    kernel = _adaptive_many_parallel if parallel else _adaptive_many_serial
-    return kernel(code, rewards, offsets, tols, dt, gamma, mode)
+    return _adaptive_many(code, rewards, offsets, tols, dt, gamma, mode, parallel=parallel)
 
 
 def _register(module, name, code, **kw) -> Rule:

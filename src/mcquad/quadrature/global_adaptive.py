@@ -42,7 +42,7 @@ import numpy as np
 
 from ..errors import InvalidArgument
 from .compiled import coarse, node, node_cost
-from .kernels import heap_pop, heap_push, jit, jit_parallel, use_parallel
+from .kernels import batch_loop, batch_outputs, heap_pop, heap_push, jit
 from . import lazy
 from .validate import finite_results, point_budget, validate
 
@@ -52,9 +52,11 @@ from .validate import finite_results, point_budget, validate
 def _global_core(r, tol, max_points, dt, gamma, code, root_mid, record, piv):
     """Global adaptive on one trajectory: (value, n_points); pivots (unsorted) into piv when record.
 
-    ``max_points`` is already clipped to [min points, L]; ``piv`` holds >= max_points entries.
+    ``max_points`` is at least the rule's minimum and is clipped here to L; ``piv`` holds
+    >= min(max_points, L) entries.
     """
     L = r.shape[0]
+    max_points = min(max_points, L)
     if record:
         piv[0] = 0
     if L == 1:
@@ -129,29 +131,13 @@ def _global_core(r, tol, max_points, dt, gamma, code, root_mid, record, piv):
     return s, n
 
 
-@jit
-def _many_serial(rewards, offsets, tol, max_points, dt, gamma, code, root_mid):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
-    dummy = np.empty(1, np.int64)
-    for s in range(S):
-        r = rewards[offsets[s]:offsets[s + 1]]
-        mp = min(max_points, r.shape[0])
-        values[s], counts[s] = _global_core(r, tol, mp, dt, gamma, code, root_mid, False, dummy)
-    return values, counts
-
-
-@jit_parallel
-def _many_parallel(rewards, offsets, tol, max_points, dt, gamma, code, root_mid):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
+@batch_loop
+def _many(rewards, offsets, tol, max_points, dt, gamma, code, root_mid):
+    S, values, counts = batch_outputs(offsets)
     dummy = np.empty(1, np.int64)  # never written: record is False
     for s in numba.prange(S):
         r = rewards[offsets[s]:offsets[s + 1]]
-        mp = min(max_points, r.shape[0])
-        values[s], counts[s] = _global_core(r, tol, mp, dt, gamma, code, root_mid, False, dummy)
+        values[s], counts[s] = _global_core(r, tol, max_points, dt, gamma, code, root_mid, False, dummy)
     return values, counts
 
 
@@ -203,7 +189,6 @@ def global_adaptive_many(trajectories, *, tol=None, max_points=None, dt=1.0, gam
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
     tol, max_points = _check(tol, max_points, a.rule)
     mp = np.iinfo(np.int64).max if max_points is None else max_points
-    kernel = _many_parallel if use_parallel(parallel) else _many_serial
     code, root_mid = a.rule.code, bool(a.rule.root_points(3))
     return lazy.run(a, lambda obs: lazy.global_tasks(obs, a.rule, tol, mp, a.dt, a.gamma),
-                    lambda r, o: kernel(r, o, tol, mp, a.dt, a.gamma, code, root_mid))
+                    lambda r, o: _many(r, o, tol, mp, a.dt, a.gamma, code, root_mid, parallel=parallel))

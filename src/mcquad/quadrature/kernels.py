@@ -9,6 +9,9 @@ panel or a sum tree is computed.
 
 from __future__ import annotations
 
+import functools
+import types
+
 import numba
 import numpy as np
 
@@ -16,11 +19,46 @@ jit = numba.njit(cache=True, nogil=True)
 """The decorator of every serial kernel (compiled once, cached on disk, releases the GIL)."""
 
 jit_parallel = numba.njit(cache=True, nogil=True, parallel=True)
-"""The decorator of the batch loops that run over trajectories with ``numba.prange``."""
+"""The decorator of the parallel copy of a :class:`batch_loop`."""
 
 # Bisection depth is at most ceil(log2(L)) <= 63; a depth-first stack holds at
 # most one pending right half per level plus the current pair.
 STACK = 130
+
+
+@jit
+def stacks():
+    """Depth-first bisection stacks: (4, STACK) int64 and (5, STACK) float64 rows.
+
+    Each sampler names the rows it uses (interval ends, depth, value depth; tolerance,
+    end values, panel value, value stack).  Allocated once per trajectory and reused
+    across tolerances by the batch loops."""
+    return np.empty((4, STACK), np.int64), np.empty((5, STACK), np.float64)
+
+
+@numba.njit(inline="always")
+def push(si, sj, sd, top, i, j, d):
+    """Push the interval [i, j] at depth d onto a depth-first stack; returns the new top."""
+    si[top] = i
+    sj[top] = j
+    sd[top] = d
+    return top + 1
+
+
+@numba.njit(inline="always")
+def pop(si, sj, sd, top):
+    """(new top, i, j, d) of the interval on top of a depth-first stack."""
+    top -= 1
+    return top, si[top], sj[top], sd[top]
+
+
+@numba.njit(inline="always")
+def push_halves(si, sj, sd, top, i, c, j, d):
+    """Push [c, j] then [i, c] one level below depth d; returns the new top.
+
+    The left half ends on top, so it is processed first and the leaves of a depth-first
+    bisection come out left to right."""
+    return push(si, sj, sd, push(si, sj, sd, top, c, j, d + 1), i, c, d + 1)
 
 
 def use_parallel(parallel) -> bool:
@@ -32,6 +70,45 @@ def use_parallel(parallel) -> bool:
     computed by the same serial code.
     """
     return bool(parallel) and numba.get_num_threads() > 1
+
+
+def _renamed(f, suffix: str):
+    """A copy of the Python function ``f`` whose qualified name ends in ``suffix``.
+
+    Numba names a cached function's files after its module, qualified name and first
+    line, so two compilations of one function with other options would share (and
+    overwrite) one cache entry; a renamed copy has its own."""
+    g = types.FunctionType(f.__code__, f.__globals__, f"{f.__name__}_{suffix}", f.__defaults__, f.__closure__)
+    g.__qualname__ = f"{f.__qualname__}_{suffix}"
+    g.__module__, g.__doc__ = f.__module__, f.__doc__
+    return g
+
+
+class batch_loop:
+    """A loop over a batch of trajectories, written once with ``numba.prange``, compiled twice.
+
+    Decorate the loop; ``loop(*args, parallel=False)`` runs the serial copy (where
+    ``prange`` is ``range``) or, when :func:`use_parallel` allows, the parallel one.
+    Each copy has its own on-disk cache entry.  Every trajectory is computed by the
+    same serial code in either copy, so the results are bitwise identical; the loop
+    body must therefore write only to per-trajectory slots of its outputs and
+    allocate its scratch arrays inside the loop.
+    """
+
+    def __init__(self, f):
+        self.serial = jit(_renamed(f, "serial"))
+        self.parallel = jit_parallel(_renamed(f, "parallel"))
+        functools.update_wrapper(self, f)
+
+    def __call__(self, *args, parallel=False):
+        return (self.parallel if use_parallel(parallel) else self.serial)(*args)
+
+
+@jit
+def batch_outputs(offsets):
+    """(S, values (S,) float64, n_points (S,) int64) for the S = len(offsets) - 1 trajectories of a batch."""
+    S = offsets.shape[0] - 1
+    return S, np.empty(S, np.float64), np.empty(S, np.int64)
 
 
 @jit
@@ -116,6 +193,14 @@ def heap_before(e1, i1, e2, i2):
     return e1 > e2 or (e1 == e2 and i1 < i2)
 
 
+@numba.njit(inline="always")
+def _heap_set(he, hi, hj, hv, k, e, i, j, v):
+    he[k] = e
+    hi[k] = i
+    hj[k] = j
+    hv[k] = v
+
+
 @jit
 def heap_push(he, hi, hj, hv, size, e, i, j, v):
     k = size
@@ -123,15 +208,9 @@ def heap_push(he, hi, hj, hv, size, e, i, j, v):
         p = (k - 1) // 2
         if not heap_before(e, i, he[p], hi[p]):
             break
-        he[k] = he[p]
-        hi[k] = hi[p]
-        hj[k] = hj[p]
-        hv[k] = hv[p]
+        _heap_set(he, hi, hj, hv, k, he[p], hi[p], hj[p], hv[p])
         k = p
-    he[k] = e
-    hi[k] = i
-    hj[k] = j
-    hv[k] = v
+    _heap_set(he, hi, hj, hv, k, e, i, j, v)
     return size + 1
 
 
@@ -150,14 +229,8 @@ def heap_pop(he, hi, hj, hv, size):
             a = b
         if not heap_before(he[a], hi[a], e, i):
             break
-        he[k] = he[a]
-        hi[k] = hi[a]
-        hj[k] = hj[a]
-        hv[k] = hv[a]
+        _heap_set(he, hi, hj, hv, k, he[a], hi[a], hj[a], hv[a])
         k = a
     if size > 0:
-        he[k] = e
-        hi[k] = i
-        hj[k] = j
-        hv[k] = v
+        _heap_set(he, hi, hj, hv, k, e, i, j, v)
     return size

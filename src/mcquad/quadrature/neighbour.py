@@ -78,16 +78,15 @@ import numpy as np
 
 from ..errors import InvalidArgument
 from . import lazy
-from .kernels import heap_pop, heap_push, use_parallel
+from .kernels import batch_loop, batch_outputs, heap_pop, heap_push, jit
 from .simpson import composite
 from .validate import point_budget, validate
 
-_jit = numba.njit(cache=True, nogil=True)
 
 VALUE_CODES = {"cubic": 0, "trapezoid": 1, "simpson": 2}
 
 
-@_jit
+@jit
 def _values(r, idx, dt, gamma):
     """The weighted rates ``w_i r_i`` (float64) at the indices ``idx`` (int64 array): the one reward read."""
     out = np.empty(idx.shape[0], np.float64)
@@ -98,7 +97,7 @@ def _values(r, idx, dt, gamma):
     return out
 
 
-@_jit
+@jit
 def _d2(a, b, c, ya, yb, yc):
     """Second divided difference of y over t = 0 (a), 1 (b), (c - a)/(b - a) (c outside [a, b])."""
     H = b - a
@@ -106,7 +105,7 @@ def _d2(a, b, c, ya, yb, yc):
     return ((yc - yb) / (t2 - 1.0) - (yb - ya)) / t2
 
 
-@_jit
+@jit
 def _cubic_share(a, b, c, d, ya, yb, yc, yd, dt, m):
     """Λ of the module docstring for [a, b] with m extra nodes (0: c, d unused; 1: c; 2: c and d)."""
     H = b - a
@@ -127,7 +126,7 @@ def _cubic_share(a, b, c, d, ya, yb, yc, yd, dt, m):
     return T + dt * corr
 
 
-@_jit
+@jit
 def _indicator(sa, last, ix, prv, nxt, yv, dt):
     """The error indicator (module docstring) of the interval from slot sa to the next pivot; 0 when H <= 1.
 
@@ -162,7 +161,7 @@ def _indicator(sa, last, ix, prv, nxt, yv, dt):
     return 0.0
 
 
-@_jit
+@jit
 def _update(sa, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size):
     """Recompute the indicator of the interval starting at slot sa and push it.
 
@@ -178,13 +177,14 @@ def _update(sa, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size
     return esum, size
 
 
-@_jit
+@jit
 def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
     """One trajectory: (value, n_points); the sorted pivots into ``piv`` when ``record``.
 
-    ``max_points`` is already clipped to [2, L]; ``piv`` holds >= max_points entries.
+    ``max_points`` is >= 2 and is clipped here to L; ``piv`` holds >= min(max_points, L) entries.
     """
     L = r.shape[0]
+    max_points = min(max_points, L)
     if L == 1:
         if record:
             piv[0] = 0
@@ -287,7 +287,7 @@ def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
     return total, n
 
 
-@_jit
+@jit
 def _simpson_over(p, y, n, L, dt):
     """The composite Simpson of :mod:`.simpson` over pivots p with (already weighted) values y."""
     dense = np.empty(L, np.float64)  # read at the pivots only
@@ -296,29 +296,13 @@ def _simpson_over(p, y, n, L, dt):
     return composite(dense, p, n, dt, 1.0)
 
 
-@_jit
-def _many_serial(rewards, offsets, tol, max_points, dt, gamma, rule):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
-    dummy = np.empty(1, np.int64)
-    for s in range(S):
-        r = rewards[offsets[s]:offsets[s + 1]]
-        mp = min(max_points, r.shape[0])
-        values[s], counts[s] = _neighbour_core(r, tol, mp, dt, gamma, rule, False, dummy)
-    return values, counts
-
-
-@numba.njit(cache=True, nogil=True, parallel=True)
-def _many_parallel(rewards, offsets, tol, max_points, dt, gamma, rule):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
+@batch_loop
+def _many(rewards, offsets, tol, max_points, dt, gamma, rule):
+    S, values, counts = batch_outputs(offsets)
     dummy = np.empty(1, np.int64)  # never written: record is False
     for s in numba.prange(S):
         r = rewards[offsets[s]:offsets[s + 1]]
-        mp = min(max_points, r.shape[0])
-        values[s], counts[s] = _neighbour_core(r, tol, mp, dt, gamma, rule, False, dummy)
+        values[s], counts[s] = _neighbour_core(r, tol, max_points, dt, gamma, rule, False, dummy)
     return values, counts
 
 
@@ -373,8 +357,7 @@ def neighbour_many(trajectories, *, max_points=None, tol=None, dt=1.0, gamma=1.0
     if a.source is not None:
         return _lazy_many(a.source, tol, mp, a.dt, a.gamma, code)
     rg = a.ragged
-    kernel = _many_parallel if use_parallel(parallel) else _many_serial
-    return kernel(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, code)
+    return _many(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, code, parallel=parallel)
 
 
 def _lazy_many(source, tol, mp, dt, gamma, code):
@@ -406,7 +389,7 @@ def _lazy_many(source, tol, mp, dt, gamma, code):
         if request:
             obs.fetch(np.concatenate(request))
         live = still
-    values, counts = _many_serial(obs.rewards, obs.offsets, tol, mp, dt, gamma, code)
+    values, counts = _many.serial(obs.rewards, obs.offsets, tol, mp, dt, gamma, code)
     if not np.array_equal(counts, placed) or not np.all(np.isfinite(values)):
         raise RuntimeError("lazy neighbour observed other points than the array kernel (a bug in mcquad)")
     return values, counts

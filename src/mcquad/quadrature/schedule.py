@@ -16,7 +16,7 @@ import numpy as np
 
 from ..errors import InvalidArgument
 from .compiled import composite
-from .kernels import jit, jit_parallel, use_parallel
+from .kernels import batch_loop, batch_outputs, jit
 from . import lazy
 from .validate import finite_results, validate
 
@@ -45,23 +45,9 @@ def _fixed_core(r, pivots, dt, gamma, code, out):
     return composite(code, r, out, n, dt, gamma), n
 
 
-@jit
-def _many_serial(rewards, offsets, pivots, dt, gamma, code):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
-    out = np.empty(pivots.shape[0] + 2, np.int64)
-    for s in range(S):
-        r = rewards[offsets[s]:offsets[s + 1]]
-        values[s], counts[s] = _fixed_core(r, pivots, dt, gamma, code, out)
-    return values, counts
-
-
-@jit_parallel
-def _many_parallel(rewards, offsets, pivots, dt, gamma, code):
-    S = offsets.shape[0] - 1
-    values = np.empty(S, np.float64)
-    counts = np.empty(S, np.int64)
+@batch_loop
+def _many(rewards, offsets, pivots, dt, gamma, code):
+    S, values, counts = batch_outputs(offsets)
     for s in numba.prange(S):
         r = rewards[offsets[s]:offsets[s + 1]]
         out = np.empty(pivots.shape[0] + 2, np.int64)
@@ -123,6 +109,5 @@ def fixed_many(trajectories, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid", par
     """
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
     p = check_pivots(pivots)
-    kernel = _many_parallel if use_parallel(parallel) else _many_serial
     return lazy.run(a, lambda obs: lazy.fixed_tasks(obs, a.rule, p, a.dt, a.gamma),
-                    lambda r, o: kernel(r, o, p, a.dt, a.gamma, a.rule.code))
+                    lambda r, o: _many(r, o, p, a.dt, a.gamma, a.rule.code, parallel=parallel))

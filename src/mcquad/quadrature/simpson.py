@@ -50,7 +50,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .kernels import STACK, exact_trapezoid, jit, push_value, uniform_pivots, wr
+from .kernels import exact_trapezoid, jit, pop, push, push_halves, push_value, stacks, uniform_pivots, wr
 
 ACCEPT_MODES = ("fine", "coarse", "richardson")
 
@@ -101,7 +101,7 @@ def composite(r, piv, n, dt, gamma):
 
 
 @jit
-def _adaptive_core(r, tol, dt, gamma, mode, record, piv):
+def _adaptive_core(r, tol, dt, gamma, mode, record, piv, wi, wf):
     """Adaptive Simpson on one trajectory: (value, n_points); pivots into ``piv`` when ``record``.
 
     Explicit stack, depth first and left first, so leaves come out left to
@@ -113,25 +113,15 @@ def _adaptive_core(r, tol, dt, gamma, mode, record, piv):
         piv[0] = 0
     if L == 1:
         return 0.0, 1
-    si = np.empty(STACK, np.int64)
-    sj = np.empty(STACK, np.int64)
-    st = np.empty(STACK, np.float64)
-    sd = np.empty(STACK, np.int64)
-    vs = np.empty(STACK, np.float64)
-    vd = np.empty(STACK, np.int64)
+    si, sj, sd, vd = wi[0], wi[1], wi[2], wi[3]
+    st, vs = wf[0], wf[1]
     nv = 0
     n = 1
-    si[0] = 0
-    sj[0] = L - 1
     st[0] = tol
-    sd[0] = 0
-    top = 1
+    top = push(si, sj, sd, 0, 0, L - 1, 0)
     while top > 0:
-        top -= 1
-        i = si[top]
-        j = sj[top]
+        top, i, j, d = pop(si, sj, sd, top)
         t = st[top]
-        d = sd[top]
         if j - i <= 4:
             v = exact_trapezoid(r, i, j, dt, gamma)
             if record:
@@ -144,15 +134,9 @@ def _adaptive_core(r, tol, dt, gamma, mode, record, piv):
             c2 = (c + j) // 2
             s1, s2 = panel(r, i, j, dt, gamma)
             if abs(s2 - s1) > 15.0 * t or t == 0.0:
-                si[top] = c
-                sj[top] = j
                 st[top] = t / 2
-                sd[top] = d + 1
-                si[top + 1] = i
-                sj[top + 1] = c
                 st[top + 1] = t / 2
-                sd[top + 1] = d + 1
-                top += 2
+                top = push_halves(si, sj, sd, top, i, c, j, d)
                 continue
             v = _accept(s1, s2, mode)
             if record:
@@ -235,8 +219,8 @@ def uniform_core(r, h, dt, gamma):
 
 @jit
 def adaptive_core(r, tol, dt, gamma, mode, record, piv, wi, wf):
-    """Adaptive Simpson on one trajectory (``wi``, ``wf``: unused, the trapezoid's workspace)."""
-    return _adaptive_core(r, tol, dt, gamma, mode, record, piv)
+    """Adaptive Simpson on one trajectory (``wi``, ``wf``: stacks from :func:`.kernels.stacks`)."""
+    return _adaptive_core(r, tol, dt, gamma, mode, record, piv, wi, wf)
 
 
 @jit
@@ -293,5 +277,5 @@ def uniform(r, h, dt, gamma):
 def adaptive(r, tol, dt, gamma, accept):
     L = r.shape[0]
     piv = np.empty(L, np.int64)
-    value, n = _adaptive_core(r, tol, dt, gamma, ACCEPT_MODES.index(accept), True, piv)
+    value, n = _adaptive_core(r, tol, dt, gamma, ACCEPT_MODES.index(accept), True, piv, *stacks())
     return float(value), (piv[:n].copy() if 2 * n < L else piv[:n])

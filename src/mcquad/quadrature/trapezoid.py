@@ -28,7 +28,7 @@ from llvmlite import ir
 from numba.core import cgutils
 from numba.extending import intrinsic
 
-from .kernels import STACK, jit, push_value, trapezoid_over, uniform_count, wr
+from .kernels import jit, pop, push, push_halves, push_value, stacks, trapezoid_over, uniform_count, wr
 
 ACCEPT_MODES = ("fine", "coarse")
 
@@ -97,32 +97,17 @@ def _tree_sum(r, dt, gamma):
     L = r.shape[0]
     if L == 1:
         return 0.0
-    si = np.empty(STACK, np.int64)
-    sj = np.empty(STACK, np.int64)
-    sd = np.empty(STACK, np.int64)
-    vs = np.empty(STACK, np.float64)
-    vd = np.empty(STACK, np.int64)
+    wi, wf = stacks()
+    si, sj, sd, vd = wi[0], wi[1], wi[2], wi[3]
+    vs = wf[0]
     q = np.empty(8, np.float64)
     nv = 0
-    si[0] = 0
-    sj[0] = L - 1
-    sd[0] = 0
-    top = 1
+    top = push(si, sj, sd, 0, 0, L - 1, 0)
     while top > 0:
-        top -= 1
-        i = si[top]
-        j = sj[top]
-        d = sd[top]
+        top, i, j, d = pop(si, sj, sd, top)
         n = j - i
         if n > 8:
-            c = (i + j) // 2
-            si[top] = c
-            sj[top] = j
-            sd[top] = d + 1
-            si[top + 1] = i
-            sj[top + 1] = c
-            sd[top + 1] = d + 1
-            top += 2
+            top = push_halves(si, sj, sd, top, i, (i + j) // 2, j, d)
             continue
         xa = wr(r, i, dt, gamma)
         for k in range(n):
@@ -149,20 +134,11 @@ def _tree_sum(r, dt, gamma):
     return vs[0]
 
 
-def _workspace():
-    """Stacks for :func:`_adaptive_core`, allocated once per trajectory, reused across tolerances."""
-    return np.empty((4, STACK), np.int64), np.empty((5, STACK), np.float64)
-
-
-workspace = jit(_workspace)
-"""Compiled :func:`_workspace`, for the batch loops."""
-
-
 @jit
 def _adaptive_core(r, tol, dt, gamma, coarse, record, piv, wi, wf):
     """Algorithm 1 on one trajectory.  Returns (value, n_points); when ``record``,
     writes the sorted pivots into ``piv[:n_points]`` (``piv`` must hold L entries).
-    ``wi``, ``wf``: workspace from :func:`_workspace`.
+    ``wi``, ``wf``: stacks from :func:`.kernels.stacks`.
 
     Each stack entry carries its endpoints' weighted rewards and its Q, computed
     by the parent with the very same expression, so a node reads one sample
@@ -185,19 +161,13 @@ def _adaptive_core(r, tol, dt, gamma, coarse, record, piv, wi, wf):
     st, sxi, sxj, sq, vs = wf[0], wf[1], wf[2], wf[3], wf[4]
     nv = 0
     n = 1
-    si[0] = 0
-    sj[0] = L - 1
-    sd[0] = 0
     st[0] = tol
     sxi[0] = wr(r, 0, dt, gamma)
     sxj[0] = wr(r, L - 1, dt, gamma)
     sq[0] = (L - 1) * dt * (sxi[0] + sxj[0]) / 2
-    top = 1
+    top = push(si, sj, sd, 0, 0, L - 1, 0)
     while top > 0:
-        top -= 1
-        i = si[top]
-        j = sj[top]
-        d = sd[top]
+        top, i, j, d = pop(si, sj, sd, top)
         t = st[top]
         xi = sxi[top]
         xj = sxj[top]
@@ -216,22 +186,15 @@ def _adaptive_core(r, tol, dt, gamma, coarse, record, piv, wi, wf):
             qcj = (j - c) * dt * (xc + xj) / 2
             if abs(qij - qic - qcj) > t or t == 0.0:
                 # Right half below the left one: the left half is processed first.
-                si[top] = c
-                sj[top] = j
-                sd[top] = d + 1
                 st[top] = t / 2
                 sxi[top] = xc
                 sxj[top] = xj
                 sq[top] = qcj
-                k = top + 1
-                si[k] = i
-                sj[k] = c
-                sd[k] = d + 1
-                st[k] = t / 2
-                sxi[k] = xi
-                sxj[k] = xc
-                sq[k] = qic
-                top += 2
+                st[top + 1] = t / 2
+                sxi[top + 1] = xi
+                sxj[top + 1] = xc
+                sq[top + 1] = qic
+                top = push_halves(si, sj, sd, top, i, c, j, d)
                 continue
             v = qij if coarse else qic + qcj
             if record:
@@ -359,6 +322,6 @@ def adaptive(r, tol, dt, gamma, accept):
         # Every point is a pivot: skip the pivot buffer and the split tests.
         return float(_tree_sum(r, dt, gamma)), _all_pivots(L)
     piv = np.empty(L, np.int64)
-    value, n = _adaptive_core(r, tol, dt, gamma, accept == "coarse", True, piv, *_workspace())
+    value, n = _adaptive_core(r, tol, dt, gamma, accept == "coarse", True, piv, *stacks())
     # Copy a short prefix so a result does not pin an L-sized buffer.
     return float(value), (piv[:n].copy() if 2 * n < L else piv[:n])

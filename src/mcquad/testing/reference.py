@@ -13,8 +13,10 @@ one's own); it imports nothing of mcquad.
 
 from __future__ import annotations
 
+import functools
 import heapq
 import math
+import operator
 
 import numpy as np
 
@@ -228,16 +230,15 @@ def global_ref(r, tol, max_points, dt=1.0, gamma=1.0, rule="trapezoid"):
     esum = 0.0
 
     def place(i, j):
+        """[i, j] evaluated when its points fit what is left of the budget, else its coarse value."""
         nonlocal esum
-        if cost(j - i) <= budget - len(seen):
-            v, e, exact = evaluate(i, j)
-            if exact:
-                leaves.append((i, v))
-            else:
-                heapq.heappush(heap, (-e, i, j, v))
-                esum += e
-        else:
-            leaves.append((i, coarse(i, j)))
+        if cost(j - i) > budget - len(seen):
+            return leaves.append((i, coarse(i, j)))
+        v, e, exact = evaluate(i, j)
+        if exact:
+            return leaves.append((i, v))
+        heapq.heappush(heap, (-e, i, j, v))
+        esum += e
 
     place(0, last)
     while heap and len(seen) < budget and not (tol > 0 and esum <= tol):
@@ -249,24 +250,20 @@ def global_ref(r, tol, max_points, dt=1.0, gamma=1.0, rule="trapezoid"):
         place(c, j)
         if not full_split:
             break
-    leaves += [(i, v) for _, i, _, v in heap]
-    s = 0.0
-    for _, v in sorted(leaves):
-        s += v
-    return s, sorted(seen)
+    ordered = sorted(leaves + [(i, v) for _, i, _, v in heap])  # left to right
+    return functools.reduce(operator.add, [v for _, v in ordered], 0.0), sorted(seen)
 
 
 def divided(ts, ys, dt):
-    d = list(ys)
+    """p! times the p-th divided difference of the points (ts[k] * dt, ys[k]), by its recursive definition."""
     tt = [t * dt for t in ts]
-    p = len(ts) - 1
-    for level in range(1, p + 1):
-        for k in range(p, level - 1, -1):
-            d[k] = (d[k] - d[k - 1]) / (tt[k] - tt[k - level])
-    f = 1.0
-    for k in range(2, p + 1):
-        f *= k
-    return f * d[p]
+
+    def dd(a, b):  # f[t_a, ..., t_b]
+        if a == b:
+            return ys[a]
+        return (dd(a + 1, b) - dd(a, b - 1)) / (tt[b] - tt[a])
+
+    return float(math.factorial(len(ts) - 1)) * dd(0, len(ts) - 1)
 
 
 def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
