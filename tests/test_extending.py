@@ -42,13 +42,19 @@ def rule():
     q.RULES.pop("my_trapezoid", None)
 
 
+def _lazy(ts):
+    """A lazy source over the trajectories ts, reading each reward only when a sampler asks."""
+    return q.CallbackSource([len(r) for r in ts], lambda traj, idx: [ts[m][i] for m, i in zip(traj, idx)])
+
+
 def test_the_rule_equals_the_builtin_trapezoid_in_every_sampler(rule):
     assert "my_trapezoid" in q.RULES and q.get_rule("my_trapezoid").code is None  # the generic samplers
     calls = [lambda r, k: q.uniform(r, 7, rule=k, dt=0.5, gamma=0.9),
              lambda r, k: q.adaptive(r, 1e-2, rule=k, dt=0.5, gamma=0.9),
              lambda r, k: q.adaptive(r, 0.0, rule=k),
              lambda r, k: q.global_adaptive(r, tol=1e-3, max_points=40, rule=k),
-             lambda r, k: q.causal(r, 1e-2, rule=k), lambda r, k: q.fixed(r, [3, 4, 50, 51, 200], rule=k)]
+             lambda r, k: q.causal(r, 1e-2, rule=k), lambda r, k: q.fixed(r, [3, 4, 50, 51, 200], rule=k),
+             lambda r, k: q.neighbour(r, max_points=17, rule=k, dt=0.5, gamma=0.9)]
     for r in _signals():
         for call in calls:
             mine, builtin = call(r, "my_trapezoid"), call(r, "trapezoid")
@@ -56,7 +62,9 @@ def test_the_rule_equals_the_builtin_trapezoid_in_every_sampler(rule):
             assert mine.value == pytest.approx(builtin.value, rel=1e-12, abs=1e-12)
     ts = _signals()
     for many in (lambda k: q.adaptive_many(ts, 1e-2, rule=k),
-                 lambda k: q.global_adaptive_many(ts, max_points=9, rule=k)):
+                 lambda k: q.global_adaptive_many(ts, max_points=9, rule=k),
+                 lambda k: q.neighbour_many(ts, max_points=9, rule=k),
+                 lambda k: q.neighbour_many(_lazy(ts), max_points=9, rule=k)):
         (v1, n1), (v2, n2) = many("my_trapezoid"), many("trapezoid")
         assert np.array_equal(n1, n2) and np.allclose(v1, v2, rtol=1e-12, atol=1e-12)
 

@@ -148,7 +148,7 @@ def test_rules_match_reference_and_fixed_schedule(rule):
                 cubic = q.neighbour(r, max_points=mp, dt=0.5, gamma=0.99)
                 assert res.pivots.tolist() == cubic.pivots.tolist()
                 fixed = q.fixed(r, res.pivots, rule=rule, dt=0.5, gamma=0.99).value
-                assert res.value == pytest.approx(fixed, rel=1e-12, abs=1e-12)
+                assert res.value == fixed  # the registered rule itself, over the same pivots
 
 
 def test_tolerance_matches_reference_and_stops_earlier_for_larger_tol():

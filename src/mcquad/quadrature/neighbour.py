@@ -58,15 +58,15 @@ so ``n_points == min(max_points, L)`` whenever the tolerance does not stop it.
   of the trajectory the two nearest neighbours on the one side; the quadratic
   when only 3 pivots exist, the trapezoid with 2).  Exact against G for
   reward rates that are cubic polynomials of the index.
-- ``"trapezoid"``: the trapezoid over the pivots (the paper's estimate).
-- ``"simpson"``: the composite Simpson of :mod:`.simpson` over the pivots.
+- any registered rule (``"trapezoid"``, the paper's estimate; ``"simpson"``; a
+  rule of one's own, see :mod:`.rules`): ``rule.composite`` over the pivots,
+  exactly what :func:`~mcquad.quadrature.fixed` gives on the same pivots.
 
 Every reward is read through :func:`_values` (indices in, weighted rates
 out), once per observed index.  Work memory is proportional to the budget,
 not to L: the pivots as a linked list of slots (index, value, indicator) and
 a heap of at most ``4 max_points + 8`` entries (stale ones dropped lazily); a
-run costs ``O(n log n)``.  (The Simpson value alone writes the n values into
-an (L,) scratch array, touching n of its entries.)
+run costs ``O(n log n)``.
 """
 
 from __future__ import annotations
@@ -79,11 +79,13 @@ import numpy as np
 from ..errors import InvalidArgument
 from . import lazy
 from .kernels import batch_loop, batch_outputs, heap_pop, heap_push, jit
-from .simpson import composite
+from .compiled import composite
+from .rules import get_rule
 from .validate import point_budget, validate
 
 
-VALUE_CODES = {"cubic": 0, "trapezoid": 1, "simpson": 2}
+CUBIC = -1
+"""The value code of the neighbour cubics; a compiled rule's value code is its ``Rule.code``."""
 
 
 @jit
@@ -264,13 +266,13 @@ def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
             s = nxt[s]
     if record:
         piv[:n] = p
-    if rule == 2:
-        return _simpson_over(p, y, n, L, dt), n
+    if rule != CUBIC:  # a compiled rule over the pivots, reading r there only
+        return composite(rule, r, p, n, dt, gamma), n
     total = 0.0
     for k in range(n - 1):
         a = p[k]
         b = p[k + 1]
-        if rule == 1 or n == 2:
+        if n == 2:
             total += (b - a) * dt * (y[k] + y[k + 1]) / 2
             continue
         if n == 3:  # the quadratic through all three pivots
@@ -287,15 +289,6 @@ def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
     return total, n
 
 
-@jit
-def _simpson_over(p, y, n, L, dt):
-    """The composite Simpson of :mod:`.simpson` over pivots p with (already weighted) values y."""
-    dense = np.empty(L, np.float64)  # read at the pivots only
-    for k in range(n):
-        dense[p[k]] = y[k]
-    return composite(dense, p, n, dt, 1.0)
-
-
 @batch_loop
 def _many(rewards, offsets, tol, max_points, dt, gamma, rule):
     S, values, counts = batch_outputs(offsets)
@@ -309,17 +302,27 @@ def _many(rewards, offsets, tol, max_points, dt, gamma, rule):
 # -- public functions ---------------------------------------------------------------------------
 
 def _check(tol, max_points, rule):
-    """(tol as float, max_points as int or None, rule code); InvalidArgument naming the argument."""
-    name = getattr(rule, "name", rule)
-    if not isinstance(name, str) or name not in VALUE_CODES:
-        valid = ", ".join(repr(k) for k in VALUE_CODES)
-        raise InvalidArgument(f"rule {rule!r} is not supported by neighbour (valid: {valid})")
+    """(tol as float, max_points as int or None, value code, Rule or None for the cubics);
+    InvalidArgument naming the argument."""
+    if isinstance(rule, str) and rule == "cubic":
+        rule_, code = None, CUBIC
+    else:
+        try:
+            rule_ = get_rule(rule)
+        except InvalidArgument as e:
+            raise InvalidArgument(f"{e} or 'cubic'") from None
+        code = CUBIC if rule_.code is None else rule_.code
     if tol is None and max_points is None:
         raise InvalidArgument("neighbour needs tol or max_points (got neither)")
     tol = 0.0 if tol is None else validate(tol=tol).tol
     if max_points is not None:
-        max_points = point_budget(max_points, 2)
-    return tol, max_points, VALUE_CODES[name]
+        max_points = point_budget(max_points, 2)  # a composite rule takes any n >= 2 sorted pivots
+    return tol, max_points, code, rule_
+
+
+def _python_rule(rule, r, piv, n, dt, gamma) -> float:
+    """The value of a rule without compiled kernels over the first n sorted pivots."""
+    return float(rule.composite(r, piv[:n], n, dt, gamma))
 
 
 def neighbour(rewards, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cubic"):
@@ -328,18 +331,21 @@ def neighbour(rewards, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cu
     rewards : (L,) reward rate at ``t_i = i*dt``; max_points : int point budget
     (>= 2; >= L means no limit) or None; tol : >= 0 target for the sum of the
     error indicators, in value units (reward x time), or None; at least one of
-    the two is required.  rule : ``"cubic"``, ``"trapezoid"`` or ``"simpson"``,
-    the value over the pivots (the pivots do not depend on it).
+    the two is required.  rule : ``"cubic"`` or any registered rule (a name or a
+    :class:`~mcquad.quadrature.Rule`), the value over the pivots (the pivots do not
+    depend on it).
     Returns a :class:`~mcquad.quadrature.QuadResult` (``n_points == len(pivots)``).
     """
     from .core import QuadResult
 
     a = validate(rewards=rewards, dt=dt, gamma=gamma)
-    tol, max_points, code = _check(tol, max_points, rule)
+    tol, max_points, code, rule_ = _check(tol, max_points, rule)
     L = a.rewards.shape[0]
     mp = L if max_points is None else min(max_points, L)
     piv = np.empty(mp, np.int64)
     value, n = _neighbour_core(a.rewards, tol, mp, a.dt, a.gamma, code, True, piv)
+    if rule_ is not None and rule_.code is None:
+        value = _python_rule(rule_, a.rewards, piv, n, a.dt, a.gamma)
     return QuadResult(float(value), int(n), piv[:n].copy())
 
 
@@ -352,15 +358,31 @@ def neighbour_many(trajectories, *, max_points=None, tol=None, dt=1.0, gamma=1.0
     trajectory at a time (bitwise), whether ``parallel`` or not.
     """
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma)
-    tol, max_points, code = _check(tol, max_points, rule)
+    tol, max_points, code, rule_ = _check(tol, max_points, rule)
     mp = np.iinfo(np.int64).max if max_points is None else max_points
+    python_rule = None if rule_ is None or rule_.code is not None else rule_
     if a.source is not None:
-        return _lazy_many(a.source, tol, mp, a.dt, a.gamma, code)
+        return _lazy_many(a.source, tol, mp, a.dt, a.gamma, code, python_rule)
     rg = a.ragged
+    if python_rule is not None:
+        return _python_many(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, python_rule)
     return _many(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, code, parallel=parallel)
 
 
-def _lazy_many(source, tol, mp, dt, gamma, code):
+def _python_many(rewards, offsets, tol, mp, dt, gamma, rule):
+    """:func:`neighbour_many` under a rule without compiled kernels: the compiled selection, then
+    ``rule.composite`` over each trajectory's pivots."""
+    S = offsets.shape[0] - 1
+    values, counts = np.empty(S, np.float64), np.empty(S, np.int64)
+    for s in range(S):
+        r = rewards[offsets[s]:offsets[s + 1]]
+        piv = np.empty(min(mp, r.shape[0]), np.int64)
+        _, counts[s] = _neighbour_core(r, tol, mp, dt, gamma, CUBIC, True, piv)
+        values[s] = _python_rule(rule, r, piv, counts[s], dt, gamma)
+    return values, counts
+
+
+def _lazy_many(source, tol, mp, dt, gamma, code, python_rule=None):
     """:func:`neighbour_many` against a lazy reward source, reading only the points it charges.
 
     The kernel is prefix-consistent: its first k points do not depend on ``max_points``.  So round k
@@ -378,7 +400,7 @@ def _lazy_many(source, tol, mp, dt, gamma, code):
     while live:
         request, still = [], []
         for s in live:
-            _, n = _neighbour_core(obs.trajectory(s), tol, int(k[s]), dt, gamma, code, True, piv)
+            _, n = _neighbour_core(obs.trajectory(s), tol, int(k[s]), dt, gamma, CUBIC, True, piv)
             if n == placed[s]:
                 continue
             request.append(obs.offsets[s] + piv[:n])  # the points read before are not read again
@@ -389,7 +411,10 @@ def _lazy_many(source, tol, mp, dt, gamma, code):
         if request:
             obs.fetch(np.concatenate(request))
         live = still
-    values, counts = _many.serial(obs.rewards, obs.offsets, tol, mp, dt, gamma, code)
+    if python_rule is not None:
+        values, counts = _python_many(obs.rewards, obs.offsets, tol, mp, dt, gamma, python_rule)
+    else:
+        values, counts = _many.serial(obs.rewards, obs.offsets, tol, mp, dt, gamma, code)
     if not np.array_equal(counts, placed) or not np.all(np.isfinite(values)):
         raise RuntimeError("lazy neighbour observed other points than the array kernel (a bug in mcquad)")
     return values, counts

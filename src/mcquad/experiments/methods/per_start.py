@@ -5,10 +5,10 @@
 - ``global`` — global adaptive within ``max_points`` per trajectory (option ``tol``);
 - ``causal`` — causal adaptive sampling, parameter ``tol``;
 - ``neighbour`` — global refinement by a neighbour-curvature indicator within ``max_points`` per
-  trajectory, valued by neighbour cubics (option ``rule``: ``"cubic"``, ``"trapezoid"`` or
-  ``"simpson"`` on its pivots; option ``tol``).
+  trajectory, valued by neighbour cubics (option ``tol``).
 
-Every one but ``neighbour`` takes option ``rule`` (any registered quadrature rule, e.g. ``"simpson"``).
+Every one takes option ``rule`` (any registered quadrature rule, e.g. ``"simpson"``); ``neighbour``
+also takes ``"cubic"``, its default.
 """
 
 from __future__ import annotations
@@ -72,4 +72,4 @@ GLOBAL = Method("global", "max_points", schema.integer(min=2, integral_float=Tru
                 options={"rule": RULE, "tol": _TOL}, adaptive=True, auto_grid=_global_grid)
 CAUSAL = Method("causal", "tol", _TOL, per_start=_causal, options={"rule": RULE}, adaptive=True)
 NEIGHBOUR = Method("neighbour", "max_points", schema.integer(min=2, integral_float=True), per_start=_neighbour,
-                   options={"rule": schema.choice(("cubic", "trapezoid", "simpson")), "tol": _TOL}, adaptive=True)
+                   options={"rule": schema.choice(lambda: ("cubic", *quad.RULES)), "tol": _TOL}, adaptive=True)
