@@ -32,8 +32,11 @@ Envs (cheap, smooth rewards, dt = 1 fine step):
   ``--pendulum-refine`` (``env.unwrapped.dt``; Gymnasium's 0.05 s would give
   200 samples per trajectory), 200 base steps, a hand-written energy-pumping
   swing-up with a PD catch near the top (:func:`pendulum_policy`);
-- ``hopper`` (``--mujoco``): ``mcquad/Hopper-v0``, ``dau/Hopper``, 10 starts x
-  20,000 steps, rewards smoothed as ``compare`` does (degree 7).
+- ``--mujoco``: Hopper, Swimmer, HalfCheetah and Ant, each ``mcquad/<Env>-v0``
+  with the policy ``dau/<Env>``, 10 starts x 20,000 steps, rewards smoothed as
+  ``compare`` does (:data:`mcquad.smoothing.SMOOTHING_DEGREE`: degree 7 for
+  Hopper and Swimmer, 5 for HalfCheetah and Ant).  Collecting one takes
+  10-40 s (Ant the longest).
 """
 
 from __future__ import annotations
@@ -124,12 +127,16 @@ def cartpole(n):
     return [np.asarray(ts[s], np.float64) for s in range(n)]
 
 
-def hopper(n):
-    from mcquad.collect import collect
-    from mcquad.smoothing import smooth_set
+MUJOCO = ("Hopper", "Swimmer", "HalfCheetah", "Ant")
 
-    ts = collect("mcquad/Hopper-v0", "dau/Hopper", n_starts=n, horizon=20_000, progress=False)
-    ts = smooth_set(ts, 7)
+
+def mujoco(name, n=10, steps=20_000):
+    """n smoothed reward trajectories of ``mcquad/<name>-v0`` under ``dau/<name>``, ``steps`` fine steps each."""
+    from mcquad.collect import collect
+    from mcquad.smoothing import SMOOTHING_DEGREE, smooth_set
+
+    ts = collect(f"mcquad/{name}-v0", f"dau/{name}", n_starts=n, horizon=steps, progress=False)
+    ts = smooth_set(ts, SMOOTHING_DEGREE[name])
     return [np.asarray(ts[s], np.float64) for s in range(n)]
 
 
@@ -178,7 +185,8 @@ def main(argv=None):
     ap.add_argument("--starts", type=int, default=30)
     ap.add_argument("--envs", nargs="+", default=["cartpole", "pendulum"], choices=["cartpole", "pendulum"])
     ap.add_argument("--pendulum-refine", type=int, default=20)
-    ap.add_argument("--mujoco", action="store_true", help="also Hopper (10 starts x 20,000 steps)")
+    ap.add_argument("--mujoco", action="store_true",
+                    help="also Hopper, Swimmer, HalfCheetah and Ant (10 starts x 20,000 steps each)")
     args = ap.parse_args(argv)
     if "cartpole" in args.envs:
         show("CartPole-smooth (cartpole/drop, refine 100)", cartpole(args.starts))
@@ -186,7 +194,11 @@ def main(argv=None):
         show(f"Gymnasium Pendulum-v1 (dt = 0.05/{args.pendulum_refine} s)",
              pendulum(args.starts, args.pendulum_refine))
     if args.mujoco:
-        show("Hopper-smooth (dau/Hopper, 20,000 steps, smoothed degree 7)", hopper(10))
+        from mcquad.smoothing import SMOOTHING_DEGREE
+
+        for name in MUJOCO:
+            show(f"{name}-smooth (dau/{name}, 20,000 steps, smoothed degree {SMOOTHING_DEGREE[name]})",
+                 mujoco(name))
 
 
 if __name__ == "__main__":
