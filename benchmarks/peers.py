@@ -1,6 +1,7 @@
 """Per-trajectory error against distinct points: python-adaptive's Learner1D next to mcquad's samplers.
 
-    python benchmarks/peers.py [--starts 30] [--envs cartpole pendulum] [--pendulum-refine 20] [--mujoco]
+    python benchmarks/peers.py [--starts 30] [--envs cartpole pendulum] [--pendulum-refine 20]
+                               [--pendulum-seed 0] [--mujoco] [--mujoco-starts 10]
 
 For each env, S reward trajectories; for each point count n in 5, 9, 17, 33,
 65, 129, 200 the table shows, per method, the median over trajectories of
@@ -31,12 +32,13 @@ Envs (cheap, smooth rewards, dt = 1 fine step):
 - ``pendulum``: Gymnasium's own ``Pendulum-v1`` with its time step divided by
   ``--pendulum-refine`` (``env.unwrapped.dt``; Gymnasium's 0.05 s would give
   200 samples per trajectory), 200 base steps, a hand-written energy-pumping
-  swing-up with a PD catch near the top (:func:`pendulum_policy`);
+  swing-up with a PD catch near the top (:func:`pendulum_policy`), reset
+  seeds ``--pendulum-seed`` onwards;
 - ``--mujoco``: Hopper, Swimmer, HalfCheetah and Ant, each ``mcquad/<Env>-v0``
-  with the policy ``dau/<Env>``, 10 starts x 20,000 steps, rewards smoothed as
-  ``compare`` does (:data:`mcquad.smoothing.SMOOTHING_DEGREE`: degree 7 for
-  Hopper and Swimmer, 5 for HalfCheetah and Ant).  Collecting one takes
-  10-40 s (Ant the longest).
+  with the policy ``dau/<Env>``, ``--mujoco-starts`` (10) starts x 20,000 steps,
+  rewards smoothed as ``compare`` does (:data:`mcquad.smoothing.SMOOTHING_DEGREE`:
+  degree 7 for Hopper and Swimmer, 5 for HalfCheetah and Ant).  Collecting 10
+  starts takes 10-40 s per env (Ant the longest).
 """
 
 from __future__ import annotations
@@ -183,22 +185,25 @@ def show(title, rs, counts=COUNTS):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--starts", type=int, default=30)
-    ap.add_argument("--envs", nargs="+", default=["cartpole", "pendulum"], choices=["cartpole", "pendulum"])
+    ap.add_argument("--envs", nargs="*", default=["cartpole", "pendulum"], choices=["cartpole", "pendulum"],
+                    help="the cheap envs (none: only the MuJoCo ones)")
     ap.add_argument("--pendulum-refine", type=int, default=20)
+    ap.add_argument("--pendulum-seed", type=int, default=0, help="reset seed of the first Pendulum trajectory")
     ap.add_argument("--mujoco", action="store_true",
-                    help="also Hopper, Swimmer, HalfCheetah and Ant (10 starts x 20,000 steps each)")
+                    help="also Hopper, Swimmer, HalfCheetah and Ant (20,000 steps each)")
+    ap.add_argument("--mujoco-starts", type=int, default=10, help="starts per MuJoCo env")
     args = ap.parse_args(argv)
     if "cartpole" in args.envs:
         show("CartPole-smooth (cartpole/drop, refine 100)", cartpole(args.starts))
     if "pendulum" in args.envs:
         show(f"Gymnasium Pendulum-v1 (dt = 0.05/{args.pendulum_refine} s)",
-             pendulum(args.starts, args.pendulum_refine))
+             pendulum(args.starts, args.pendulum_refine, args.pendulum_seed))
     if args.mujoco:
         from mcquad.smoothing import SMOOTHING_DEGREE
 
         for name in MUJOCO:
             show(f"{name}-smooth (dau/{name}, 20,000 steps, smoothed degree {SMOOTHING_DEGREE[name]})",
-                 mujoco(name))
+                 mujoco(name, args.mujoco_starts))
 
 
 if __name__ == "__main__":
