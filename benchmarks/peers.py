@@ -1,6 +1,7 @@
 """Per-trajectory error against distinct points: python-adaptive's Learner1D next to mcquad's samplers.
 
-    python benchmarks/peers.py [--starts 30] [--envs cartpole pendulum] [--pendulum-refine 20] [--mujoco]
+    python benchmarks/peers.py [--starts 30] [--envs cartpole pendulum] [--pendulum-refine 20]
+                               [--pendulum-seed 0] [--mujoco] [--mujoco-starts 10]
 
 For each env, S reward trajectories; for each point count n in 5, 9, 17, 33,
 65, 129, 200 the table shows, per method, the median over trajectories of
@@ -31,9 +32,13 @@ Envs (cheap, smooth rewards, dt = 1 fine step):
 - ``pendulum``: Gymnasium's own ``Pendulum-v1`` with its time step divided by
   ``--pendulum-refine`` (``env.unwrapped.dt``; Gymnasium's 0.05 s would give
   200 samples per trajectory), 200 base steps, a hand-written energy-pumping
-  swing-up with a PD catch near the top (:func:`pendulum_policy`);
-- ``hopper`` (``--mujoco``): ``mcquad/Hopper-v0``, ``dau/Hopper``, 10 starts x
-  20,000 steps, rewards smoothed as ``compare`` does (degree 7).
+  swing-up with a PD catch near the top (:func:`pendulum_policy`), reset
+  seeds ``--pendulum-seed`` onwards;
+- ``--mujoco``: Hopper, Swimmer, HalfCheetah and Ant, each ``mcquad/<Env>-v0``
+  with the policy ``dau/<Env>``, ``--mujoco-starts`` (10) starts x 20,000 steps,
+  rewards smoothed as ``compare`` does (:data:`mcquad.smoothing.SMOOTHING_DEGREE`:
+  degree 7 for Hopper and Swimmer, 5 for HalfCheetah and Ant).  Collecting 10
+  starts takes 10-40 s per env (Ant the longest).
 """
 
 from __future__ import annotations
@@ -124,12 +129,16 @@ def cartpole(n):
     return [np.asarray(ts[s], np.float64) for s in range(n)]
 
 
-def hopper(n):
-    from mcquad.collect import collect
-    from mcquad.smoothing import smooth_set
+MUJOCO = ("Hopper", "Swimmer", "HalfCheetah", "Ant")
 
-    ts = collect("mcquad/Hopper-v0", "dau/Hopper", n_starts=n, horizon=20_000, progress=False)
-    ts = smooth_set(ts, 7)
+
+def mujoco(name, n=10, steps=20_000):
+    """n smoothed reward trajectories of ``mcquad/<name>-v0`` under ``dau/<name>``, ``steps`` fine steps each."""
+    from mcquad.collect import collect
+    from mcquad.smoothing import SMOOTHING_DEGREE, smooth_set
+
+    ts = collect(f"mcquad/{name}-v0", f"dau/{name}", n_starts=n, horizon=steps, progress=False)
+    ts = smooth_set(ts, SMOOTHING_DEGREE[name])
     return [np.asarray(ts[s], np.float64) for s in range(n)]
 
 
@@ -176,17 +185,25 @@ def show(title, rs, counts=COUNTS):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--starts", type=int, default=30)
-    ap.add_argument("--envs", nargs="+", default=["cartpole", "pendulum"], choices=["cartpole", "pendulum"])
+    ap.add_argument("--envs", nargs="*", default=["cartpole", "pendulum"], choices=["cartpole", "pendulum"],
+                    help="the cheap envs (none: only the MuJoCo ones)")
     ap.add_argument("--pendulum-refine", type=int, default=20)
-    ap.add_argument("--mujoco", action="store_true", help="also Hopper (10 starts x 20,000 steps)")
+    ap.add_argument("--pendulum-seed", type=int, default=0, help="reset seed of the first Pendulum trajectory")
+    ap.add_argument("--mujoco", action="store_true",
+                    help="also Hopper, Swimmer, HalfCheetah and Ant (20,000 steps each)")
+    ap.add_argument("--mujoco-starts", type=int, default=10, help="starts per MuJoCo env")
     args = ap.parse_args(argv)
     if "cartpole" in args.envs:
         show("CartPole-smooth (cartpole/drop, refine 100)", cartpole(args.starts))
     if "pendulum" in args.envs:
         show(f"Gymnasium Pendulum-v1 (dt = 0.05/{args.pendulum_refine} s)",
-             pendulum(args.starts, args.pendulum_refine))
+             pendulum(args.starts, args.pendulum_refine, args.pendulum_seed))
     if args.mujoco:
-        show("Hopper-smooth (dau/Hopper, 20,000 steps, smoothed degree 7)", hopper(10))
+        from mcquad.smoothing import SMOOTHING_DEGREE
+
+        for name in MUJOCO:
+            show(f"{name}-smooth (dau/{name}, 20,000 steps, smoothed degree {SMOOTHING_DEGREE[name]})",
+                 mujoco(name, args.mujoco_starts))
 
 
 if __name__ == "__main__":
