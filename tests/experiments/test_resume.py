@@ -181,3 +181,35 @@ def test_mujoco_collect_resumes_under_its_step_progress_bar(tmp_path, monkeypatc
     again = collect(**kw, out=out)
     assert calls == [([2, 3], True), ([4, 5], True)]
     assert again.rewards.tobytes() == full.rewards.tobytes()
+
+
+POLICY_V1 = """
+import numpy as np
+
+def act(obs, t=None):
+    return np.zeros(len(obs), dtype=np.int64)  # always push left
+
+act.batched = True
+"""
+POLICY_V2 = POLICY_V1.replace("np.zeros(len(obs), dtype=np.int64)  # always push left",
+                              "(np.asarray(obs)[:, 2] > 0).astype(np.int64)  # push under the pole")
+
+
+def test_editing_a_policy_file_recollects_and_recomputes_on_resume(tmp_path):
+    from mcquad.testing.specs import cartpole_sweep
+
+    policy = tmp_path / "my_policy.py"
+    spec_path = tmp_path / "spec.toml"
+    spec_path.write_text(cartpole_sweep("edited", trials=3, n_starts=4, budget_base=200, refine=2,
+                                        policy=f"{policy}:act", methods=[{"name": "uniform", "values": [1, 4]}]))
+    out, data = tmp_path / "out", tmp_path / "data"
+    policy.write_text(POLICY_V1)
+    first = run_sweep(load_spec(spec_path), out, data_dir=data, engine="serial", progress=False)
+    policy.write_text(POLICY_V2)  # same spec text, other behaviour
+    second = run_sweep(load_spec(spec_path), out, data_dir=data, engine="serial", progress=False)
+    assert len(list(data.iterdir())) == 2  # collected again under the new file's digest
+    assert first["true_value"].iloc[0] != second["true_value"].iloc[0]
+    fresh = run_sweep(load_spec(spec_path), tmp_path / "fresh", data_dir=data, engine="serial", progress=False)
+    keys = ["method", "param", "budget", "trial"]
+    pd.testing.assert_frame_equal(second.sort_values(keys).reset_index(drop=True),
+                                  fresh.sort_values(keys).reset_index(drop=True))  # no stale part reused

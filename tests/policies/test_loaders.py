@@ -118,3 +118,29 @@ def test_sb3_policy_is_the_models_deterministic_action(tmp_path):
     (tmp_path / "bad.zip").write_bytes(b"not a zip")
     with pytest.raises(InvalidArgument, match="no Stable-Baselines3 algorithm loads it"):
         load(f"sb3:{tmp_path / 'bad.zip'}")
+
+
+def test_fingerprint_follows_the_file_behind_each_spec_form(tmp_path, monkeypatch):
+    from mcquad.policies import fingerprint
+
+    py, model = tmp_path / "pol.py", tmp_path / "m.onnx"
+    py.write_text("def act(obs, t=None):\n    return obs\n")
+    model.write_bytes(b"graph v1")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    specs = [f"{py}:act", "pol:act", f"onnx:{model}", f"sb3:{model}"]
+    before = [fingerprint(s) for s in specs]
+    assert all(before) and before[0] == before[1]  # the same file, named two ways
+    py.write_text("def act(obs, t=None):\n    return -obs\n")
+    model.write_bytes(b"graph v2")
+    after = [fingerprint(s) for s in specs]
+    assert all(a != b for a, b in zip(after, before))
+    assert fingerprint("cartpole/drop") is None and fingerprint("no_such_module_xyz:act") is None
+    assert fingerprint(f"{tmp_path / 'missing.py'}:act") is None
+
+
+def test_an_edited_policy_file_is_loaded_afresh(tmp_path):
+    py = tmp_path / "pol.py"
+    py.write_text("def act(obs, t=None):\n    return obs * 0 + 1\n")
+    assert load_attr(f"{py}:act")(np.zeros(2)).tolist() == [1, 1]
+    py.write_text("def act(obs, t=None):\n    return obs * 0 + 2\n")
+    assert load_attr(f"{py}:act")(np.zeros(2)).tolist() == [2, 2]

@@ -141,7 +141,10 @@ def true_value(env: EnvSpec, ts: TrajectorySet, gamma: float) -> float:
 # -- jobs -----------------------------------------------------------------------------------------
 
 def _part_done(part: Path, item: dict) -> bool:
-    """True if ``part`` is this job's finished table (a damaged or foreign file is recomputed)."""
+    """True if ``part`` is this job's finished table (a damaged or foreign file is recomputed).
+
+    A part computed on other data of the same spec (a policy whose weights changed since:
+    the collection is cached under another name, and its true value differs) is foreign too."""
     if not part.is_file():
         return False
     try:
@@ -152,6 +155,7 @@ def _part_done(part: Path, item: dict) -> bool:
     value = float(item["value"])
     return (list(df.columns) == RESULT_COLUMNS and len(df) == item["trials"] * len(item["budgets"])
             and bool((df["env"] == item["env"]).all() and (df["method"] == item["method"]).all())
+            and bool((df["true_value"] == item["true_value"]).all())
             and bool(np.all((param == value) | (np.isnan(param) & np.isnan(value)))))
 
 

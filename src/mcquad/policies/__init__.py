@@ -55,18 +55,45 @@ def load(name: str):
                           "or module:attr, file.py:attr, sb3:model.zip, onnx:policy.onnx")
 
 
+def _policy_file(name: str):
+    """The file whose bytes define policy ``name``, or None (mcquad's own code-only policies)."""
+    from pathlib import Path
+
+    if name.startswith("dau/"):
+        return WEIGHTS_DIR / f"{name[4:]}.npz"
+    kind, _, rest = name.partition(":")
+    if not rest:
+        return None
+    if kind in ("sb3", "onnx"):
+        return Path(rest)
+    where = name.rpartition(":")[0]
+    if where.endswith(".py"):
+        return Path(where)
+    import importlib.util
+
+    try:  # module:attr: the module's source file, found without importing it
+        spec = importlib.util.find_spec(where)
+    except (ImportError, ValueError):
+        return None
+    return Path(spec.origin) if spec is not None and spec.origin and spec.has_location else None
+
+
 def fingerprint(name: str) -> str | None:
-    """A digest of the shipped weights behind ``name`` (None for code-only policies).
+    """A digest of the file behind policy ``name``: shipped weights (``dau/...``), a model file
+    (``sb3:``, ``onnx:``) or the Python file of ``file.py:attr`` / ``module:attr``; None for
+    mcquad's code-only policies or a file that cannot be read.
 
-    Collections are cached by spec; the digest makes a retrained policy a new spec.
+    Collections are cached by spec; the digest makes a retrained or edited policy a new spec.
+    (For ``module:attr`` only the module's own file counts, not what it imports.)
     """
-    if isinstance(name, str) and name.startswith("dau/"):
-        import hashlib
+    if not isinstance(name, str):
+        return None
+    f = _policy_file(name)
+    if f is None or not f.is_file():
+        return None
+    import hashlib
 
-        f = WEIGHTS_DIR / f"{name[4:]}.npz"
-        if f.is_file():
-            return hashlib.sha256(f.read_bytes()).hexdigest()[:16]
-    return None
+    return hashlib.sha256(f.read_bytes()).hexdigest()[:16]
 
 
 def resolve(policy):

@@ -21,6 +21,7 @@ ones it returns for each observation alone as a batch of one.  Else it is called
 
 from __future__ import annotations
 
+import hashlib
 import importlib
 import importlib.util
 import inspect
@@ -64,7 +65,9 @@ def _attr(where: str, attr: str, spec: str, what: str):
         path = Path(where)
         if not path.is_file():
             raise InvalidArgument(f"{what} {spec!r}: no file {where!r}")
-        name = f"_mcquad_policy_{abs(hash(str(path.resolve())))}"
+        # one module per path and content: a file edited since it was loaded is loaded afresh
+        key = hashlib.sha256(str(path.resolve()).encode() + b"\0" + path.read_bytes()).hexdigest()[:16]
+        name = f"_mcquad_policy_{key}"
         module = sys.modules.get(name)
         if module is None:
             loader_spec = importlib.util.spec_from_file_location(name, path)

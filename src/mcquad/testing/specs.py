@@ -25,12 +25,13 @@ def _lines(table: dict) -> list[str]:
 
 
 def cartpole_sweep(name: str, *, trials: int, n_starts: int, budget_base: int, refine: int,
-                   methods: list[dict], seed: int | None = None, budget_multipliers=(1, 2)) -> str:
-    """A sweep spec: one ``mcquad/CartPole-v0`` env (label CartPole, policy cartpole/drop, the
-    given starts, base budget and ``refine``) and the given ``[[method]]`` tables, in order."""
+                   methods: list[dict], seed: int | None = None, budget_multipliers=(1, 2),
+                   policy: str = "cartpole/drop") -> str:
+    """A sweep spec: one ``mcquad/CartPole-v0`` env (label CartPole, the policy, the given starts,
+    base budget and ``refine``) and the given ``[[method]]`` tables, in order."""
     top = {"name": name, **({} if seed is None else {"seed": seed}), "trials": trials,
            "budget_multipliers": list(budget_multipliers)}
-    env = {"id": "mcquad/CartPole-v0", "label": "CartPole", "policy": "cartpole/drop", "n_starts": n_starts,
+    env = {"id": "mcquad/CartPole-v0", "label": "CartPole", "policy": policy, "n_starts": n_starts,
            "budget_base": budget_base, "env_kwargs": {"refine": refine}}
     parts = ["\n".join(_lines(top)), "[[env]]\n" + "\n".join(_lines(env))]
     parts += ["[[method]]\n" + "\n".join(_lines(m)) for m in methods]
