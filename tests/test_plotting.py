@@ -24,3 +24,18 @@ def test_grid_hides_the_panels_beyond_n():
     fig, axes = plotting.grid(4)
     assert axes.shape == (2, 3) and [ax.get_visible() for ax in axes.flat] == [True] * 4 + [False] * 2
     assert np.allclose(fig.get_size_inches(), (5.2 * 3, 4.0 * 2))
+
+
+def test_plot_curves_leaves_out_what_a_log_axis_cannot_show():
+    import matplotlib.pyplot as plt
+
+    fig, (a, b) = plt.subplots(1, 2)
+    nan = np.full(3, np.nan)
+    plotting.plot_curves({"tuned": (nan, [1.0, 2.0, 3.0]), "ok": ([1.0, np.nan, 4.0], [0.0, 2.0, 3.0])},
+                         intervals={"ok": ([0.5, 1, 1], [2, 3, 4])}, ax=a)
+    (line,) = a.get_lines()  # "tuned" has no finite x; "ok" keeps its one point with x > 0 and y > 0
+    assert line.get_label() == "ok" and line.get_xdata().tolist() == [4.0]
+    plotting.plot_curves({"tuned": (nan, nan)}, ax=b)  # nothing drawable: no log scale, no error
+    assert not b.get_lines() and b.get_xscale() == "linear"
+    fig.tight_layout()  # log axes without data would raise here
+    plt.close(fig)

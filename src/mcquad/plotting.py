@@ -38,16 +38,29 @@ def plot_curves(curves: Mapping[str, tuple], *, intervals: Mapping[str, tuple] |
     if ax is None:
         _, ax = plt.subplots(figsize=(5, 3.8))
     intervals, styles = intervals or {}, styles or {}
+    scale, kw = (xscale, {}) if isinstance(xscale, str) else xscale
+    drawn = 0
     for name, (x, y) in curves.items():
         x, y = np.asarray(x, float), np.asarray(y, float)
-        order = np.argsort(x, kind="stable")
-        line, = ax.plot(x[order], y[order], label=name, **styles.get(name, {}))
+        # points a scale cannot show (NaN, e.g. a self-tuning method's step ĥ; <= 0 on a log axis) are left out
+        keep = np.isfinite(x) & np.isfinite(y)
+        keep &= (x > 0) if scale == "log" else True
+        keep &= (y > 0) if yscale == "log" else True
+        if not keep.any():
+            continue
+        order = np.argsort(x[keep], kind="stable")
+        xs, ys = x[keep][order], y[keep][order]
+        line, = ax.plot(xs, ys, label=name, **styles.get(name, {}))
         if name in intervals:
-            lo, hi = (np.asarray(v, float)[order] for v in intervals[name])
-            ax.fill_between(x[order], lo, hi, color=line.get_color(), alpha=0.15, lw=0)
-    scale, kw = (xscale, {}) if isinstance(xscale, str) else xscale
-    ax.set_xscale(scale, **kw)
-    ax.set_yscale(yscale)
+            lo, hi = (np.asarray(v, float)[keep][order] for v in intervals[name])
+            ax.fill_between(xs, lo, hi, color=line.get_color(), alpha=0.15, lw=0)
+        drawn += 1
+    if drawn:
+        ax.set_xscale(scale, **kw)
+        ax.set_yscale(yscale)
+    else:
+        ax.text(0.5, 0.5, "nothing to plot on these axes", transform=ax.transAxes, ha="center", va="center")
+        legend = False
     ax.set_xlabel(xlabel)
     ax.set_ylabel(ylabel)
     ax.set_title(title)
