@@ -47,7 +47,7 @@ class Task:
 TASKS = {
     "InvertedDoublePendulum": Task("InvertedDoublePendulum-v5", dt=0.02, gamma=0.8,
                                    max_episode_seconds=50.0),
-    "Swimmer": Task("Swimmer-v5", dt=0.04, gamma=0.97, lr=0.0075, max_episode_seconds=40.0),
+    "Swimmer": Task("Swimmer-v5", dt=0.04, gamma=0.995, lr=0.0075, max_episode_seconds=40.0),
     "Hopper": Task("Hopper-v5", dt=0.008, gamma=0.5, lr=0.0375, max_episode_seconds=50.0),
     "HalfCheetah": Task("HalfCheetah-v5", dt=0.02, gamma=0.8),
     "Ant": Task("Ant-v5", {"include_cfrc_ext_in_observation": False}, dt=0.02, gamma=0.8,
