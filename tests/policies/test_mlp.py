@@ -14,10 +14,10 @@ def random_mlp(act_dim=8, width=128):
 def test_rows_are_batch_invariant(act_dim, width):
     mlp = random_mlp(act_dim, width)
     ROWS = mlp.rows
-    assert ROWS == (16 if width == 128 else 64)
-    obs = np.random.default_rng(1).normal(size=(3 * ROWS + 5, mlp.obs_dim)) * 3
+    assert ROWS == 1
+    obs = np.random.default_rng(1).normal(size=(3 * 64 + 5, mlp.obs_dim)) * 3
     alone = np.concatenate([mlp(obs[i:i + 1]) for i in range(len(obs))])
-    for n in (2, ROWS - 1, ROWS, ROWS + 1, len(obs)):
+    for n in (2, 15, 16, 17, 63, 64, 65, len(obs)):  # a row at every position of a BLAS tile
         np.testing.assert_array_equal(mlp(obs[:n]), alone[:n])
     perm = np.random.default_rng(2).permutation(len(obs))
     np.testing.assert_array_equal(mlp(obs[perm]), alone[perm])

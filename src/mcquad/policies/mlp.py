@@ -21,12 +21,16 @@ AUTO = "auto"
 
 
 def block_rows(width: int) -> int:
-    """Rows per matrix-product block for layers of up to ``width`` units (see MLPPolicy).
+    """Rows per matrix-product block for layers of up to ``width`` units (see MLPPolicy): one.
 
-    Each block packs the weights afresh, so wide layers want taller blocks, and
-    small batches short ones (``benchmarks/README.md`` has the measured costs).
+    A taller block is cheaper but not batch invariant on every CPU: BLAS kernels
+    compute the rows of a block in tiles, and on some CPUs (measured on an AMD EPYC
+    with OpenBLAS 0.3.31) a row rounds differently at another position within its
+    block, so a start alone differs from the same start in a batch.  One-row
+    products have one shape and one position whatever the batch
+    (``benchmarks/README.md`` has the measured costs).
     """
-    return 16 if width <= 128 else 64
+    return 1
 
 
 class MLPPolicy:
@@ -42,10 +46,10 @@ class MLPPolicy:
     goes through a matrix-vector kernel, a batch through blocked matrix-matrix
     code), so a row rounds differently alone than in a batch, and chaotic
     dynamics amplify the last bit into different trajectories.  Here the batch
-    is zero-padded to a multiple of ``rows`` rows (:func:`block_rows` of the
-    widest layer: 16 up to 128 units) and multiplied as a stack of
+    is zero-padded to a multiple of ``rows`` rows (:func:`block_rows`: one row,
+    so no padding) and multiplied as a stack of
     (rows, in) @ (in, out) products, so every row goes through a product of the
-    same shape whatever the batch size; the remaining operations are
+    same shape, at the same position, whatever the batch; the remaining operations are
     element-wise or reductions within a row.  ``rows=None`` multiplies the
     whole batch at once instead (batch-variant; ``benchmarks/collect.py``
     compares the two).
