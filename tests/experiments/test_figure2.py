@@ -21,9 +21,10 @@ def test_spec_has_the_paper_grids():
     assert len(hs) == 41 and hs[0] == 2 and hs[-1] == 3444
     assert len(tols) == 31 and tols[0] == 0.125 and tols[-1] == 4096
     assert {e.label: e.budget_base for e in spec.envs} == {
-        "InvertedDoublePendulum": 25000, "Swimmer": 20000, "Hopper": 8000, "HalfCheetah": 25000, "Ant": 25000}
+        "InvertedDoublePendulum": 25000, "Swimmer": 20000, "Hopper": 8000, "HalfCheetah": 25000, "Ant": 25000,
+        "Pusher": 25000}
     assert {e.label: e.smoothing_degree for e in spec.envs} == {
-        "InvertedDoublePendulum": None, "Swimmer": 7, "Hopper": 7, "HalfCheetah": 5, "Ant": 5}
+        "InvertedDoublePendulum": None, "Swimmer": 7, "Hopper": 7, "HalfCheetah": 5, "Ant": 5, "Pusher": None}
     assert spec.trials == 10 and all(e.n_starts == 1000 for e in spec.envs)
 
 
@@ -35,12 +36,12 @@ def test_reproduce_figure2_quick(tmp_path):
     for f in ("results.parquet", "figure2.png", "figure2.pdf", "report.md", "manifest.json"):
         assert (out / f).is_file()
     df = pd.read_parquet(out / "results.parquet")
-    assert set(df["env"]) == {"InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant"}
+    assert set(df["env"]) == {"InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant", "Pusher"}
     manifest = json.loads((out / "manifest.json").read_text())
     envs = manifest["envs"]
     assert "smooth5" in envs["Ant"]["data"] and "smooth" not in envs["InvertedDoublePendulum"]["data"]
     report = (out / "report.md").read_text()
-    assert report.count("ĥ(ε) paper") == 5
+    assert report.count("ĥ(ε) paper") == 6
 
 
 def test_small_mujoco_sweep_with_smoothing(tmp_path):
