@@ -293,9 +293,9 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng
         v1, v2 = ((np.median(np.abs(np.concatenate(d))) / 0.6745) ** 2 for d in (d1, d2))
         noise = float(np.sqrt(max(0.0, v1 - v2 / 2)))
     # _surrogates reads each trajectory only at its pivots, which the pilot has observed.
-    sur = _surrogates(full, range(len(full)), pivs, noise, rng)
+    sur, clean = _surrogates(full, range(len(full)), pivs, noise, rng)
     _, _, _, rows = choose(sur, per, budget - spent, float(np.var(pvals, ddof=1)), dt=dt, gamma=gamma,
-                           methods=PER_START, uniform=UNIFORM, global_=GLOBAL)
+                           methods=PER_START, uniform=UNIFORM, global_=GLOBAL, clean=clean)
     # mlmc's estimate is not one return per trajectory, so it is left out here.
     cand, param, bias, bias_se, *_, keep, _ = min((r for r in rows if r[0].method.kind == "per_start"),
                                                   key=lambda r: r[-1])

@@ -7,13 +7,14 @@ Each trial, with its own generator:
    points (a larger budget buys more pilot trajectories, up to ``max_pilots``, not finer ones), plus
    ``probes`` triples of consecutive samples at random places (the noise probe).
 2. **Surrogates.**  From what the pilot observed only: a shape-preserving
-   interpolant (PCHIP) through its pivots on the fine grid, plus fresh Gaussian
-   noise of the std the probes measured (:func:`_probe_noise`: one- against two-step
-   differences, robust, blind to random-walk roughness), so that noisy rewards look
-   noisy to the candidates.
+   interpolant (PCHIP) through its pivots on the fine grid (the *clean* surrogate), and
+   that plus fresh Gaussian noise of the std the probes measured (:func:`_probe_noise`:
+   one- against two-step differences, robust, blind to random-walk roughness), which the
+   candidates read, so that noisy rewards look noisy to them.  A candidate's error is what
+   it reads minus the clean surrogate's integral: noise is an error, not part of the value.
 3. **Estimated MSE per candidate**: every registered per-start method that declares an
-   ``auto_grid`` (uniform h over powers of two, adaptive tolerances relative to the pilot's mean
-   |return|, global adaptive point budgets; each with the trapezoid and Simpson rules),
+   ``auto_grid`` (uniform h over powers of two, global adaptive point budgets; each with the
+   trapezoid and Simpson rules),
    Zhang et al.'s ``h* = (σ² L̄ / (2 C_a B'))^(1/3)`` with ``C_a`` fitted from
    the uniform candidates' bias² / h², and the two-level Monte Carlo of
    :func:`.mlmc.mlmc_trials` (coarse levels ``MLMC_COARSE``, its MSE from the
@@ -24,6 +25,25 @@ Each trial, with its own generator:
    ``var(G) + var(e)``; with M trajectories affordable in the rest of the budget
    (plus the pilot's own, unless their expected squared error is the larger),
    ``MSE = bias² + (var(G) + var(e)) / M``.
+
+   **What a pilot cannot judge is not a candidate, or is judged conservatively.**
+
+   - The surrogates equal the rewards at the pilot's pivots and nowhere else.  The pilot's
+     own method (global adaptive, trapezoid) run on them retraces the pilot's refinements,
+     so at more than half the pilot's points it reads mostly the surrogates' own knots and
+     looks nearly exact whatever its true error.  It is a candidate only up to half the
+     pilot's points, and the pilot's returns are judged by the pilot's method at half its
+     points.  (On raw IDP rewards this candidate, at 257 points, looked exact and was picked,
+     while its true error was 5 to 18 times the best uniform step's.)
+   - Tolerance-driven samplers (the paper's adaptive, with either rule) are not candidates:
+     their stopping test is a threshold on each trajectory's data, and a pilot cannot see
+     how close unseen trajectories come to it.  On Hopper, adaptive Simpson at a tolerance
+     of 1e-3 of the return takes 14 points on average, but 6 of the 50 starts pass its first
+     test and stop at 5 points with errors of -870; 8 pilot trajectories miss all six in a
+     third of the trials.
+   - Rare events a pilot does not draw (IDP's early terminations, when the policy has them)
+     cannot enter the surrogates at all; only the z·se term and the between-start variance
+     of the pilot's returns stand for them.
 4. **Spend** the rest of the budget on the minimiser (draws with the same
    generator), and average the kept pilot returns with the new ones.
 
@@ -109,19 +129,26 @@ def _probe_noise(ts, starts, probes: int, generator) -> tuple[float, int]:
     return float(np.sqrt(max(0.0, v1 - v2 / 2))), cost
 
 
-def _surrogates(ts, starts, pivots, noise: float, generator) -> list[np.ndarray]:
+def _surrogates(ts, starts, pivots, noise: float, generator) -> tuple[list[np.ndarray], list[np.ndarray]]:
+    """``(observed, clean)`` surrogates of the trajectories ``starts``, each on its own fine grid.
+
+    ``clean``: the shape-preserving interpolant (PCHIP) through each trajectory's ``pivots`` (which
+    the pilot has observed); ``observed``: the same plus fresh Gaussian noise of std ``noise``, what
+    a candidate would read.  A candidate's error is its value on ``observed`` minus the integral of
+    ``clean``: observation noise is an error, not part of the value.
+    """
     # imported here: at module level it costs every worker ~1 s
     from scipy.interpolate import PchipInterpolator
 
-    out = []
+    observed, clean = [], []
     for s, p in zip(starts, pivots):
         r = np.asarray(ts[int(s)], np.float64)
         x = np.arange(len(r))
         y = PchipInterpolator(p, r[p])(x) if len(p) >= 2 else np.full(len(r), r[p[0]])
-        if noise > 0:  # fresh noise everywhere, the pivots included: their noise is unknown too
-            y = y + noise * generator.standard_normal(len(r))
-        out.append(y)
-    return out
+        clean.append(y)
+        # fresh noise everywhere, the pivots included: their noise is unknown too
+        observed.append(y + noise * generator.standard_normal(len(r)) if noise > 0 else y)
+    return observed, clean
 
 
 def _error_stats(candidate: Candidate, param, surrogates, ref, *, dt, gamma):
@@ -133,7 +160,7 @@ def _error_stats(candidate: Candidate, param, surrogates, ref, *, dt, gamma):
 
 
 def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: float, gamma: float,
-           methods: Sequence[Method], uniform: Method, global_: Method, z: float = 1.0):
+           methods: Sequence[Method], uniform: Method, global_: Method, z: float = 1.0, clean=None):
     """The candidate with the smallest estimated MSE: ``(candidate, param, keep_pilot, rows)``.
 
     ``methods`` give the candidates (:func:`candidates`); ``uniform`` is the method Zhang et al.'s
@@ -141,16 +168,21 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
     Simpson, both levels of the two-level candidate (whose candidate is ``Candidate(MLMC)``).
     The bias enters as an upper confidence bound ``|mean error| + z * its standard error``,
     so that a candidate whose few pilot errors happen to cancel does not win by luck.
+    ``clean``: the surrogates without their noise (errors are measured against their integrals;
+    default: ``surrogates`` themselves).  The pilot's method is a candidate only up to
+    ``pilot_points // 2`` points (the module docstring says why).
     The pilot's own returns (global adaptive within ``pilot_points``) count among the M
-    trajectories of a candidate unless their expected squared error is larger than the
-    candidate's (noisy rewards, where global adaptive chases the noise).
+    trajectories of a candidate unless their expected squared error, judged at half their
+    points, is larger than the candidate's (noisy rewards, where global adaptive chases the
+    noise, or rewards that vary between the pilot's pivots).
     Rows are ``(candidate, param, bias, bias_se, error_var, points, M, keep_pilot, mse)``.
     """
-    ref = quad.full_many(surrogates, dt=dt, gamma=gamma)
+    ref = quad.full_many(surrogates if clean is None else clean, dt=dt, gamma=gamma)
     n_pilot = len(surrogates)
     mean_len = float(np.mean([len(r) for r in surrogates]))
     pilot_method, uni = Candidate(global_), Candidate(uniform)
-    pb, _, pvar, _ = _error_stats(pilot_method, pilot_points, surrogates, ref, dt=dt, gamma=gamma)
+    half = max(2, pilot_points // 2)
+    pb, _, pvar, _ = _error_stats(pilot_method, half, surrogates, ref, dt=dt, gamma=gamma)
     rows = []
 
     def score(candidate, param):
@@ -161,7 +193,8 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
         rows.append((candidate, param, b, se, var, nbar, m, keep, mse))
 
     for candidate, param in candidates(methods, mean_len, float(np.mean(np.abs(ref)))):
-        score(candidate, param)
+        if candidate != pilot_method or param <= half:
+            score(candidate, param)
     F, frac = MLMC_OPTIONS["fine_points"], MLMC_OPTIONS["fine_fraction"]
     level = Candidate(global_, (("rule", MLMC_OPTIONS["rule"]),))
     vf, nf = level.run(F, surrogates, dt=dt, gamma=gamma)  # one fine level for every m
@@ -225,10 +258,10 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: S
         if cost > budget:
             choices.append("infeasible")
             continue
-        sur = _surrogates(ts, starts, pivs, noise, g)
+        sur, clean = _surrogates(ts, starts, pivs, noise, g)
         sigma2 = float(np.var(pvals, ddof=1))
         cand, param, keep, _ = choose(sur, per, budget - cost, sigma2, dt=dt, gamma=gamma, methods=methods,
-                                      uniform=uniform, global_=global_, z=z)
+                                      uniform=uniform, global_=global_, z=z, clean=clean)
         if cand.method is MLMC:
             tr = mlmc_trials(ts, param, budget - cost, [g], dt=dt, gamma=gamma, _memo=mlmc_memo,
                              **MLMC_OPTIONS).trials

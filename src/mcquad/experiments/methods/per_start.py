@@ -52,11 +52,6 @@ def _uniform_grid(mean_length, scale):
     return [({}, hs), ({"rule": "simpson"}, [h for h in hs if h >= 2])]
 
 
-def _adaptive_grid(mean_length, scale):
-    tols = [max(scale, 1e-300) * 2.0 ** -k for k in range(-4, 26, 2)]  # relative to the pilot's |return|
-    return [({}, tols), ({"rule": "simpson"}, tols)]
-
-
 def _global_grid(mean_length, scale):
     L = max(float(mean_length), 2.0)
     ms = [m for m in (2 ** k + 1 for k in range(1, 13)) if m <= L]
@@ -65,9 +60,11 @@ def _global_grid(mean_length, scale):
 
 UNIFORM = Method("uniform", "h", schema.integer(min=1, integral_float=True), per_start=_uniform,
                  options={"rule": RULE}, paper=True, auto_grid=_uniform_grid)
+# No auto_grid: a tolerance test's stopping decision is a threshold on each trajectory's data, and a
+# pilot cannot see how close unseen trajectories come to it (auto's module docstring, "Candidates").
 ADAPTIVE = Method("adaptive", "tol", _TOL, per_start=_adaptive,
                   options={"rule": RULE, "accept": schema.choice(("fine", "coarse"))}, adaptive=True,
-                  paper=True, auto_grid=_adaptive_grid)
+                  paper=True)
 GLOBAL = Method("global", "max_points", schema.integer(min=2, integral_float=True), per_start=_global,
                 options={"rule": RULE, "tol": _TOL}, adaptive=True, auto_grid=_global_grid)
 CAUSAL = Method("causal", "tol", _TOL, per_start=_causal, options={"rule": RULE}, adaptive=True)
