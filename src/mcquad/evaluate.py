@@ -258,7 +258,7 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma):
 def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng, n_pilot=8, max_pilots=64,
           probes=4):
     """Pilot, choose (mcquad.experiments.methods.auto.choose), spend: see :func:`evaluate`'s ``method="auto"``."""
-    from .experiments.methods.auto import _surrogates, choose
+    from .experiments.methods.auto import _surrogates, choose, noise_from_differences
     from .experiments.methods.per_start import GLOBAL, UNIFORM
     from .experiments.methods.registry import PER_START
 
@@ -288,10 +288,7 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng
         pvals.append(float(v[0]))
         pivs.append(np.array(sorted(src.first_seen), np.int64))
         full.append(src.dense(L))
-    noise = 0.0
-    if d1:
-        v1, v2 = ((np.median(np.abs(np.concatenate(d))) / 0.6745) ** 2 for d in (d1, d2))
-        noise = float(np.sqrt(max(0.0, v1 - v2 / 2)))
+    noise = noise_from_differences(d1, d2)
     # _surrogates reads each trajectory only at its pivots, which the pilot has observed.
     sur, clean = _surrogates(full, range(len(full)), pivs, noise, rng)
     _, _, _, rows = choose(sur, per, budget - spent, float(np.var(pvals, ddof=1)), dt=dt, gamma=gamma,

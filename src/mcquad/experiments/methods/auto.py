@@ -123,10 +123,16 @@ def _probe_noise(ts, starts, probes: int, generator) -> tuple[float, int]:
         d1.append(r[i + 1] - r[i])
         d2.append(r[i + 2] - r[i])
         cost += len(np.unique(np.concatenate([i, i + 1, i + 2])))
+    return noise_from_differences(d1, d2), cost
+
+
+def noise_from_differences(d1: Sequence[np.ndarray], d2: Sequence[np.ndarray]) -> float:
+    """The noise std ``sqrt(var d1 - var d2 / 2)`` of :func:`_probe_noise` from its one- and two-step
+    differences (lists of arrays), with robust variances; 0 without any."""
     if not d1:
-        return 0.0, cost
+        return 0.0
     v1, v2 = ((np.median(np.abs(np.concatenate(d))) / 0.6745) ** 2 for d in (d1, d2))
-    return float(np.sqrt(max(0.0, v1 - v2 / 2))), cost
+    return float(np.sqrt(max(0.0, v1 - v2 / 2)))
 
 
 def _surrogates(ts, starts, pivots, noise: float, generator) -> tuple[list[np.ndarray], list[np.ndarray]]:
