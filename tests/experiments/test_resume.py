@@ -213,3 +213,26 @@ def test_editing_a_policy_file_recollects_and_recomputes_on_resume(tmp_path):
     keys = ["method", "param", "budget", "trial"]
     pd.testing.assert_frame_equal(second.sort_values(keys).reset_index(drop=True),
                                   fresh.sort_values(keys).reset_index(drop=True))  # no stale part reused
+
+
+def test_a_part_is_reused_only_on_the_data_it_was_computed_on(tmp_path):
+    from mcquad.experiments.runner import DATA_KEY, _job, _part_done, data_digest
+
+    rng = np.random.default_rng(0)
+    a = TrajectorySet.from_list([rng.normal(1, 0.1, 50) for _ in range(6)])
+    b = TrajectorySet.from_list([r[::-1].copy() for r in a])  # other data, the same true value
+    for name, ts in (("a", a), ("b", b)):
+        ts.save(tmp_path / name)
+    a, b = (TrajectorySet.load(tmp_path / n) for n in "ab")
+    assert data_digest(a) != data_digest(b)
+    item = dict(env="E", env_id="x", data=str(tmp_path / "a"), method="uniform", method_name="uniform",
+                options={}, value=4, gamma=1.0, budgets=[100], multipliers=[1], trials=3, seed=0,
+                true_value=1.0, part=str(tmp_path / "p.parquet"), data_digest=data_digest(a))
+    part = Path(_job(item))
+    import pyarrow.parquet as pq
+
+    assert pq.read_schema(part).metadata[DATA_KEY].decode() == data_digest(a)
+    assert _part_done(part, item)
+    assert not _part_done(part, {**item, "data": str(tmp_path / "b"), "data_digest": data_digest(b)})
+    pd.read_parquet(part).to_parquet(part, index=False)  # a part written before digests were recorded
+    assert _part_done(part, {**item, "data_digest": data_digest(b)})  # judged by its true value alone

@@ -140,14 +140,29 @@ def true_value(env: EnvSpec, ts: TrajectorySet, gamma: float) -> float:
 
 # -- jobs -----------------------------------------------------------------------------------------
 
+DATA_KEY = b"mcquad.data"  # a part's Parquet metadata: the digest of the data set it was computed on
+
+
+def data_digest(ts: TrajectorySet) -> str:
+    """A short digest of a loaded set's contents (from the checksums its ``meta.json`` records)."""
+    return _digest(ts.meta.get("sha256"))
+
+
 def _part_done(part: Path, item: dict) -> bool:
     """True if ``part`` is this job's finished table (a damaged or foreign file is recomputed).
 
-    A part computed on other data of the same spec (a policy whose weights changed since:
-    the collection is cached under another name, and its true value differs) is foreign too."""
+    A part computed on other data of the same spec (a policy whose weights changed since: the
+    collection is cached under another name) is foreign too: each part records the digest of its
+    data set (``DATA_KEY``); a part without one (written by an older version) is checked by its
+    true value instead."""
     if not part.is_file():
         return False
     try:
+        import pyarrow.parquet as pq
+
+        recorded = (pq.read_schema(part).metadata or {}).get(DATA_KEY)
+        if recorded is not None and recorded.decode() != item.get("data_digest"):
+            return False
         df = pd.read_parquet(part)
     except (OSError, ValueError, TypeError, KeyError):  # truncated, not Parquet, ...
         return False
@@ -197,12 +212,25 @@ def _job(item: dict) -> str:
     df["true_value"] = item["true_value"]
     df["abs_error"] = (df["estimate"] - df["true_value"]).abs()
     df["feasible"] = df["n_trajectories"] > 0
-    write_atomic(part, lambda p: df[RESULT_COLUMNS].to_parquet(p, index=False))
+    write_atomic(part, lambda p: _write_part(df[RESULT_COLUMNS], p, item.get("data_digest")))
     return str(part)
 
 
-def sweep_jobs(spec: SweepSpec, data: dict[str, Path], truths: dict[str, float], out: Path) -> list[dict]:
-    """The independent jobs of a sweep, one per (env, method, parameter value)."""
+def _write_part(df: pd.DataFrame, path: Path, digest: str | None) -> None:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(df, preserve_index=False)
+    if digest:
+        table = table.replace_schema_metadata({**(table.schema.metadata or {}), DATA_KEY: digest.encode()})
+    pq.write_table(table, path)
+
+
+def sweep_jobs(spec: SweepSpec, data: dict[str, Path], truths: dict[str, float], out: Path,
+               digests: dict[str, str] | None = None) -> list[dict]:
+    """The independent jobs of a sweep, one per (env, method, parameter value).
+
+    ``digests``: each env's :func:`data_digest`, recorded in its parts."""
     jobs = []
     for env in spec.envs:
         for m in spec.methods:
@@ -213,6 +241,7 @@ def sweep_jobs(spec: SweepSpec, data: dict[str, Path], truths: dict[str, float],
                     method_name=m.name, options=m.options, value=value, gamma=spec.gamma,
                     budgets=spec.budgets(env), multipliers=list(spec.budget_multipliers),
                     trials=spec.trials, seed=spec.seed, true_value=truths[env.label],
+                    data_digest=(digests or {}).get(env.label),
                     part=str(inside(out, "parts", env.label, m.label, f"{float(value)!r}.parquet"))))
     return jobs
 
@@ -267,12 +296,13 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
         t0, rev_at_start = time.perf_counter(), git_revision()  # the code that collects, not only the one that sweeps
         # Collected sets are cached by spec: MCQUAD_DATA_DIR shares them between output directories.
         data_dir = Path(data_dir or os.environ.get("MCQUAD_DATA_DIR") or out / "data")
-        data, truths, stats = {}, {}, {}
+        data, truths, stats, digests = {}, {}, {}, {}
         for env in spec.envs:
             data[env.label] = env_data(env, data_dir, engine=None if engine == "joblib" else engine,
                                        n_jobs=n_jobs, address=address, progress=progress, force=force)
             ts = TrajectorySet.load(data[env.label])
             truths[env.label] = true_value(env, ts, spec.gamma)
+            digests[env.label] = data_digest(ts)
             g = quad.full_many(ts, dt=ts.dt, gamma=spec.gamma)
             stats[env.label] = {"true_value": truths[env.label], "n_starts": len(ts),
                                 "return_min": float(g.min()), "return_max": float(g.max()),
@@ -282,7 +312,7 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
                                 "smooth_rewards": env.smooth_rewards, "paper_h_hat": env.paper_h_hat,
                                 "paper_true_value": env.paper_true_value}
         t_data = time.perf_counter() - t0
-        jobs = sweep_jobs(spec, data, truths, out)
+        jobs = sweep_jobs(spec, data, truths, out, digests)
         parts = run_jobs(_job, jobs, engine=engine, n_jobs=n_jobs, address=address, progress=progress,
                          desc=f"sweep {spec.name}")
         df = pd.concat([_read_part(p) for p in parts], ignore_index=True)
