@@ -40,6 +40,7 @@ PARAMS = {
     "causal": 0.001,
     "causal-simpson": 0.001,
     "shared": 17,
+    "neighbour": 17,
     "learner1d": 17,
     "auto": 0.2,
 }
