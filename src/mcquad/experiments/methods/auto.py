@@ -33,8 +33,8 @@ Each trial, with its own generator:
      so at more than half the pilot's points it reads mostly the surrogates' own knots and
      looks nearly exact whatever its true error.  It is a candidate only up to half the
      pilot's points, and the pilot's returns are judged by the pilot's method at half its
-     points.  (On raw IDP rewards this candidate, at 257 points, looked exact and was picked,
-     while its true error was 5 to 18 times the best uniform step's.)
+     points.  (On compare's raw IDP rewards this candidate, at 257 points, looked exact and was
+     picked, and auto's error was 5 to 18 times the oracle-best's; now 1.3 to 1.8.)
    - Tolerance-driven samplers (the paper's adaptive, with either rule) are not candidates:
      their stopping test is a threshold on each trajectory's data, and a pilot cannot see
      how close unseen trajectories come to it.  On Hopper, adaptive Simpson at a tolerance
