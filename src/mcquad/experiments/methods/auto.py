@@ -40,7 +40,7 @@ Each trial, with its own generator:
      how close unseen trajectories come to it.  On Hopper, adaptive Simpson at a tolerance
      of 1e-3 of the return takes 14 points on average, but 6 of the 50 starts pass its first
      test and stop at 5 points with errors of -870; 8 pilot trajectories miss all six in a
-     third of the trials.
+     third of the trials (``benchmarks/auto_cliff.py`` in the repository).
    - Rare events a pilot does not draw (IDP's early terminations, when the policy has them)
      cannot enter the surrogates at all; only the z·se term and the between-start variance
      of the pilot's returns stand for them.
