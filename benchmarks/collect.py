@@ -43,7 +43,7 @@ import mujoco.batch
 import mujoco.rollout
 import numpy as np
 
-from mcquad.policies.mlp import AUTO, MLPPolicy, load_npz
+from mcquad.policies.mlp import ROWS, MLPPolicy, load_npz
 
 NAMES = ["InvertedDoublePendulum", "Swimmer", "Hopper", "HalfCheetah", "Ant"]
 NO_TERMINATION = {"Hopper": {"terminate_when_unhealthy": False}, "Ant": {"terminate_when_unhealthy": False}}
@@ -93,7 +93,7 @@ def physics_batch(env, seeds, steps, nthread):
     return clock.rates(len(seeds) * steps)
 
 
-def make_policy(name, env, width=None, rows=AUTO):
+def make_policy(name, env, width=None, rows=ROWS):
     """The shipped ``dau/<name>`` policy, or a random 2 x ``width`` MLP; ``rows`` as MLPPolicy's."""
     if width is None:
         from mcquad.policies import WEIGHTS_DIR
@@ -134,7 +134,7 @@ def env_cls(name):
     return env_class(f"mcquad/{name}-v0")
 
 
-def collection(cls, name, seeds, steps, kwargs, nthread, width=None, rows=AUTO):
+def collection(cls, name, seeds, steps, kwargs, nthread, width=None, rows=ROWS):
     env = cls(**kwargs)
     policy = make_policy(name, env, width, rows)
     clock = _Clock()

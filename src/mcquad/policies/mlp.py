@@ -17,20 +17,7 @@ import numpy as np
 from ..errors import DataError, InvalidArgument
 
 _LN_EPS = 1e-5  # torch.nn.LayerNorm default
-AUTO = "auto"
-
-
-def block_rows(width: int) -> int:
-    """Rows per matrix-product block for layers of up to ``width`` units (see MLPPolicy): one.
-
-    A taller block is cheaper but not batch invariant on every CPU: BLAS kernels
-    compute the rows of a block in tiles, and on some CPUs (measured on an AMD EPYC
-    with OpenBLAS 0.3.31) a row rounds differently at another position within its
-    block, so a start alone differs from the same start in a batch.  One-row
-    products have one shape and one position whatever the batch
-    (``benchmarks/README.md`` has the measured costs).
-    """
-    return 1
+ROWS = 1  # rows per matrix product by default (see MLPPolicy, "Batch invariance")
 
 
 class MLPPolicy:
@@ -46,16 +33,19 @@ class MLPPolicy:
     goes through a matrix-vector kernel, a batch through blocked matrix-matrix
     code), so a row rounds differently alone than in a batch, and chaotic
     dynamics amplify the last bit into different trajectories.  Here the batch
-    is zero-padded to a multiple of ``rows`` rows (:func:`block_rows`: one row,
-    so no padding) and multiplied as a stack of
+    is zero-padded to a multiple of ``rows`` rows and multiplied as a stack of
     (rows, in) @ (in, out) products, so every row goes through a product of the
     same shape, at the same position, whatever the batch; the remaining operations are
-    element-wise or reductions within a row.  ``rows=None`` multiplies the
-    whole batch at once instead (batch-variant; ``benchmarks/collect.py``
-    compares the two).
+    element-wise or reductions within a row.  The default is one row per product
+    (``ROWS``): taller blocks are cheaper but not batch invariant on every CPU, as
+    BLAS kernels compute a block's rows in tiles and on some CPUs (measured on an
+    AMD EPYC with OpenBLAS 0.3.31) a row rounds differently at another position
+    within its block (``benchmarks/README.md`` has the measured costs).
+    ``rows=None`` multiplies the whole batch at once instead (batch-variant;
+    ``benchmarks/collect.py`` compares the two).
     """
 
-    def __init__(self, arrays: dict, name: str | None = None, rows: int | str | None = AUTO):
+    def __init__(self, arrays: dict, name: str | None = None, rows: int | None = ROWS):
         self.meta = json.loads(str(arrays["meta"]))
         self.name = name or self.meta["name"]
         self.env_id = self.meta["env_id"]
@@ -73,8 +63,7 @@ class MLPPolicy:
             w = np.asarray(arrays[f"layer{i:02d}_weight"], np.float32)
             self.layers.append((np.ascontiguousarray(w.T) if w.ndim == 2 else w,
                                 np.asarray(arrays[f"layer{i:02d}_bias"], np.float32)))
-        widest = max(w.shape[1] for w, _ in self.layers if w.ndim == 2)
-        self.rows = block_rows(widest) if rows == AUTO else rows
+        self.rows = rows
 
     def __call__(self, obs, t=None):
         x = np.asarray(obs, np.float64)
@@ -109,7 +98,7 @@ class MLPPolicy:
 
     @classmethod
     def random(cls, obs_dim: int, act_dim: int, width: int = 128, seed: int = 0, env_id: str = "",
-               rows: int | str | None = AUTO) -> MLPPolicy:
+               rows: int | None = ROWS) -> MLPPolicy:
         """A random actor of the exported layout: 2 x (Linear, LayerNorm, ReLU) of ``width``, Linear, tanh.
 
         Actions in [-1, 1]; for tests and benchmarks.
@@ -131,7 +120,7 @@ class MLPPolicy:
         return cls(arrays, rows=rows)
 
 
-def load_npz(path, name: str | None = None, rows: int | str | None = AUTO) -> MLPPolicy:
+def load_npz(path, name: str | None = None, rows: int | None = ROWS) -> MLPPolicy:
     """The :class:`MLPPolicy` stored in ``path`` (an exported ``.npz``)."""
     path = Path(path)
     if not path.is_file():
