@@ -227,7 +227,7 @@ def _write_part(df: pd.DataFrame, path: Path, digest: str | None) -> None:
 
 
 def sweep_jobs(spec: SweepSpec, data: dict[str, Path], truths: dict[str, float], out: Path,
-               digests: dict[str, str] | None = None) -> list[dict]:
+               digests: dict[str, str]) -> list[dict]:
     """The independent jobs of a sweep, one per (env, method, parameter value).
 
     ``digests``: each env's :func:`data_digest`, recorded in its parts."""
@@ -241,7 +241,7 @@ def sweep_jobs(spec: SweepSpec, data: dict[str, Path], truths: dict[str, float],
                     method_name=m.name, options=m.options, value=value, gamma=spec.gamma,
                     budgets=spec.budgets(env), multipliers=list(spec.budget_multipliers),
                     trials=spec.trials, seed=spec.seed, true_value=truths[env.label],
-                    data_digest=(digests or {}).get(env.label),
+                    data_digest=digests[env.label],
                     part=str(inside(out, "parts", env.label, m.label, f"{float(value)!r}.parquet"))))
     return jobs
 
