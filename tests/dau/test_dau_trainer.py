@@ -241,3 +241,19 @@ def test_pusher_trains_exports_and_loads_by_name(tmp_path, monkeypatch):
     assert (pol.env_id, pol.obs_dim, pol.act_dim, pol.meta["train_dt"]) == ("Pusher-v5", 23, 7, 0.02)
     a = pol(tr.envs.obs)
     assert a.shape == (2, 7) and np.all(np.abs(a) <= 2)
+
+
+def test_evaluation_runs_the_tasks_eval_horizon_and_best_is_ranked_over_it(tmp_path, monkeypatch):
+    """A task's ``eval_seconds`` sets the evaluation episodes' length (training episodes keep theirs),
+    and ``best.pt`` records that horizon, so a checkpoint ranked over another is ranked again."""
+    import dataclasses
+
+    from mcquad.dau import envs as E
+
+    tr = T.Trainer(linear_cfg(steps=10), tmp_path / "a", quiet=True)
+    assert tr.evaluate()[1] == pytest.approx(5.0) and tr._best_metric() == "horizon_rate/5s"
+    monkeypatch.setitem(E.TASKS, "Linear", dataclasses.replace(E.TASKS["Linear"], eval_seconds=2.0))
+    tr = T.Trainer(linear_cfg(steps=10), tmp_path / "b", quiet=True)
+    assert tr.envs.max_steps == 100  # 5 s of 0.05 s: the training episodes are unchanged
+    assert tr.evaluate()[1] == pytest.approx(2.0) and tr._best_metric() == "horizon_rate/2s"
+    assert E.task("Pusher").eval_horizon == 50.0 and E.task("Pusher").max_episode_seconds == 10.0

@@ -42,6 +42,12 @@ class Task:
     lr: float = 0.015  # RMSprop learning rate per second (applied as lr * dt)
     hidden: int = 128
     max_episode_seconds: float = 20.0
+    eval_seconds: float | None = None  # horizon of the training evaluation (None: one episode)
+
+    @property
+    def eval_horizon(self) -> float:
+        """Seconds each training evaluation episode runs (what ``best.pt`` is ranked over)."""
+        return self.max_episode_seconds if self.eval_seconds is None else self.eval_seconds
 
 
 TASKS = {
@@ -56,8 +62,9 @@ TASKS = {
                 max_episode_seconds=50.0),
     # Gymnasium's own Pusher steps 0.05 s for 5 s episodes, usually trained at gamma 0.99 per
     # step = 0.82 per second; here 0.02 s steps and 10 s episodes, so that episodes also show
-    # the object held at the goal (the evaluation runs 50 s).
-    "Pusher": Task("Pusher-v5", dt=0.02, gamma=0.8, max_episode_seconds=10.0),
+    # the object held at the goal, ranked over 50 s, the horizon the policy is judged at (over
+    # 10 s a policy whose object drifts off the goal later ranked best).
+    "Pusher": Task("Pusher-v5", dt=0.02, gamma=0.8, max_episode_seconds=10.0, eval_seconds=50.0),
     "Linear": Task("Linear", dt=0.05, gamma=0.5, lr=0.02, hidden=32, max_episode_seconds=5.0),
 }
 
@@ -110,7 +117,8 @@ class TrainEnvs:
     """``n`` envs of a task in a :class:`gymnasium.vector.SyncVectorEnv`, autoreset on the same step.
 
     Env ``i`` starts from ``reset(seed=seed + i)``; an env whose episode ends
-    (termination, or truncation after ``max_episode_seconds``) is reset in the same
+    (termination, or truncation after ``seconds``, default the task's ``max_episode_seconds``)
+    is reset in the same
     ``step`` without a seed, continuing its own generator.
 
     ``step(actions (n, act_dim) in [-1, 1])`` returns ``(next_obs, reward,
@@ -120,12 +128,14 @@ class TrainEnvs:
     ``terminated`` ends the return; a truncation is not terminal.
     """
 
-    def __init__(self, task_: Task, n: int, seed: int, dt: float | None = None):
+    def __init__(self, task_: Task, n: int, seed: int, dt: float | None = None,
+                 seconds: float | None = None):
         dt = task_.dt if dt is None else dt
+        seconds = task_.max_episode_seconds if seconds is None else seconds
         linear = task_.env_id == "Linear"
         self.frame_skip = 1 if linear else max(1, round(dt / EVAL_TIMESTEP))
         self.dt = dt if linear else self.frame_skip * EVAL_TIMESTEP
-        self.max_steps = max(1, round(task_.max_episode_seconds / self.dt))
+        self.max_steps = max(1, round(seconds / self.dt))
         if linear:
             def make():
                 return TimeLimit(LinearEnv(self.dt), self.max_steps)
@@ -213,6 +223,8 @@ def _set_physics(u, s: np.ndarray) -> None:
     mujoco.mj_forward(u.model, u.data)
 
 
-def make_batch(name: str, n: int, seed: int, dt: float | None = None) -> TrainEnvs:
-    """The ``n`` training envs of task ``name`` with control step ``dt`` seconds."""
-    return TrainEnvs(task(name), n, seed, dt)
+def make_batch(name: str, n: int, seed: int, dt: float | None = None,
+               seconds: float | None = None) -> TrainEnvs:
+    """The ``n`` training envs of task ``name`` with control step ``dt`` seconds and episodes of
+    ``seconds`` (default: the task's ``max_episode_seconds``)."""
+    return TrainEnvs(task(name), n, seed, dt, seconds)

@@ -315,12 +315,13 @@ class Trainer:
         self.losses.append((loss_c.item(), loss_a.item()))
 
     def evaluate(self):
-        """Deterministic episodes from fixed seeds of one training horizon each.
+        """Deterministic episodes from fixed seeds, each of the task's ``eval_horizon`` (one
+        training episode unless the task sets ``eval_seconds``).
 
         Returns (return per second of the horizon, rewards after a termination
         counting 0 so that it also rewards survival; mean seconds survived)."""
         c = self.cfg
-        envs = make_batch(c.env, c.eval_episodes, 1_000_003, c.dt)
+        envs = make_batch(c.env, c.eval_episodes, 1_000_003, c.dt, task(c.env).eval_horizon)
         obs, alive = envs.obs, np.ones(c.eval_episodes, bool)
         ret, length = np.zeros(c.eval_episodes), np.zeros(c.eval_episodes)
         for _ in range(envs.max_steps):
@@ -463,7 +464,7 @@ class Trainer:
 
     def _best_metric(self) -> str:
         """What ``best`` ranks: the return rate over the evaluation horizon (see :meth:`evaluate`)."""
-        return f"horizon_rate/{task(self.cfg.env).max_episode_seconds:g}s"
+        return f"horizon_rate/{task(self.cfg.env).eval_horizon:g}s"
 
     def _load(self, path, with_replay):
         ck = torch.load(path, weights_only=True)
