@@ -260,14 +260,13 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng
     """Pilot, choose (mcquad.experiments.methods.auto.choose), spend: see :func:`evaluate`'s ``method="auto"``."""
     from .experiments.methods.auto import _surrogates, choose, noise_from_differences
     from .experiments.methods.per_start import GLOBAL, UNIFORM
+    from .experiments.methods.pilots import MAX_PILOT_POINTS, pilot_sizes
     from .experiments.methods.registry import PER_START
 
-    # As experiments.methods.auto.auto_trials: each pilot trajectory within at most an eighth of its samples
-    # (257 at most), and a larger budget buys more pilot trajectories (up to max_pilots), not finer ones.
+    # Sized as experiments.methods.auto.auto_trials sizes its pilot.
     first = stream.peek(n_pilot)
-    cap = min(257, max(3, int(np.mean([len(e) for _, e in first]) // 8)))
-    per = int(np.clip(pilot_fraction * budget // n_pilot, 3, cap))
-    n = int(np.clip(pilot_fraction * budget // per, n_pilot, max(n_pilot, max_pilots)))
+    per, n = pilot_sizes(np.mean([len(e) for _, e in first]), budget, pilot_fraction, n_pilot,
+                         MAX_PILOT_POINTS, max_pilots)
     seeds, eps = zip(*stream.take(n))
     spent, pvals, pivs, full = 0, [], [], []
     d1, d2 = [], []

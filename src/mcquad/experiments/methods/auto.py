@@ -68,7 +68,7 @@ from ...estimator import Trials
 from .. import schema
 from .base import Method, MethodResult
 from .mlmc import MLMC, mlmc_trials
-from .pilots import observe_pilots, points_per_trajectory, spend
+from .pilots import MAX_PILOT_POINTS, observe_pilots, pilot_sizes, points_per_trajectory, spend
 
 # The two-level candidate (see mlmc.mlmc_trials): Simpson global adaptive at both levels.
 MLMC_OPTIONS = {"fine_points": 49, "fine_fraction": 0.4, "rule": "simpson"}
@@ -228,7 +228,7 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
 
 
 def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: Sequence[Method],
-                uniform: Method, global_: Method, pilot=8, probes=4, max_pilot_points=257, max_pilots=64,
+                uniform: Method, global_: Method, pilot=8, probes=4, max_pilot_points=MAX_PILOT_POINTS, max_pilots=64,
                 z=1.0) -> MethodResult:
     """Budget-aware ``auto`` trials (see the module docstring).
 
@@ -254,9 +254,8 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: S
         # A larger budget buys more pilot trajectories rather than ever finer ones: each is
         # observed within at most an eighth of its samples (the first starts' lengths tell).
         first = g.integers(0, len(ts), size=pilot)
-        cap = min(max_pilot_points, max(3, int(np.mean(ts.lengths[first]) // 8)))
-        per = int(np.clip(f * budget // pilot, 3, cap))
-        n_pilot = int(np.clip(f * budget // per, pilot, max(pilot, max_pilots)))
+        per, n_pilot = pilot_sizes(np.mean(ts.lengths[first]), budget, f, pilot, max_pilot_points,
+                                   max_pilots)
         starts = np.concatenate([first, g.integers(0, len(ts), size=n_pilot - pilot)])
         starts, pvals, pivs, cost = observe_pilots(ts, starts, per, dt=dt, gamma=gamma, rule="trapezoid")
         noise, probe_cost = _probe_noise(ts, starts, int(probes), g)

@@ -12,11 +12,27 @@ import numpy as np
 from ... import quadrature as quad
 from ...estimator import Trials, budgeted_trials
 
+MAX_PILOT_POINTS = 257  # points per pilot trajectory at most (auto's and evaluate's default)
+
 
 def global_adaptive_one(r, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="trapezoid"):
     """``(value, pivots)`` of global adaptive quadrature on one (L,) trajectory."""
     res = quad.global_adaptive(r, tol=tol, max_points=max_points, dt=dt, gamma=gamma, rule=rule)
     return res.value, res.pivots
+
+
+def pilot_sizes(mean_length: float, budget: int, fraction: float, pilot: int, max_points: int,
+                max_pilots: int) -> tuple[int, int]:
+    """``(points per pilot trajectory, pilot trajectories)`` for a pilot of ``fraction * budget``.
+
+    Each pilot trajectory is observed within ``min(fraction * budget / pilot, max_points,
+    mean_length / 8)`` points (at least 3), ``mean_length`` the first ``pilot`` drawn trajectories'
+    mean number of samples; when that cap binds, the pilot's share buys more trajectories (up to
+    ``max_pilots``), not finer ones.
+    """
+    cap = min(max_points, max(3, int(mean_length // 8)))
+    per = int(np.clip(fraction * budget // pilot, 3, cap))
+    return per, int(np.clip(fraction * budget // per, pilot, max(pilot, max_pilots)))
 
 
 def observe_pilots(ts, starts, points: int, *, dt, gamma, rule):
