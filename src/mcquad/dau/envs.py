@@ -56,7 +56,7 @@ TASKS = {
     "Swimmer": Task("Swimmer-v5", dt=0.04, gamma=0.995, lr=0.0075, max_episode_seconds=40.0),
     "Hopper": Task("Hopper-v5", dt=0.008, gamma=0.5, lr=0.0375, max_episode_seconds=50.0),
     # HalfCheetah at 0.9 per second (a 9.5 s horizon): at 0.8 its best policy ran 2.7 m/s after
-    # 880k transitions, at 0.9 5.6 m/s after 400k (fresh runs).
+    # 880k transitions (resumed runs), at 0.9 5.6 m/s after 400k (a fresh run).
     "HalfCheetah": Task("HalfCheetah-v5", dt=0.02, gamma=0.9),
     "Ant": Task("Ant-v5", {"include_cfrc_ext_in_observation": False}, dt=0.02, gamma=0.8,
                 max_episode_seconds=50.0),
