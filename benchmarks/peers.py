@@ -1,7 +1,7 @@
 """Per-trajectory error against distinct points: python-adaptive's Learner1D next to mcquad's samplers.
 
     python benchmarks/peers.py [--starts 30] [--envs cartpole pendulum] [--pendulum-refine 20]
-                               [--pendulum-seed 0] [--mujoco] [--mujoco-starts 10]
+                               [--pendulum-seed 0] [--mujoco] [--mujoco-starts 10] [--placement N]
 
 For each env, S reward trajectories; for each point count n in 5, 9, 17, 33,
 65, 129, 200 the table shows, per method, the median over trajectories of
@@ -23,6 +23,8 @@ indices observed on each trajectory:
 - ``neighbour``: :func:`mcquad.quadrature.neighbour` at ``max_points = n``.
 
 The last columns are ``neighbour / learner1d`` and ``mcquad best / learner1d``.
+``--placement N`` prints instead, per env, how often each pair of point sets
+(Learner1D's first N distinct indices, ``neighbour``'s at ``max_points = N``) occurs.
 
 Envs (cheap, smooth rewards, dt = 1 fine step):
 
@@ -53,13 +55,12 @@ from mcquad import quadrature as q
 COUNTS = (5, 9, 17, 33, 65, 129, 200)
 
 
-def learner1d_trace(y, counts):
-    """Learner1D (curvature loss, snapped, one-step floor) on ``y[0..L-1]``: ``{n: trapezoid estimate}``.
+def learner1d_steps(y, top):
+    """Learner1D (curvature loss, snapped, one-step floor) on ``y[0..L-1]``: yields the sorted distinct
+    indices observed after each new one, up to ``top`` or until every interval has length <= 1.
 
     Points are asked one at a time and the learner is told the snapped index
-    (so it never holds a non-integer x and never asks a duplicate); the run
-    stops at ``max(counts)`` distinct indices or when every interval has
-    length <= 1.  dt = 1, no discount.
+    (so it never holds a non-integer x and never asks a duplicate).  dt = 1, no discount.
     """
     import adaptive
     from adaptive.learner.learner1D import curvature_loss_function, uses_nth_neighbors
@@ -76,20 +77,38 @@ def learner1d_trace(y, counts):
 
     learner = adaptive.Learner1D(lambda x: y[int(x)], bounds=(0, span), loss_per_interval=loss)
     seen: set[int] = set()
-    out = {}
-    top = min(L, max(counts))
-    while len(seen) < top:
+    while len(seen) < min(L, top):
         if len(seen) >= 2 and learner.loss() == 0:
-            break
+            return
         (x,), _ = learner.ask(1, tell_pending=False)
         k = int(np.floor(x + 0.5))
+        new = k not in seen
         seen.add(k)
         learner.tell(k, float(y[k]))
-        if len(seen) in counts:
-            ks = np.array(sorted(seen))
-            v = np.asarray(y, np.float64)[ks]
-            out[len(seen)] = float(np.sum(np.diff(ks) * (v[1:] + v[:-1]) / 2))
-    return out
+        if new:
+            yield np.array(sorted(seen))
+
+
+def learner1d_trace(y, counts):
+    """:func:`learner1d_steps` read at every count of ``counts``: ``{n: trapezoid estimate}``."""
+    v = np.asarray(y, np.float64)
+    return {len(ks): float(np.sum(np.diff(ks) * (v[ks][1:] + v[ks][:-1]) / 2))
+            for ks in learner1d_steps(y, max(counts)) if len(ks) in counts}
+
+
+def placement(title, rs, n):
+    """Print how often each pair (Learner1D's, ``neighbour``'s first ``n`` distinct points) occurs,
+    as fractions of the trajectory rounded to 0.01."""
+    tally = {}
+    for r in rs:
+        span = len(r) - 1
+        a = next((ks for ks in learner1d_steps(r, n) if len(ks) == n), None)
+        b = q.neighbour(r, max_points=n).pivots
+        key = tuple(tuple(round(float(k) / span, 2) for k in p) if p is not None else None for p in (a, b))
+        tally[key] = tally.get(key, 0) + 1
+    print(f"{title}: where the first {n} distinct points go, over {len(rs)} trajectories")
+    for (a, b), c in sorted(tally.items(), key=lambda kv: -kv[1]):
+        print(f"  {c:4d}x  learner1d {a}  neighbour {b}")
 
 
 def pendulum_policy(obs) -> float:
@@ -192,17 +211,20 @@ def main(argv=None):
     ap.add_argument("--mujoco", action="store_true",
                     help="also Hopper, Swimmer, HalfCheetah and Ant (20,000 steps each)")
     ap.add_argument("--mujoco-starts", type=int, default=10, help="starts per MuJoCo env")
+    ap.add_argument("--placement", type=int, metavar="N",
+                    help="instead of the error table, where Learner1D and neighbour put their first N points")
     args = ap.parse_args(argv)
+    report = show if args.placement is None else (lambda title, rs: placement(title, rs, args.placement))
     if "cartpole" in args.envs:
-        show("CartPole-smooth (cartpole/drop, refine 100)", cartpole(args.starts))
+        report("CartPole-smooth (cartpole/drop, refine 100)", cartpole(args.starts))
     if "pendulum" in args.envs:
-        show(f"Gymnasium Pendulum-v1 (dt = 0.05/{args.pendulum_refine} s)",
+        report(f"Gymnasium Pendulum-v1 (dt = 0.05/{args.pendulum_refine} s)",
              pendulum(args.starts, args.pendulum_refine, args.pendulum_seed))
     if args.mujoco:
         from mcquad.smoothing import SMOOTHING_DEGREE
 
         for name in MUJOCO:
-            show(f"{name}-smooth (dau/{name}, 20,000 steps, smoothed degree {SMOOTHING_DEGREE[name]})",
+            report(f"{name}-smooth (dau/{name}, 20,000 steps, smoothed degree {SMOOTHING_DEGREE[name]})",
                  mujoco(name, args.mujoco_starts))
 
 
