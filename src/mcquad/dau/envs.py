@@ -118,8 +118,7 @@ class TrainEnvs:
 
     Env ``i`` starts from ``reset(seed=seed + i)``; an env whose episode ends
     (termination, or truncation after ``seconds``, default the task's ``max_episode_seconds``)
-    is reset in the same
-    ``step`` without a seed, continuing its own generator.
+    is reset in the same ``step`` without a seed, continuing its own generator.
 
     ``step(actions (n, act_dim) in [-1, 1])`` returns ``(next_obs, reward,
     terminated, truncated, obs)``, each ``(n, ...)``: ``next_obs`` is the
