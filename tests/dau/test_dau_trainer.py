@@ -261,3 +261,17 @@ def test_evaluation_runs_the_tasks_eval_horizon_and_best_is_ranked_over_it(tmp_p
     resumed = T.Trainer(T.Config(steps=2000), tmp_path / "a", resume=True, quiet=True)  # its own settings
     assert resumed.best == -np.inf  # ranked over 5 s before: ranked again over 2 s from here
     assert E.task("Pusher").eval_horizon == 50.0 and E.task("Pusher").max_episode_seconds == 10.0
+
+
+def test_every_evaluation_keeps_a_snapshot_and_resume_may_change_the_discount(tmp_path, capsys):
+    out = tmp_path / "run"
+    T.train(linear_cfg(steps=1600), out, quiet=True)
+    snaps = sorted(p.name for p in (out / "snapshots").iterdir())
+    assert snaps == ["000000800.pt", "000001600.pt"]
+    snap = torch.load(out / "snapshots" / snaps[0], weights_only=True)
+    assert snap["t"] == 800 and "replay" not in snap
+    tr = T.Trainer(T.Config(env="Linear", steps=2400, gamma=0.9), out, resume=True)
+    assert (tr.cfg.gamma, tr.agent.gamma, tr.cfg.batch) == (0.9, 0.9, 64)  # the run's own batch
+    assert "discount 0.5 -> 0.9 per second" in capsys.readouterr().out
+    same = T.Trainer(T.Config(env="Linear", steps=2400), out, resume=True, quiet=True)
+    assert same.cfg.gamma == 0.5  # no --gamma: the saved one

@@ -57,6 +57,14 @@ def test_bad_specs_say_what_is_wrong(spec, match, policy_file):
         load(spec.format(f=policy_file, d=policy_file.parent))
 
 
+@pytest.mark.parametrize("scheme,module,package", [("sb3", "stable_baselines3", "stable-baselines3"),
+                                                   ("onnx", "onnxruntime", "onnxruntime")])
+def test_a_missing_extra_is_named_once_the_file_exists(scheme, module, package, policy_file, monkeypatch):
+    monkeypatch.setitem(sys.modules, module, None)  # import fails as if the extra were not installed
+    with pytest.raises(InvalidArgument, match=f"needs {package} .*mcquad\\[{scheme}\\]"):
+        load(f"{scheme}:{policy_file}")
+
+
 def test_load_attr_names_what_it_loads():
     with pytest.raises(InvalidArgument, match="^reward 'x': expected module:attr"):
         load_attr("x", "reward")

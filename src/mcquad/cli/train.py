@@ -19,14 +19,16 @@ def register(subparsers) -> None:
     p.add_argument("--n-envs", type=int, default=8)
     p.add_argument("--utd", type=float, default=None, help="gradient updates per transition")
     p.add_argument("--batch", type=int, default=None)
-    p.add_argument("--gamma", type=float, default=None, help="discount per second")
+    p.add_argument("--gamma", type=float, default=None, help="discount per second (task default; with --resume, "
+                   "changes the resumed run's discount)")
     p.add_argument("--lr", type=float, default=None, help="RMSprop lr per second (used as lr*dt)")
     p.add_argument("--hidden", type=int, default=None)
     p.add_argument("--warmup", type=int, default=None)
     p.add_argument("--out", required=True, type=Path)
     p.add_argument("--resume", action="store_true",
                    help="continue from OUT/last.pt (with replay.pt), else OUT/best.pt "
-                   "(refilling the replay buffer)")
+                   "(refilling the replay buffer), with the run's own settings but --steps and "
+                   "--gamma")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 

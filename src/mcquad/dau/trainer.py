@@ -243,17 +243,22 @@ def resume_point(out) -> tuple[Path, bool]:
 
 class Trainer:
     """One DAU run writing into ``out``: ``log.csv``, ``last.pt`` (+ ``replay.pt``),
-    ``best.pt`` (best evaluation so far) and ``curves.png``."""
+    ``best.pt`` (best training evaluation so far), ``snapshots/<step>.pt`` (the weights at
+    every evaluation, to rank afterwards by the 1 ms evaluation) and ``curves.png``."""
 
     def __init__(self, cfg: Config, out, *, resume=False, quiet=False):
         torch.set_num_threads(1)
         self.out = Path(out)
         self.quiet = quiet
         last = self.out / "last.pt"
-        if resume:  # the run's own settings; only the number of steps may change
+        if resume:  # the run's own settings; only the number of steps and the discount may change
             ckpt, with_replay = resume_point(self.out)
             saved = torch.load(ckpt, weights_only=True)["config"]
-            cfg = Config(**{**saved, "steps": cfg.steps})
+            gamma = saved["gamma"] if cfg.gamma is None else cfg.gamma
+            if gamma != saved["gamma"] and not quiet:
+                print(f"resume: discount {saved['gamma']:g} -> {gamma:g} per second; the critic "
+                      "adapts from the saved weights")
+            cfg = Config(**{**saved, "steps": cfg.steps, "gamma": gamma})
         self.cfg = cfg = cfg.resolved()
         if not resume and last.exists():
             raise OutputExists(f"out {self.out} already holds a run; pass --resume or another --out")
@@ -366,6 +371,7 @@ class Trainer:
             bar.update(n)
             if self.t % c.eval_every < n:
                 self.last_eval = self.evaluate()
+                self._save(self.out / "snapshots" / f"{self.t:09d}.pt", replay=False)
                 if self.last_eval[0] > self.best:
                     self.best = self.last_eval[0]
                     self._save(self.out / "best.pt", replay=False)
@@ -455,6 +461,7 @@ class Trainer:
               "noise": torch.from_numpy(self.noise.copy()), "ep_ret": torch.from_numpy(self.ep_ret.copy()),
               "ep_len": torch.from_numpy(self.ep_len.copy()), "rng": _rng_state(self.rng),
               "torch_rng": torch.get_rng_state(), "envs": json.dumps(_jsonable(self.envs.get_state()))}
+        path.parent.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(".tmp")
         torch.save(ck, tmp)
         os.replace(tmp, path)

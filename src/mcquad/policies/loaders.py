@@ -122,14 +122,14 @@ def _is_factory(fn) -> bool:
 
 
 def _requires(scheme: str, path: str, module: str, package: str, extra: str):
-    """The module a ``scheme:path`` policy is loaded with, once ``path`` is known to be a file."""
-    try:
-        mod = importlib.import_module(module)
-    except ImportError:
-        raise InvalidArgument(f"policy {scheme}:...: needs {package} (pip install 'mcquad[{extra}]')") from None
+    """The module a ``scheme:path`` policy is loaded with; a missing file is reported first, so
+    the message is the same whether or not the extra is installed."""
     if not Path(path).is_file():
         raise InvalidArgument(f"policy {scheme}:{path}: no file {path!r}")
-    return mod
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise InvalidArgument(f"policy {scheme}:...: needs {package} (pip install 'mcquad[{extra}]')") from None
 
 
 def _sb3(path: str):
