@@ -11,6 +11,7 @@ collection's own episodes (``mcquad.dau.evaluate`` on ``mcquad.envs.mujoco``).
     python benchmarks/policies.py                       # all dau/* policies, 100 starts
     python benchmarks/policies.py dau/Hopper --seeds 5  # quick check
     python benchmarks/policies.py --npz path.npz        # an exported file not shipped yet
+    python benchmarks/policies.py --pt runs/Ant/snapshots/*.pt --seeds 20  # rank a run's checkpoints (torch)
 """
 
 from __future__ import annotations
@@ -34,13 +35,15 @@ def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("names", nargs="*", help="policy names (default: every dau/* policy)")
     p.add_argument("--npz", nargs="*", default=[], help="exported .npz files to evaluate too")
+    p.add_argument("--pt", nargs="*", default=[],
+                   help="DAU checkpoints (.pt, e.g. a run's snapshots/) to export and evaluate; needs torch")
     p.add_argument("--seeds", type=int, default=100)
     p.add_argument("--horizon", type=float, default=None, help="seconds (default 50; Swimmer 40)")
     p.add_argument("--json", default=None, help="also write the rows to this JSON file")
     p.add_argument("--progress", action="store_true")
     a = p.parse_args(argv)
-    names = a.names or ([] if a.npz else [n for n in available() if n.startswith("dau/")])
-    policies = [load(n) for n in names] + [load_npz(f, name=f) for f in a.npz]
+    names = a.names or ([] if a.npz or a.pt else [n for n in available() if n.startswith("dau/")])
+    policies = [load(n) for n in names] + [load_npz(f, name=f) for f in a.npz] + [_from_pt(f) for f in a.pt]
     rows = []
     head = (f"{'policy':<28} {'runs':>4} {'no term':>7} {'v mean':>8} {'v std':>7} "
             f"{'v 5-95%':>15} {'secs':>6} {'return':>11} {'ret std':>9} {'wall':>6}")
@@ -59,6 +62,16 @@ def main(argv=None):
         with open(a.json, "w") as f:
             json.dump(rows, f, indent=1)
     return rows
+
+
+def _from_pt(path):
+    """The actor of a DAU checkpoint, exported to a temporary .npz and loaded as collection loads it."""
+    import tempfile
+
+    from mcquad.dau.trainer import export_npz
+
+    with tempfile.TemporaryDirectory() as d:
+        return load_npz(export_npz(path, "dau/checkpoint", f"{d}/policy.npz"), name=str(path))
 
 
 if __name__ == "__main__":
