@@ -29,8 +29,29 @@ def test_python_example_runs_and_its_comments_hold(capsys):
 
 
 def test_ci_runs_the_readme_test_command():
-    test_cmd = re.search(r"&& (python -m pytest[^\n]*)", README).group(1).strip()
-    assert test_cmd in (ROOT / ".ci" / "run").read_text()
+    # the whole line, install included: CI runs it verbatim in a fresh venv
+    test_cmd = re.search(r"^(pip install [^\n]*&& python -m pytest[^\n]*)", README, re.M).group(1).strip()
+    ci = (ROOT / ".ci" / "run").read_text()
+    assert re.search(rf"^\s*{re.escape(test_cmd)}$", ci, re.M), test_cmd
+
+
+def test_all_is_what_a_user_wants_and_test_docs_lint_are_their_own():
+    import tomllib
+
+    extras = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+
+    def resolve(name):  # the requirements of an extra, its mcquad[...] references followed
+        out = []
+        for req in extras[name]:
+            m = re.fullmatch(r"mcquad\[([\w,-]+)\]", req)
+            out += [r for n in m[1].split(",") for r in resolve(n)] if m else [req]
+        return out
+
+    everything = " ".join(resolve("all"))
+    for tool in ("pytest", "hypothesis", "ruff", "mypy", "mkdocs", "torch", "stable-baselines3"):
+        assert tool not in everything, tool
+    assert any(r.startswith("pytest") for r in resolve("test"))
+    assert any(r.startswith("mkdocs") for r in resolve("docs")) and any(r.startswith("ruff") for r in resolve("lint"))
 
 
 def test_guarantees_name_tests_that_exist():

@@ -27,9 +27,12 @@ def integer(lo: int = 0, hi: int = INT64_MAX):
 
 
 def add_engine_args(p) -> None:
-    p.add_argument("--engine", choices=ENGINES, default="joblib", help="where jobs run (default: joblib)")
-    p.add_argument("--jobs", type=integer(1, 4096), default=None, help="workers (default: usable cores)")
-    p.add_argument("--address", default=None, help="join an existing Dask scheduler / Ray cluster")
+    p.add_argument("--engine", choices=ENGINES, default="joblib",
+                   help="where jobs run: serial, joblib (local processes), dask or ray (default: %(default)s)")
+    p.add_argument("--jobs", type=integer(1, 4096), default=None, help="workers (default: the usable cores)")
+    p.add_argument("--address", default=None,
+                   help="join a running Dask scheduler or Ray cluster at this address (default: start a "
+                   "local one of --jobs workers; only with --engine dask or ray)")
 
 
 def check_engine_args(args) -> None:
@@ -42,7 +45,8 @@ def check_engine_args(args) -> None:
 def add_output_args(p) -> None:
     p.add_argument("--out", required=True, help="output directory")
     p.add_argument("--force", action="store_true",
-                   help="replace an output of mcquad's that holds a different or damaged run")
+                   help="replace an output of mcquad's that holds a different or damaged run (never a directory of "
+                   "other files)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 

@@ -9,6 +9,7 @@ import numpy as np
 from ..collect import MAX_HORIZON, MAX_STARTS
 from ..errors import InvalidArgument
 from .common import INT64_MAX, add_engine_args, add_output_args, check_engine_args, integer, parse_kwargs
+from .helptext import method_names, method_parameters, one_of, rule_names
 
 MAX_BUDGET = 2**40  # observations per trial: beyond this the draws no longer fit in memory
 MAX_TRIALS = 10**7
@@ -18,31 +19,48 @@ def register(sub) -> None:
     p = sub.add_parser("collect", help="collect reward trajectories into a TrajectorySet",
                        description="Collect S reward trajectories of a policy, "
                                    "start s = reset(seed=seed0+s).")
-    p.add_argument("env", help="environment id, e.g. mcquad/CartPole-v0")
-    p.add_argument("--policy", required=True, help="policy name, e.g. cartpole/drop or dau/Hopper")
+    p.add_argument("env", help="environment id, e.g. mcquad/CartPole-v0 (an mcquad env or any registered Gymnasium id)")
+    p.add_argument("--policy", required=True,
+                   help="a shipped policy name (e.g. cartpole/drop, dau/Hopper), module:attr, path/to/file.py:attr, "
+                   "sb3:model.zip or onnx:policy.onnx")
     p.add_argument("--n-starts", type=integer(1, MAX_STARTS), required=True, help="number of start states S")
     p.add_argument("--refine", type=integer(1, 10**6), default=None,
-                   help="fine steps per base step (classic control)")
+                   help="fine steps per base step (classic control envs; default: the env's)")
     p.add_argument("--horizon", type=integer(1, MAX_HORIZON), default=None,
                    help="fine steps per trajectory (default: the env's)")
     p.add_argument("--seed0", type=integer(0, INT64_MAX), default=0,
-                   help="reset seed of the first start state")
-    p.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE", help="extra env keyword argument")
+                   help="reset seed of the first start state (default: %(default)s)")
+    p.add_argument("--env-kwarg", action="append", metavar="KEY=VALUE",
+                   help="an env keyword argument, repeatable; VALUE is read as JSON when it parses (default: none)")
     add_engine_args(p)
     add_output_args(p)
     p.set_defaults(func=_collect, engine=None)
 
-    p = sub.add_parser("estimate", help="budgeted Monte-Carlo value estimate from a TrajectorySet")
-    p.add_argument("data", help="TrajectorySet directory")
-    p.add_argument("--method", default="adaptive", help="uniform, adaptive, ... (default adaptive)")
-    p.add_argument("--param", type=float, required=True, help="h for uniform, tol for adaptive, ...")
+    per_start = method_names(per_start_only=True)
+    budgeted = [m for m in method_names() if m not in per_start]
+    p = sub.add_parser("estimate", help="budgeted Monte-Carlo value estimate from a TrajectorySet",
+                       description="Estimate each trajectory's return with METHOD, then draw trajectories "
+                       "until B observations are spent, TRIALS times; print the mean estimate and its mean "
+                       "absolute error against the full fine grid.")
+    p.add_argument("data", help="TrajectorySet directory (from collect, import-rewards or import-minari)")
+    p.add_argument("--method", default="adaptive",
+                   help=f"a per-start method: {one_of(per_start)} (default: %(default)s; "
+                   f"{one_of(budgeted)} need the budget: run them with evaluate or in a sweep)")
+    p.add_argument("--param", type=float, required=True,
+                   help=f"the method's parameter: {method_parameters(per_start_only=True)}")
     p.add_argument("--budget", type=integer(1, MAX_BUDGET), required=True,
                    help="total observations B per trial")
-    p.add_argument("--trials", type=integer(1, MAX_TRIALS), default=100)
-    p.add_argument("--seed", type=integer(0, INT64_MAX), default=0)
-    p.add_argument("--gamma", type=float, default=1.0)
-    p.add_argument("--rule", default=None, help="quadrature rule (default trapezoid)")
-    p.add_argument("--accept", default=None, help="adaptive acceptance: fine (default) or coarse")
+    p.add_argument("--trials", type=integer(1, MAX_TRIALS), default=100,
+                   help="independent budgeted trials (default: %(default)s)")
+    p.add_argument("--seed", type=integer(0, INT64_MAX), default=0,
+                   help="seed of the trials' draws of trajectories (default: %(default)s)")
+    p.add_argument("--gamma", type=float, default=1.0,
+                   help="discount per unit of the set's time, dt (default: %(default)s, undiscounted)")
+    p.add_argument("--rule", default=None,
+                   help=f"quadrature rule: {one_of(rule_names())} (default: trapezoid); not for learner1d")
+    p.add_argument("--accept", default=None,
+                   help="adaptive only: value an accepted interval by its fine (two-halves) estimate or "
+                   "its coarse one, fine or coarse (default: fine, as the paper's authors ran it)")
     p.set_defaults(func=_estimate)
 
 

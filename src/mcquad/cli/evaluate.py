@@ -41,11 +41,15 @@ def register(sub) -> None:
         help="reward fn(obs, action, next_obs) on batches, called only where observed "
         "(default: the env's reward)",
     )
-    p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE", help="env keyword arguments")
+    p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="env keyword arguments; VALUE is read as JSON when it parses (default: none)")
     p.add_argument("--gamma", type=float, default=1.0, help="discount per unit of time (default 1)")
-    p.add_argument("--dt", type=float, default=None, help="time per step if the env has no unwrapped.dt")
-    p.add_argument("--horizon", type=int, default=None, help="at most this many steps per trajectory")
-    p.add_argument("--seed", type=int, default=0, help="trajectory m starts from reset(seed=SEED+m)")
+    p.add_argument("--dt", type=float, default=None,
+                   help="time per step (default: the env's unwrapped.dt, else 1 step)")
+    p.add_argument("--horizon", type=int, default=None,
+                   help="at most this many steps per trajectory (default: the env's time limit)")
+    p.add_argument("--seed", type=int, default=0,
+                   help="trajectory m starts from reset(seed=SEED+m) (default: %(default)s)")
     p.add_argument("--confidence", type=float, default=0.95, help="interval level (default 0.95)")
     p.add_argument("--json", action="store_true", help="print the result as one JSON object on the last line")
     p.set_defaults(func=_evaluate)

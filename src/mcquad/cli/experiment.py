@@ -3,27 +3,37 @@
 from __future__ import annotations
 
 from .common import add_engine_args, add_output_args, check_engine_args, integer
+from .helptext import one_of
+
+
+def _specs() -> str:
+    from ..experiments.spec import shipped_specs
+
+    return one_of(shipped_specs())
 
 
 def register(sub) -> None:
     p = sub.add_parser("sweep", help="run a sweep spec (shipped name or TOML path)")
-    p.add_argument("config", help="shipped spec name (figure1, figure2, ...) or a TOML file")
-    p.add_argument("--quick", action="store_true", help="the spec's reduced version")
-    p.add_argument("--data-dir", default=None, help="where collected data are cached (default OUT/data)")
+    p.add_argument("config", help=f"a shipped spec name ({_specs()}) or a TOML file")
+    p.add_argument("--quick", action="store_true", help="the spec's reduced version (its [quick] table)")
+    p.add_argument("--data-dir", default=None,
+                   help="where collected data are cached (default: $MCQUAD_DATA_DIR, else OUT/data)")
     add_engine_args(p)
     add_output_args(p)
     p.set_defaults(func=_sweep)
 
     p = sub.add_parser("plot", help="figures and report.md of a finished sweep directory")
-    p.add_argument("dir", help="sweep output directory")
+    p.add_argument("dir", help="a sweep's output directory (finished or not: plots what is there)")
     p.set_defaults(func=_plot)
 
     p = sub.add_parser("reproduce", help="collect + sweep + plot one of the paper's figures")
-    p.add_argument("name", help="figure1, figure1-smooth, figure2, compare")
-    p.add_argument("--quick", action="store_true", help="a reduced run (for CI)")
+    p.add_argument("name", help=f"the spec to reproduce: {_specs()}")
+    p.add_argument("--quick", action="store_true",
+                   help="a reduced run (the spec's [quick] table: fewer starts and budgets)")
     p.add_argument("--n-starts", type=integer(1, 10**8), default=None,
                    help="start states per env (default: the spec's)")
-    p.add_argument("--data-dir", default=None, help="where collected data are cached (default OUT/data)")
+    p.add_argument("--data-dir", default=None,
+                   help="where collected data are cached (default: $MCQUAD_DATA_DIR, else OUT/data)")
     add_engine_args(p)
     add_output_args(p)
     p.set_defaults(func=_reproduce)

@@ -18,7 +18,7 @@ def register(sub) -> None:
         default=None,
         help="time between samples (default: the time column's spacing, else 1)",
     )
-    p.add_argument("--force", action="store_true", help="replace an existing output")
+    p.add_argument("--force", action="store_true", help="replace an existing TrajectorySet output (default: refuse)")
     p.set_defaults(func=_import)
 
 

@@ -8,13 +8,13 @@ def register(sub) -> None:
                        description=_export.__doc__)
     p.add_argument("dir", help="TrajectorySet directory")
     p.add_argument("--dataset-id", required=True, help="Minari id NAMESPACE/ENV/NAME-v0")
-    p.add_argument("--force", action="store_true", help="replace an existing dataset of that id")
+    p.add_argument("--force", action="store_true", help="replace an existing dataset of that id (default: refuse)")
     p.set_defaults(func=_export)
 
     p = sub.add_parser("import-minari", help="read a local Minari dataset into a TrajectorySet")
     p.add_argument("dataset_id", metavar="DATASET_ID", help="Minari id NAMESPACE/ENV/NAME-v0")
     p.add_argument("--out", required=True, help="TrajectorySet directory to write")
-    p.add_argument("--force", action="store_true", help="replace an existing output directory")
+    p.add_argument("--force", action="store_true", help="replace an existing TrajectorySet output (default: refuse)")
     p.set_defaults(func=_import)
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import InvalidArgument
+from .helptext import one_of
 
 
 def register(subparsers) -> None:
@@ -12,19 +13,23 @@ def register(subparsers) -> None:
                               description="Deep Advantage Updating on ENV (InvertedDoublePendulum, "
                               "Swimmer, Hopper, HalfCheetah, Ant, Pusher or their -v5 ids). Writes log.csv, "
                               "curves.png, last.pt/replay.pt (resume) and best.pt into --out.")
-    p.add_argument("env")
-    p.add_argument("--dt", type=float, default=None, help="control step in seconds (task default)")
-    p.add_argument("--steps", type=int, default=200_000, help="transitions to collect in total")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--n-envs", type=int, default=8)
-    p.add_argument("--utd", type=float, default=None, help="gradient updates per transition")
-    p.add_argument("--batch", type=int, default=None)
-    p.add_argument("--gamma", type=float, default=None, help="discount per second (task default; with --resume, "
-                   "changes the resumed run's discount)")
-    p.add_argument("--lr", type=float, default=None, help="RMSprop lr per second (used as lr*dt)")
-    p.add_argument("--hidden", type=int, default=None)
-    p.add_argument("--warmup", type=int, default=None)
-    p.add_argument("--out", required=True, type=Path)
+    p.add_argument("env", help=f"the task: {one_of(_tasks())} (or its Gymnasium -v5 id)")
+    p.add_argument("--dt", type=float, default=None, help="control step in seconds (default: the task's)")
+    p.add_argument("--steps", type=int, default=200_000,
+                   help="transitions to collect in total, over all envs (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run (default: %(default)s)")
+    p.add_argument("--n-envs", type=int, default=8, help="envs stepped together (default: %(default)s)")
+    p.add_argument("--utd", type=float, default=None, help="gradient updates per transition (default: 0.5)")
+    p.add_argument("--batch", type=int, default=None, help="minibatch size (default: 256)")
+    p.add_argument("--gamma", type=float, default=None, help="discount per second (default: the task's; with "
+                   "--resume, changes the resumed run's discount)")
+    p.add_argument("--lr", type=float, default=None,
+                   help="RMSprop learning rate per second, used as lr*dt (default: the task's)")
+    p.add_argument("--hidden", type=int, default=None, help="hidden units per layer (default: the task's)")
+    p.add_argument("--warmup", type=int, default=None,
+                   help="transitions of uniform random actions before learning (default: 10000)")
+    p.add_argument("--out", required=True, type=Path,
+                   help="run directory: log.csv, curves.png, last.pt, replay.pt, best.pt, snapshots/")
     p.add_argument("--resume", action="store_true",
                    help="continue from OUT/last.pt (with replay.pt), else OUT/best.pt "
                    "(refilling the replay buffer), with the run's own settings but --steps and "
@@ -33,11 +38,17 @@ def register(subparsers) -> None:
     p.set_defaults(func=_train)
 
     e = subparsers.add_parser("export-policy", help="export a DAU checkpoint as a NumPy .npz")
-    e.add_argument("checkpoint", type=Path)
+    e.add_argument("checkpoint", type=Path, help="a train-dau checkpoint, e.g. DIR/best.pt")
     e.add_argument("--name", required=True, help="policy name, e.g. dau/Hopper")
     e.add_argument("--out", type=Path, default=None,
                    help="output .npz (default: the package's weights/NAME.npz)")
     e.set_defaults(func=_export)
+
+
+def _tasks() -> list[str]:
+    from ..dau.envs import TASKS  # no torch: the task table is plain data
+
+    return list(TASKS)
 
 
 def _trainer():
