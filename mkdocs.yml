@@ -45,6 +45,7 @@ plugins:
             members_order: source
             merge_init_into_class: true
             show_if_no_docstring: false
+            filters: ["!^_"]
             heading_level: 2
 
 validation:

@@ -132,3 +132,26 @@ if __name__ == "__main__":
     import sys
 
     write_outputs(sys.argv[1:] or PAGES)
+
+
+def test_the_cli_reference_shows_every_command():
+    import argparse
+    import importlib.util
+
+    from mcquad.cli import build_parser
+
+    spec = importlib.util.spec_from_file_location("cli_reference", DOCS / "hooks" / "cli_reference.py")
+    hook = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(hook)
+    assert hook.MARKER in (DOCS / "cli.md").read_text()
+    page = hook.on_page_markdown((DOCS / "cli.md").read_text(), None, None, None)
+    sub = next(a for a in build_parser()._actions if isinstance(a, argparse._SubParsersAction))
+    for name in sub.choices:
+        assert f"## mcquad {name}\n" in page and f"usage: mcquad {name}" in page, name
+    assert hook.MARKER not in page
+
+
+def test_the_api_reference_covers_the_public_api():
+    api = (DOCS / "api.md").read_text()
+    for obj in ("mcquad.evaluate.evaluate", "mcquad.quadrature", "mcquad.estimator"):
+        assert f"::: {obj}\n" in api, obj

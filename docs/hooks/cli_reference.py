@@ -17,12 +17,19 @@ def cli_reference() -> str:
     """Markdown: ``mcquad --help``, then each command's ``--help``, in the parser's order."""
     from mcquad.cli import build_parser
 
-    os.environ.setdefault("COLUMNS", "100")  # argparse wraps help text to the terminal's width
-    parser = build_parser()
-    sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
-    parts = ["## mcquad", "", "```text", parser.format_help().rstrip(), "```", ""]
-    for name, p in sub.choices.items():
-        parts += [f"## mcquad {name}", "", "```text", p.format_help().rstrip(), "```", ""]
+    before = os.environ.get("COLUMNS")
+    os.environ["COLUMNS"] = "90"  # argparse wraps to the terminal's width: here, the page's code width
+    try:
+        parser = build_parser()
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        parts = ["## mcquad", "", "```text", parser.format_help().rstrip(), "```", ""]
+        for name, p in sub.choices.items():
+            parts += [f"## mcquad {name}", "", "```text", p.format_help().rstrip(), "```", ""]
+    finally:
+        if before is None:
+            os.environ.pop("COLUMNS")
+        else:
+            os.environ["COLUMNS"] = before
     return "\n".join(parts)
 
 
