@@ -57,12 +57,16 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Tutorials:
+      - An expensive reward model: tutorials/expensive-reward.md
       - Reproduce Figures 1 and 2: tutorials/reproduce.md
       - A sweep on Dask or Ray: tutorials/cluster.md
   - Concepts: concepts.md
   - Methods: methods.md
   - Results:
+      - The paper and beyond: results.md
       - Figure 2's report: figure2-report.md
+  - Guarantees: guarantees.md
+  - Extending mcquad: extending.md
   - Reference:
       - Python API: api.md
       - Command line: cli.md

@@ -69,9 +69,9 @@ PAGES = sorted(p for p in DOCS.rglob("*.md") if any(True for _ in page_blocks(p)
 
 
 def test_the_docs_have_code_to_run():
-    assert len(PAGES) >= 4, PAGES
+    assert len(PAGES) >= 6, PAGES
     run = [b for p in PAGES for b in page_blocks(p) if b.skip is None]
-    assert len(run) >= 7
+    assert len(run) >= 9
 
 
 def test_skipped_blocks_say_why():

@@ -1,6 +1,6 @@
 """Engines give bit-identical results: serial, joblib (2 workers), Dask (2-worker local cluster), Ray.
 
-Also the README's cluster example, run for real on 127.0.0.1: a ``dask
+Also the cluster example of docs/tutorials/cluster.md, run for real on 127.0.0.1: a ``dask
 scheduler`` and a ``dask worker`` in subprocesses, and ``mcquad sweep
 --engine dask --address tcp://127.0.0.1:PORT`` joining them.
 """
@@ -131,7 +131,7 @@ def test_missing_engine_package_is_one_clear_error(engine, module, monkeypatch):
         run_jobs(abs, [1, 2], engine=engine, n_jobs=2, progress=False)
 
 
-# -- README cluster example, for real on localhost -----------------------------------------------
+# -- the cluster tutorial's example, for real on localhost ---------------------------------------
 
 def _free_port() -> int:
     with socket.socket() as s:
@@ -151,7 +151,7 @@ def _stop(proc: subprocess.Popen) -> None:
 
 @pytest.fixture(scope="module")
 def dask_address(tmp_path_factory):
-    """The README's cluster: ``dask scheduler`` and ``dask worker`` processes on 127.0.0.1."""
+    """The cluster tutorial's cluster: ``dask scheduler`` and ``dask worker`` processes on 127.0.0.1."""
     pytest.importorskip("distributed")
     from distributed import Client
 

@@ -1,4 +1,4 @@
-"""The README's "Extending mcquad": each snippet runs as printed, and what it adds works end to end
+"""The docs' "Extending mcquad" (docs/extending.md): each snippet runs as printed, and what it adds works end to end
 (the rule in the samplers against the built-in trapezoid, the sampler against ``fixed`` and a lazy
 source's count, both methods in a sweep, the env through ``check_batched_env`` and ``collect``)."""
 
@@ -16,7 +16,7 @@ from mcquad.experiments.runner import run_sweep
 from mcquad.experiments.spec import parse_spec
 
 ROOT = Path(__file__).resolve().parents[1]
-SECTION = (ROOT / "README.md").read_text().split("## Extending mcquad", 1)[1].split("\n## ", 1)[0]
+SECTION = (ROOT / "docs" / "extending.md").read_text().split("\n## Development", 1)[0]
 
 
 def _snippet(marker: str) -> dict:
@@ -24,7 +24,7 @@ def _snippet(marker: str) -> dict:
     (code,) = re.findall(rf"```python\n(# extending: {marker}\b.*?)```", SECTION, re.S)
     assert 10 <= len(code.strip().splitlines()) <= 40, marker
     ns = {"__name__": f"readme_{marker}"}
-    exec(compile(code, f"README.md ({marker})", "exec"), ns)
+    exec(compile(code, f"docs/extending.md ({marker})", "exec"), ns)
     return ns
 
 

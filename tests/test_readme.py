@@ -1,5 +1,5 @@
 """The README's promises: its Python example runs and says what it claims, its commands are the
-ones CI runs, and its Guarantees section names tests that exist."""
+ones CI runs, it stays a short front door, and the Guarantees page names tests that exist."""
 
 import re
 from pathlib import Path
@@ -54,8 +54,14 @@ def test_all_is_what_a_user_wants_and_test_docs_lint_are_their_own():
     assert any(r.startswith("mkdocs") for r in resolve("docs")) and any(r.startswith("ruff") for r in resolve("lint"))
 
 
+def test_readme_is_a_front_door():
+    assert len(README.splitlines()) <= 150
+    for link in re.findall(r"\]\(((?:docs|benchmarks)/[^)#]+)", README):  # its links into the site exist
+        assert (ROOT / link).exists(), link
+
+
 def test_guarantees_name_tests_that_exist():
-    section = README.split("## Guarantees", 1)[1].split("\n## ", 1)[0]
+    section = (ROOT / "docs" / "guarantees.md").read_text().split("## Promises", 1)[1]
     named = re.findall(r"`(test_\w+\.py)::(test_\w+)`", section)
     assert len(named) >= 20
     for name, test in named:
