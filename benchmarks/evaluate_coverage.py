@@ -91,6 +91,8 @@ def main():
             args.method,
             "--seed",
             str(k * 10**5),
+            "--value",
+            "integral",  # the full-grid value above is the time integral
             "--json",
         ]
         if args.method != "auto":

@@ -3,6 +3,8 @@
 import gymnasium
 import numpy as np
 import pytest
+
+import mcquad
 from scipy import stats
 
 from mcquad import quadrature as quad
@@ -59,7 +61,8 @@ def reference(method, budget, episodes_rewards, dt):
 
 
 def test_env_rewards_path_is_the_samplers_on_the_rollouts():
-    res = evaluate("Pendulum-v1", pd_policy, budget=500, method="uniform", param=4, horizon=H, seed=3)
+    res = evaluate("Pendulum-v1", pd_policy, budget=500, method="uniform", param=4, horizon=H, seed=3,
+                   value="integral")
     M = 500 // 11  # Uniform(4) on 41 samples observes 11
     rollouts = env_class("Pendulum-v1").rollout_batch(np.arange(3, 3 + M), pd_policy, horizon=H)
     want, _ = quad.uniform_many(rollouts, 4, dt=0.05)
@@ -73,7 +76,8 @@ def test_env_rewards_path_is_the_samplers_on_the_rollouts():
 
 def test_mcquad_env_uses_its_fast_simulator():
     kw = {"refine": 2, "reward": "smooth"}
-    res = evaluate("mcquad/CartPole-v0", "cartpole/drop", budget=300, method="global", param=9, env_kwargs=kw)
+    res = evaluate("mcquad/CartPole-v0", "cartpole/drop", budget=300, method="global", param=9, env_kwargs=kw,
+                   value="integral", seed=0)
     ts = collect(
         "mcquad/CartPole-v0",
         "cartpole/drop",
@@ -91,7 +95,8 @@ def test_lazy_reward_equals_the_array_path_and_counts_exactly(method):
     budget = 300
     fn = Counting()
     res = evaluate(
-        "Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method], reward=fn, horizon=H
+        "Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method], reward=fn, horizon=H,
+        value="integral", seed=0,
     )
     eps = env_class("Pendulum-v1").rollout_record(np.arange(res.n_trajectories + 1), pd_policy, horizon=H)
     arrays = [cost(e.obs, e.actions, e.next_obs) for e in eps]
@@ -108,14 +113,15 @@ def test_evaluations_equal_points_charged_within_budget(method):
     for budget in (57, 400):
         fn = Counting()
         res = evaluate(
-            "Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method], reward=fn, horizon=H
+            "Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method], reward=fn, horizon=H,
+            seed=0,
         )
         assert fn.evaluations == res.points_used <= budget, (method, budget)
         if res.n_trajectories:
             assert res.points_used >= res.n_points.sum()
         assert (
             evaluate(
-                "Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method], horizon=H
+                "Pendulum-v1", pd_policy, budget=budget, method=method, param=PARAMS[method], horizon=H, seed=0
             ).points_used
             <= budget
         )
@@ -126,15 +132,15 @@ def test_a_trajectory_that_does_not_fit():
     fn = Counting()
     # A tiny tol splits every interval, one level of the bisection per request: the third trajectory
     # gets some levels in before a request would pass the cap.
-    res = evaluate("Pendulum-v1", pd_policy, budget=100, method="adaptive", param=1e-12, reward=fn, horizon=H)
+    res = evaluate("Pendulum-v1", pd_policy, budget=100, method="adaptive", param=1e-12, reward=fn, horizon=H, seed=0)
     assert res.n_trajectories == 2 and list(res.n_points) == [H, H]
     assert 0 < res.points_dropped == fn.evaluations - 2 * H <= 100 - 2 * H
     # uniform's cost depends on the length only: it stops before the misfit, observing nothing of it.
     fn = Counting()
-    res = evaluate("Pendulum-v1", pd_policy, budget=100, method="uniform", param=1, reward=fn, horizon=H)
+    res = evaluate("Pendulum-v1", pd_policy, budget=100, method="uniform", param=1, reward=fn, horizon=H, seed=0)
     assert res.n_trajectories == 2 and res.points_dropped == 0 and fn.evaluations == 2 * H
     # the env's own rewards come with the simulation: the misfit costs nothing either way.
-    res = evaluate("Pendulum-v1", pd_policy, budget=100, method="adaptive", param=1e-12, horizon=H)
+    res = evaluate("Pendulum-v1", pd_policy, budget=100, method="adaptive", param=1e-12, horizon=H, seed=0)
     assert (res.n_trajectories, res.points_used, res.points_dropped) == (2, 2 * H, 0)
 
 
@@ -157,15 +163,15 @@ def test_env_reward_and_reward_fn_give_the_same_estimate(method):
     def make():
         return RewardFromObs(gymnasium.make("Pendulum-v1", max_episode_steps=H))
 
-    a = evaluate(make, pd_policy, budget=600, method=method, param=PARAMS[method])
-    b = evaluate(make, pd_policy, budget=600, method=method, param=PARAMS[method], reward=cost)
+    a = evaluate(make, pd_policy, budget=600, method=method, param=PARAMS[method], seed=0)
+    b = evaluate(make, pd_policy, budget=600, method=method, param=PARAMS[method], reward=cost, seed=0)
     np.testing.assert_array_equal(a.estimates, b.estimates)
     assert (a.method, a.param, a.n_trajectories) == (b.method, b.param, b.n_trajectories)
     assert a.points_used == b.points_used - b.points_dropped
 
 
 def test_auto_reports_its_choice_and_bias():
-    res = evaluate("Pendulum-v1", pd_policy, budget=2000, horizon=H)
+    res = evaluate("Pendulum-v1", pd_policy, budget=2000, horizon=H, seed=0)
     assert res.requested == "auto" and res.method in METHODS and res.method != "auto"
     assert np.isfinite(res.param) and np.isfinite(res.bias_estimate) and res.bias_se >= 0
     assert res.points_used <= 2000 and res.n_trajectories > 8
@@ -175,13 +181,14 @@ def test_single_observation_policy_and_factory_env():
     def single(obs, t=None):
         return np.clip([-8.0 * obs[1] - 2.0 * obs[2]], -2.0, 2.0)
 
-    a = evaluate("Pendulum-v1", single, budget=200, method="uniform", param=8, horizon=H)
+    a = evaluate("Pendulum-v1", single, budget=200, method="uniform", param=8, horizon=H, seed=0)
     b = evaluate(
         lambda: gymnasium.make("Pendulum-v1", max_episode_steps=H),
         pd_policy,
         budget=200,
         method="uniform",
         param=8,
+        seed=0,
     )
     np.testing.assert_allclose(a.estimates, b.estimates, rtol=1e-6)
 
@@ -189,7 +196,7 @@ def test_single_observation_policy_and_factory_env():
 def test_to_dict_is_json_ready():
     import json
 
-    res = evaluate("Pendulum-v1", pd_policy, budget=100, method="uniform", param=8, horizon=H)
+    res = evaluate("Pendulum-v1", pd_policy, budget=100, method="uniform", param=8, horizon=H, seed=0)
     d = json.loads(json.dumps(res.to_dict()))
     assert {"value", "ci_low", "ci_high", "n_trajectories", "points_used", "method", "param"} <= set(d)
     assert len(res.to_dict(arrays=True)["estimates"]) == res.n_trajectories
@@ -220,7 +227,7 @@ def test_bad_arguments_name_themselves(kw, match):
 
 
 def test_no_trajectory_fits():
-    res = evaluate("Pendulum-v1", pd_policy, budget=5, method="uniform", param=1, horizon=H)
+    res = evaluate("Pendulum-v1", pd_policy, budget=5, method="uniform", param=1, horizon=H, seed=0)
     assert res.n_trajectories == 0 and np.isnan(res.value) and res.points_used == 0
 
 
@@ -260,17 +267,21 @@ def test_cli_prints_the_estimate_and_json_on_the_last_line(user_module, capsys):
         "9",
         "--reward",
         "user_defs:reward",
-        "--env-kwargs",
+        "--env-kwarg",
         f"max_episode_steps={H}",
         "--seed",
         "4",
         "--json",
     ]
     assert main(argv) == 0
-    out = capsys.readouterr().out.strip().splitlines()
-    d = json.loads(out[-1])
+    captured = capsys.readouterr()
+    d = json.loads(captured.out)  # stdout is the JSON object alone
     assert d["method"] == "global" and d["param"] == 9 and d["points_used"] <= 300
-    assert "interval" in out[0] and "trajectories" in out[1]
+    err = captured.err.splitlines()
+    assert "interval" in err[0] and "trajectories" in err[1]
+    assert d["value_kind"] == "return" and d["seed"] == 4 and d["env_kwargs"] == {"max_episode_steps": H}
+    assert d["policy"] == f"{user_module}/user_defs.py:policy" and d["env"] == "Pendulum-v1"
+    assert d["version"] == mcquad.__version__ and "estimates" not in d
     import user_defs
 
     assert user_defs.N[0] == d["points_used"]
@@ -294,7 +305,9 @@ def test_cli_prints_the_estimate_and_json_on_the_last_line(user_module, capsys):
         (["--policy", "nope.py:policy"], "no file"),
         (["--reward", "user_defs:nope"], "no attribute"),
         (["--budget", "0"], "budget"),
-        (["--env-kwargs", "nope=1"], "env kwargs"),
+        (["--env-kwarg", "nope=1"], "env kwargs"),
+        (["--env-kwargs", "nope=1"], "env kwargs"),  # the old spelling still works
+        (["--value", "sum"], "invalid choice"),
     ],
 )
 def test_cli_bad_input_is_one_line(user_module, capsys, extra, match):
@@ -308,7 +321,8 @@ def test_cli_bad_input_is_one_line(user_module, capsys, extra, match):
 
 def test_env_instance_runs_its_episodes_one_after_another():
     a = evaluate(gymnasium.make("Pendulum-v1", max_episode_steps=H), pd_policy, budget=150, method="global",
-                 param=5, reward=cost)
-    b = evaluate("Pendulum-v1", pd_policy, budget=150, method="global", param=5, reward=cost, horizon=H)
+                 param=5, reward=cost, seed=0)
+    b = evaluate("Pendulum-v1", pd_policy, budget=150, method="global", param=5, reward=cost, horizon=H,
+                 seed=0)
     np.testing.assert_array_equal(a.estimates, b.estimates)
     assert a.env == "Pendulum-v1" and a.n_trajectories == 30

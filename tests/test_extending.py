@@ -118,7 +118,7 @@ def test_the_env_passes_the_checker_and_collects_its_own_rewards():
         mine = decay.rollout_batch(np.arange(3, 8), policy)
         assert ts.lengths.tolist() == [500] * 5 and ts.dt == 0.01  # through Gymnasium: the Env's dt
         assert all(np.array_equal(a, b) for a, b in zip(ts, mine))
-        res = mcquad.evaluate("my/Decay-v0", policy, budget=2000, seed=0)  # the budgeted estimate
+        res = mcquad.evaluate("my/Decay-v0", policy, budget=2000, seed=0, value="integral")  # budgeted
         v = q.full_many(collect("my/Decay-v0", policy, 300, seed0=10_000, progress=False), dt=0.01).mean()
         assert res.points_used <= 2000 and abs(res.value - v) < 2 * (res.ci_high - res.ci_low)
         # u = 0: x_k = x_0 (1 - dt)^k, so r_k = -x_0^2 (1 - dt)^(2k + 2)

@@ -7,7 +7,7 @@ Importing mcquad registers its Gymnasium environments under ``mcquad/``.
 :func:`mcquad.evaluate` estimates any policy's value in any Gymnasium env under a budget.
 """
 
-__version__ = "0.1.0"
+from .version import __version__
 
 from . import envs as _envs  # noqa: F401  (registers the mcquad/ Gymnasium ids)
 from .errors import DataError, InvalidArgument, McquadError, OutputExists

@@ -1,10 +1,13 @@
 """Evaluate a policy in an environment under an observation budget: :func:`evaluate`.
 
 Trajectory ``m`` is simulated from ``reset(seed=seed + m)`` (simulation is cheap; rewards are the
-cost).  A sampler (the ``method``) decides which time points of each trajectory are observed; each
-observed point costs one unit of the budget.  With ``reward=fn`` the rewards are computed only at
-those points: while simulating, each step's ``(obs, action, next_obs)`` is recorded, and ``fn``
-is called lazily on the batches of steps the sampler requests (through
+cost).  Its value is the return ``sum_k gamma**k r_k`` (``value="return"``, gamma per step, what a
+Gymnasium loop and SB3's ``evaluate_policy`` report) or the paper's time integral
+(``value="integral"``, gamma per unit of time); :mod:`mcquad.values` defines both and how a
+sampler's estimate becomes either.  A sampler (the ``method``) decides which time points of each
+trajectory are observed; each observed point costs one unit of the budget.  With ``reward=fn`` the
+rewards are computed only at those points: while simulating, each step's ``(obs, action,
+next_obs)`` is recorded, and ``fn`` is called lazily on the batches of steps the sampler requests (through
 :class:`mcquad.quadrature.sources.CallbackSource`, each step at most once).
 
 **Budget rule.**  Trajectories are taken in order m = 0, 1, 2, ...; the estimate uses the longest
@@ -95,15 +98,34 @@ class Evaluation:
     dt: float = 1.0
     gamma: float = 1.0
     env: str = ""
+    value_kind: str = "return"
+    env_kwargs: dict = field(default_factory=dict)
+    policy: str = ""
+    seed: int = 0
+    horizon: int | None = None
+    version: str = ""
 
     def to_dict(self, arrays: bool = False) -> dict:
-        """The fields as JSON-ready Python values (the arrays only when ``arrays``)."""
+        """The fields as JSON-ready Python values; with ``arrays`` also the per-trajectory
+        ``estimates``, ``points`` (points each observed) and ``seeds``."""
         d = asdict(self)
-        for k in ("estimates", "n_points", "seeds"):
-            d[k] = d[k].tolist() if arrays else None
-            if not arrays:
-                del d[k]
+        per = {"estimates": d.pop("estimates").tolist(), "points": d.pop("n_points").tolist(),
+               "seeds": d.pop("seeds").tolist()}
+        if arrays:
+            d.update(per)
+        d["env_kwargs"] = {k: _jsonable(v) for k, v in d["env_kwargs"].items()}
         return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+def _jsonable(v):
+    """``v`` if JSON can hold it, else its repr (an env kwarg may be any object)."""
+    import json
+
+    try:
+        json.dumps(v)
+        return v
+    except (TypeError, ValueError):
+        return repr(v)
 
 
 def student_t_interval(estimates, confidence: float) -> tuple[float, float]:
@@ -214,7 +236,27 @@ def _cost_bound(base, param, L: int, cache: dict, *, dt, gamma, options) -> tupl
     return L, False
 
 
-def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma):
+def _finisher(value_kind: str, gamma: float):
+    """``finish(values, n_points, source)``: a sampler's (S,) values as ``value_kind`` (:mod:`mcquad.values`).
+
+    ``source`` is what the sampler read: a list of (L,) reward arrays or a lazy source, whose cache
+    answers for the observed steps without new evaluations.
+    """
+    from .values import returns_from_arrays, returns_from_integrals
+
+    def finish(values, n_points, source):
+        if value_kind == "integral":
+            return np.asarray(values, np.float64)
+        if isinstance(source, list):
+            return returns_from_arrays(values, n_points, source, gamma)
+        return returns_from_integrals(
+            values, n_points, source.lengths,
+            lambda j, idx: source.values(np.full(len(idx), j, np.int64), np.asarray(idx, np.int64)), gamma)
+
+    return finish
+
+
+def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma, finish):
     """Observe trajectories until the budget rule stops: ``(estimates, n_points, seeds, dropped points)``.
 
     Trajectories go to the sampler in batches whose most possible points fit in what is left, so
@@ -245,7 +287,7 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma):
             return est, pts, seeds, int(src.n_evaluations)
         if n.sum() > remaining:  # the env's rewards: the cost is known before it is charged
             return est, pts, seeds, 0
-        est += v.tolist()
+        est += finish(v, n, src).tolist()
         pts += n.tolist()
         seeds += [s for s, _ in batch]
         remaining -= int(n.sum())
@@ -255,8 +297,8 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma):
 # -- auto ----------------------------------------------------------------------------------------
 
 
-def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng, n_pilot=8, max_pilots=64,
-          probes=4):
+def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng, finish, n_pilot=8,
+          max_pilots=64, probes=4):
     """Pilot, choose (mcquad.experiments.methods.auto.choose), spend: see :func:`evaluate`'s ``method="auto"``."""
     from .experiments.methods.auto import _surrogates, choose, noise_from_differences
     from .experiments.methods.per_start import GLOBAL, UNIFORM
@@ -284,7 +326,7 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng
             spent += src.n_evaluations
             return None, spent
         spent += src.n_evaluations
-        pvals.append(float(v[0]))
+        pvals.append(float(finish(v, n, src)[0]))
         pivs.append(np.array(sorted(src.first_seen), np.int64))
         full.append(src.dense(L))
     noise = noise_from_differences(d1, d2)
@@ -353,15 +395,41 @@ def _trajectory_dt(cls, env_kwargs) -> float:
     return float(getattr(cls, "trajectory_dt", lambda **kw: 1.0)(**env_kwargs))
 
 
-def _check(budget, gamma, confidence, seed):
+MAX_SEED = 2**63 - 1  # seed + m must stay a valid reset seed
+
+
+def _check(budget, gamma, confidence, seed, value):
+    from .values import check_value_kind
+
     if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 1:
         raise InvalidArgument(f"budget must be a positive integer, got {budget!r}")
     if not (isinstance(gamma, (int, float)) and 0 < gamma <= 1):
         raise InvalidArgument(f"gamma must be in (0, 1], got {gamma!r}")
     if not (isinstance(confidence, float) and 0 < confidence < 1):
         raise InvalidArgument(f"confidence must be a float in (0, 1), got {confidence!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InvalidArgument(f"seed must be a non-negative integer, got {seed!r}")
+    if seed is not None and (
+        isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED // 2
+    ):
+        raise InvalidArgument(f"seed must be None or an integer in [0, 2**62], got {seed!r}")
+    check_value_kind(value)
+
+
+def fresh_seed() -> int:
+    """A seed from the operating system's entropy, in [0, 2**31) (short enough to retype)."""
+    return int(np.random.SeedSequence().generate_state(1)[0] >> 1)
+
+
+def policy_name(policy) -> str:
+    """How ``policy`` is named in results: its spec, its ``name`` attribute, or its qualified name."""
+    if isinstance(policy, str):
+        return policy
+    name = getattr(policy, "name", None)
+    if isinstance(name, str):
+        return name
+    cls = policy if isinstance(policy, type) else type(policy)
+    if callable(policy) and hasattr(policy, "__qualname__"):
+        return f"{getattr(policy, '__module__', '?')}:{policy.__qualname__}"
+    return f"{cls.__module__}:{cls.__qualname__}"
 
 
 def evaluate(
@@ -372,9 +440,10 @@ def evaluate(
     method: str = "auto",
     param=None,
     reward=None,
+    value: str = "return",
     gamma: float = 1.0,
     dt: float | None = None,
-    seed: int = 0,
+    seed: int | None = None,
     confidence: float = 0.95,
     env_kwargs: dict | None = None,
     horizon: int | None = None,
@@ -395,17 +464,30 @@ def evaluate(
         the share of B its pilot may use, default 0.2); required except for auto.
     reward : None (the env's reward) or ``fn(obs (k, *obs_shape), action (k, *act_shape),
         next_obs (k, *obs_shape)) -> (k,)`` rewards, called only for observed steps.
-    gamma : discount per unit of time, weight ``gamma**(i*dt)``; dt : time per step when the env
-        has no ``unwrapped.dt`` (see :mod:`mcquad.envs.gymnasium_any`).
-    seed : trajectory m starts from ``reset(seed=seed + m)``.
+    value : ``"return"`` (default): ``sum_k gamma**k r_k`` with gamma per step, the number a
+        Gymnasium loop or SB3's ``evaluate_policy`` reports; ``"integral"``: the paper's
+        ``integral gamma**t r(t) dt`` with gamma per unit of time (:mod:`mcquad.values`).
+    gamma : the discount, per step (return) or per unit of time (integral).
+    dt : time per step when the env has no ``unwrapped.dt`` (see :mod:`mcquad.envs.gymnasium_any`);
+        it scales the integral only (and the time ``t`` a policy receives).
+    seed : trajectory m starts from ``reset(seed=seed + m)``; None (default) draws a fresh seed,
+        reported as ``Evaluation.seed``, so that passing it again reproduces the result.
     confidence : level of the Student-t interval.
     env_kwargs : keyword arguments of the env (``gymnasium.make(id, **env_kwargs)``).
     horizon : at most this many steps per trajectory (default: the env's own limit).
     options : extra options of the sampler (e.g. ``{"min_step": 2}`` for causal).
 
     Returns an :class:`Evaluation`; the module docstring states the budget rule and the interval.
+
+    Example::
+
+        res = mcquad.evaluate("Pendulum-v1", policy, budget=20_000, seed=0)
+        res.value, (res.ci_low, res.ci_high), res.value_kind   # a return, as a Gymnasium loop sums it
     """
-    _check(budget, gamma, confidence, seed)
+    _check(budget, gamma, confidence, seed, value)
+    if seed is None:
+        seed = fresh_seed()
+    seed = int(seed)
     if method not in METHODS:
         raise InvalidArgument(f"unknown method {method!r}; known: {', '.join(METHODS)}")
     if reward is not None and not callable(reward):
@@ -427,11 +509,16 @@ def evaluate(
         raise InvalidArgument(f"method {method!r}: param ({pname}) must be an integer, got {param!r}")
     opts = {**opts, **(options or {})}
     env_kwargs = dict(env_kwargs or {})
+    from .version import __version__
     from .policies import resolve
+    from .values import sampler_dt
 
+    name = policy_name(policy)
     policy = resolve(policy)
     cls, env_name = _resolve_env(env, dt, env_kwargs, reward is not None)
     step_dt = _trajectory_dt(cls, env_kwargs)
+    sdt = sampler_dt(value, step_dt)
+    finish = _finisher(value, float(gamma))
     stream = _Stream(cls, policy, env_kwargs, horizon, seed, reward)
     common = dict(
         budget=int(budget),
@@ -440,6 +527,12 @@ def evaluate(
         dt=step_dt,
         gamma=float(gamma),
         env=str(env_name),
+        value_kind=value,
+        env_kwargs=env_kwargs,
+        policy=name,
+        seed=seed,
+        horizon=horizon,
+        version=__version__,
     )
     spent, extra_est, extra_pts, extra_seeds = 0, [], [], []
     bias = bias_se = None
@@ -448,7 +541,7 @@ def evaluate(
         if not 0 < f < 1:
             raise InvalidArgument(f"auto's param (pilot_fraction) must be in (0, 1), got {param!r}")
         rng = np.random.default_rng(seed)
-        chosen, spent = _auto(stream, int(budget), f, dt=step_dt, gamma=float(gamma), rng=rng)
+        chosen, spent = _auto(stream, int(budget), f, dt=sdt, gamma=float(gamma), rng=rng, finish=finish)
         if chosen is None:
             return _result([], [], [], spent, "auto", f, spent, common)
         family, param, keep, bias, bias_se, pvals, pcounts, pseeds = chosen
@@ -459,19 +552,19 @@ def evaluate(
     sampler_param = param
     if method == "shared":
         base, sampler_param, spent, extra_est, extra_pts, extra_seeds = _shared(
-            stream, int(param), int(budget), opts, dt=step_dt, gamma=float(gamma)
+            stream, int(param), int(budget), opts, dt=sdt, gamma=float(gamma), finish=finish
         )
         if base is None:
             return _result([], [], [], spent, "shared", param, spent, common)
     est, pts, seeds, dropped = _spend(
-        stream, base, sampler_param, opts, int(budget) - spent, dt=step_dt, gamma=float(gamma)
+        stream, base, sampler_param, opts, int(budget) - spent, dt=sdt, gamma=float(gamma), finish=finish
     )
     used = spent + sum(pts) + dropped
     out = _result(extra_est + est, extra_pts + pts, extra_seeds + seeds, used, method, param, dropped, common)
     return replace(out, bias_estimate=bias, bias_se=bias_se)
 
 
-def _shared(stream, n, budget, opts, *, dt, gamma, pilot=4):
+def _shared(stream, n, budget, opts, *, dt, gamma, finish, pilot=4):
     """``shared``: a pilot of ``pilot`` trajectories by global adaptive within 2n points, whose pivots give
     one schedule of n points (:func:`mcquad.experiments.methods.shared.schedule_from_pilots`) for the rest."""
     from .experiments.methods.shared import schedule_from_pilots
@@ -487,7 +580,7 @@ def _shared(stream, n, budget, opts, *, dt, gamma, pilot=4):
         except BudgetExhausted:
             return None, n, spent + src.n_evaluations, [], [], []
         spent += int(k[0])
-        est.append(float(v[0]))
+        est.append(float(finish(v, k, src)[0]))
         pts.append(int(k[0]))
         seeds.append(seed)
         pivs.append(sorted(src.first_seen))

@@ -54,8 +54,12 @@ def register(sub) -> None:
                    help="independent budgeted trials (default: %(default)s)")
     p.add_argument("--seed", type=integer(0, INT64_MAX), default=0,
                    help="seed of the trials' draws of trajectories (default: %(default)s)")
+    p.add_argument("--value", choices=("return", "integral"), default="return",
+                   help="return: sum of gamma^k r_k over the samples, gamma per sample (default); "
+                   "integral: the paper's time integral, gamma per unit of time")
     p.add_argument("--gamma", type=float, default=1.0,
-                   help="discount per unit of the set's time, dt (default: %(default)s, undiscounted)")
+                   help="discount, per sample (return) or per unit of the set's time dt (integral) "
+                   "(default: %(default)s, undiscounted)")
     p.add_argument("--rule", default=None,
                    help=f"quadrature rule: {one_of(rule_names())} (default: trapezoid); not for learner1d")
     p.add_argument("--accept", default=None,
@@ -88,6 +92,7 @@ def _estimate(args) -> int:
     from ..estimator import budgeted_trials, trial_generators
     from ..experiments.methods import get_method
     from ..trajectories import TrajectorySet
+    from ..values import returns_from_arrays, sampler_dt
 
     method = get_method(args.method)
     if method.per_start is None:
@@ -100,13 +105,19 @@ def _estimate(args) -> int:
             raise InvalidArgument(f"--{k} does not apply to method {args.method!r} "
                                   f"(it takes {', '.join('--' + o for o in known) or 'no options'})")
     ts = TrajectorySet.load(args.data)
-    values, costs = method.per_start(ts, param, dt=ts.dt, gamma=args.gamma, **options)
-    truth = float(np.mean(quad.full_many(ts, dt=ts.dt, gamma=args.gamma)))
+    dt = sampler_dt(args.value, ts.dt)
+    values, costs = method.per_start(ts, param, dt=dt, gamma=args.gamma, **options)
+    full = quad.full_many(ts, dt=dt, gamma=args.gamma)
+    if args.value == "return":
+        values = returns_from_arrays(values, costs, ts, args.gamma)
+        full = returns_from_arrays(full, ts.lengths, ts, args.gamma)
+    truth = float(np.mean(full))
     tr = budgeted_trials(values, costs, args.budget,
                          trial_generators(args.trials, args.seed, str(args.data), args.method, args.param,
                                           args.budget))
     ok = tr.feasible
     err = np.abs(tr.estimate[ok] - truth)
+    print(f"value kind              {args.value}")
     print(f"true value (fine grid)  {truth:.6g}")
     print(f"points per trajectory   {costs.mean():.4g} (h_hat {quad.h_hat(ts.lengths, costs):.4g})")
     if ok.any():

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import argparse
 import json
+import sys
 
-from .common import parse_kwargs
+from .common import INT64_MAX, integer, parse_kwargs
 
 
 def register(sub) -> None:
@@ -26,7 +28,7 @@ def register(sub) -> None:
         "--method",
         default="auto",
         help="uniform, adaptive, global, causal, their -simpson variants, "
-        "adaptive-coarse, shared, learner1d or auto (default)",
+        "adaptive-coarse, shared, neighbour, learner1d or auto (default)",
     )
     p.add_argument(
         "--param",
@@ -41,51 +43,76 @@ def register(sub) -> None:
         help="reward fn(obs, action, next_obs) on batches, called only where observed "
         "(default: the env's reward)",
     )
-    p.add_argument("--env-kwargs", nargs="*", default=[], metavar="KEY=VALUE",
-                   help="env keyword arguments; VALUE is read as JSON when it parses (default: none)")
-    p.add_argument("--gamma", type=float, default=1.0, help="discount per unit of time (default 1)")
+    p.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
+                   help="an env keyword argument, repeated for more, as collect takes them; VALUE is read "
+                   "as JSON when it parses (default: none)")
+    # the old spelling, kept working but not advertised
+    p.add_argument("--env-kwargs", nargs="*", default=[], dest="env_kwargs_old", help=argparse.SUPPRESS)
+    p.add_argument("--value", choices=("return", "integral"), default="return",
+                   help="return: sum of gamma^k r_k, gamma per step, as a Gymnasium loop or SB3 sums it "
+                   "(default); integral: the paper's time integral, gamma per unit of time")
+    p.add_argument("--gamma", type=float, default=1.0,
+                   help="discount, per step (return) or per unit of time (integral) (default 1)")
     p.add_argument("--dt", type=float, default=None,
                    help="time per step (default: the env's unwrapped.dt, else 1 step)")
     p.add_argument("--horizon", type=int, default=None,
                    help="at most this many steps per trajectory (default: the env's time limit)")
-    p.add_argument("--seed", type=int, default=0,
-                   help="trajectory m starts from reset(seed=SEED+m) (default: %(default)s)")
+    p.add_argument("--seed", type=integer(0, INT64_MAX // 2), default=None,
+                   help="trajectory m starts from reset(seed=SEED+m) (default: a fresh seed, reported)")
     p.add_argument("--confidence", type=float, default=0.95, help="interval level (default 0.95)")
-    p.add_argument("--json", action="store_true", help="print the result as one JSON object on the last line")
+    p.add_argument("--json", action="store_true",
+                   help="print only one JSON object on stdout (everything else goes to stderr)")
+    p.add_argument("--per-trajectory", action="store_true",
+                   help="with --json: also each trajectory's estimate, points and seed")
     p.set_defaults(func=_evaluate)
 
 
 def _evaluate(args) -> int:
+    import contextlib
+
     from ..evaluate import evaluate
     from ..policies.loaders import load_attr
 
     reward = load_attr(args.reward, "reward") if args.reward else None
-    res = evaluate(
-        args.env,
-        args.policy,
-        budget=args.budget,
-        method=args.method,
-        param=args.param,
-        reward=reward,
-        gamma=args.gamma,
-        dt=args.dt,
-        seed=args.seed,
-        confidence=args.confidence,
-        env_kwargs=parse_kwargs(args.env_kwargs),
-        horizon=args.horizon,
-    )
+    # With --json, stdout carries the JSON object alone: whatever else prints (a policy's own
+    # prints included) goes to stderr.
+    to_stderr = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
+    with to_stderr:
+        res = evaluate(
+            args.env,
+            args.policy,
+            budget=args.budget,
+            method=args.method,
+            param=args.param,
+            reward=reward,
+            value=args.value,
+            gamma=args.gamma,
+            dt=args.dt,
+            seed=args.seed,
+            confidence=args.confidence,
+            env_kwargs=parse_kwargs(list(args.env_kwargs_old) + list(args.env_kwarg)),
+            horizon=args.horizon,
+        )
+    summary(res, sys.stderr if args.json else sys.stdout)
+    if args.json:
+        print(json.dumps(res.to_dict(arrays=args.per_trajectory)))
+    return 0
+
+
+def summary(res, file) -> None:
+    """The result in three lines of text (value and interval; trajectories and points; auto's bias)."""
     pct = round(100 * res.confidence)
     chosen = f"{res.method} {res.param:g}" + (" (chosen by auto)" if res.requested == "auto" else "")
+    kind = "return (gamma per step)" if res.value_kind == "return" else "integral (gamma per unit of time)"
     print(
-        f"{res.env}: value {res.value:.6g}, {pct}% interval [{res.ci_low:.6g}, {res.ci_high:.6g}] "
-        f"(Student t; excludes quadrature bias)"
+        f"{res.env}: {kind} {res.value:.6g}, {pct}% interval [{res.ci_low:.6g}, {res.ci_high:.6g}] "
+        f"(Student t; excludes quadrature bias)",
+        file=file,
     )
     print(
         f"{res.n_trajectories} trajectories, {res.points_used:,} of {res.budget:,} observations "
-        f"({res.points_per_trajectory:.1f} per trajectory), method {chosen}"
+        f"({res.points_per_trajectory:.1f} per trajectory), method {chosen}, seed {res.seed}",
+        file=file,
     )
     if res.bias_estimate is not None:
-        print(f"auto's bias estimate per trajectory: {res.bias_estimate:.3g} ± {res.bias_se:.2g}")
-    if args.json:
-        print(json.dumps(res.to_dict()))
-    return 0
+        print(f"auto's bias estimate per trajectory: {res.bias_estimate:.3g} ± {res.bias_se:.2g}", file=file)
