@@ -33,13 +33,16 @@ narrower than the bias.
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
 from . import quadrature as quad
-from .errors import BudgetExhausted, InvalidArgument
+from .errors import BudgetExhausted, InvalidArgument, McquadError
+from .policies.loaders import policy_name
+from .progress import progress_bar
 
 # name -> (parameter name, base sampler, its options)
 METHODS = {
@@ -171,18 +174,46 @@ class _Stream:
     """
 
     def __init__(self, cls, policy, env_kwargs, horizon, seed, reward, chunk=16):
+        from .envs.gymnasium_any import GymnasiumBatched
+
         self.cls, self.policy, self.kw, self.horizon = cls, policy, env_kwargs, horizon
         self.reward, self.next_seed, self.chunk = reward, int(seed), chunk
         self.buffer: list = []
+        self.simulated = 0
+        try:  # the most steps an episode may take, when the env says (None: unknown)
+            self.longest = cls.trajectory_steps(horizon, **env_kwargs)
+        except McquadError:
+            self.longest = None
+        # Gymnasium envs are built once, on the first chunk that needs them, and stepped again after
+        self.pool = [] if issubclass(cls, GymnasiumBatched) else None
+
+    bar = None
+
+    def charge(self, points: int) -> None:
+        """Show ``points`` more observations charged (and the trajectories simulated so far)."""
+        if self.bar is not None:
+            self.bar.update(points)
+            self.bar.set_postfix(trajectories=self.simulated, refresh=False)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+        if self.pool:
+            from .envs.gymnasium_any import close_pool
+
+            close_pool(self.pool)
 
     def peek(self, k: int) -> list:
         """The next ``k`` (seed, episode) pairs, simulating more when needed (not consumed)."""
         while len(self.buffer) < k:
-            seeds = np.arange(self.next_seed, self.next_seed + self.chunk, dtype=np.int64)
-            self.next_seed += self.chunk
-            self.chunk = min(2 * self.chunk, 256)
+            size = max(k - len(self.buffer), self.chunk)
+            seeds = np.arange(self.next_seed, self.next_seed + size, dtype=np.int64)
+            self.next_seed += size
             run = self.cls.rollout_batch if self.reward is None else self.cls.rollout_record
-            self.buffer.extend(zip(seeds.tolist(), run(seeds, self.policy, horizon=self.horizon, **self.kw)))
+            extra = {} if self.pool is None else {"pool": self.pool}
+            self.buffer.extend(zip(seeds.tolist(), run(seeds, self.policy, horizon=self.horizon, **extra,
+                                                       **self.kw)))
+            self.simulated += len(seeds)
         return self.buffer[:k]
 
     def take(self, k: int) -> list:
@@ -217,7 +248,19 @@ class _Stream:
 
         def values(traj, idx):
             flat = offsets[traj] + idx
-            return np.asarray(fn(obs[flat], act[flat], nxt[flat]), np.float64).reshape(-1)
+            try:
+                out = fn(obs[flat], act[flat], nxt[flat])
+            except McquadError:
+                raise
+            except Exception as e:
+                raise InvalidArgument(
+                    f"reward function {policy_name(fn)!r} raised {type(e).__name__} on {len(flat)} steps "
+                    f"(obs {obs[flat].shape}, actions {act[flat].shape}): {' '.join(str(e).split())}"
+                ) from None
+            try:
+                return np.asarray(out, np.float64).reshape(-1)
+            except (TypeError, ValueError) as e:
+                raise InvalidArgument(f"reward function {policy_name(fn)!r} must return numbers: {e}") from None
 
         return CallbackSource(np.diff(offsets), values, max_evaluations=int(cap))
 
@@ -264,11 +307,19 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma, 
     """
     est, pts, seeds, cache = [], [], [], {}
     kw = dict(dt=dt, gamma=gamma, options=options)
+    bounds = [0, 0]  # sum and count of the bounds seen: how many more trajectories the rest may buy
     while remaining > 0:
         batch, room = [], remaining
         while True:
+            if bounds[1]:  # simulate about what the budget can still buy, not more
+                stream.chunk = int(np.clip(math.ceil(room * bounds[1] / max(bounds[0], 1)), 1, 256))
+            elif stream.longest:  # none seen yet: what it buys if every episode runs to the limit
+                top, _ = _cost_bound(base, param, stream.longest, cache, **kw)
+                stream.chunk = int(np.clip(math.ceil(room / max(top, 1)), 1, stream.chunk))
             ((seed, ep),) = stream.peek(len(batch) + 1)[-1:]
             bound, exact = _cost_bound(base, param, len(ep), cache, **kw)
+            bounds[0] += bound
+            bounds[1] += 1
             if bound > room:
                 break
             batch.append((seed, ep))
@@ -288,6 +339,7 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma, 
         if n.sum() > remaining:  # the env's rewards: the cost is known before it is charged
             return est, pts, seeds, 0
         est += finish(v, n, src).tolist()
+        stream.charge(int(n.sum()))
         pts += n.tolist()
         seeds += [s for s, _ in batch]
         remaining -= int(n.sum())
@@ -419,19 +471,6 @@ def fresh_seed() -> int:
     return int(np.random.SeedSequence().generate_state(1)[0] >> 1)
 
 
-def policy_name(policy) -> str:
-    """How ``policy`` is named in results: its spec, its ``name`` attribute, or its qualified name."""
-    if isinstance(policy, str):
-        return policy
-    name = getattr(policy, "name", None)
-    if isinstance(name, str):
-        return name
-    cls = policy if isinstance(policy, type) else type(policy)
-    if callable(policy) and hasattr(policy, "__qualname__"):
-        return f"{getattr(policy, '__module__', '?')}:{policy.__qualname__}"
-    return f"{cls.__module__}:{cls.__qualname__}"
-
-
 def evaluate(
     env,
     policy,
@@ -448,6 +487,9 @@ def evaluate(
     env_kwargs: dict | None = None,
     horizon: int | None = None,
     options: dict | None = None,
+    batched: bool | None = None,
+    deterministic: bool = True,
+    progress: bool = False,
 ) -> Evaluation:
     """Estimate the value of ``policy`` in ``env`` from at most ``budget`` reward observations.
 
@@ -455,8 +497,9 @@ def evaluate(
     ----------
     env : an mcquad env id, any registered Gymnasium id, a ``gymnasium.Env`` or a factory of one.
     policy : a shipped policy name, a spec (``module:attr``, ``file.py:attr``, ``sb3:model.zip``,
-        ``onnx:policy.onnx``) or a callable ``policy(obs, t=None)`` (batched or single; see
-        :mod:`mcquad.policies.loaders`).
+        ``onnx:policy.onnx``), a callable ``policy(obs)`` / ``policy(obs, t)`` (batched or single,
+        with or without a keyword ``rng``), a Stable-Baselines3 model of any algorithm or a torch
+        ``nn.Module`` (see :mod:`mcquad.policies.loaders`).
     budget : B, observations the whole evaluation may charge (pilot included).
     method : one of :data:`METHODS` (``uniform``, ``adaptive``, ``global``, ``causal``, their
         ``-simpson`` / ``-coarse`` variants, ``shared``, ``neighbour``, ``learner1d``, ``auto``).
@@ -476,6 +519,11 @@ def evaluate(
     env_kwargs : keyword arguments of the env (``gymnasium.make(id, **env_kwargs)``).
     horizon : at most this many steps per trajectory (default: the env's own limit).
     options : extra options of the sampler (e.g. ``{"min_step": 2}`` for causal).
+    batched : whether the policy takes a batch of observations (default: its ``batched``
+        attribute, else decided by the shapes it returns).
+    deterministic : an SB3 model's deterministic actions (default), or sampled ones when False.
+    A policy with an ``rng`` keyword receives a ``numpy.random.Generator`` derived from ``seed``.
+    progress : show a progress bar (observations charged of the budget, trajectories simulated).
 
     Returns an :class:`Evaluation`; the module docstring states the budget rule and the interval.
 
@@ -510,58 +558,62 @@ def evaluate(
     opts = {**opts, **(options or {})}
     env_kwargs = dict(env_kwargs or {})
     from .version import __version__
-    from .policies import resolve
+    from .policies.loaders import wrap
     from .values import sampler_dt
 
-    name = policy_name(policy)
-    policy = resolve(policy)
+    policy = wrap(policy, batched=batched, deterministic=deterministic,
+                  rng=np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,))))
     cls, env_name = _resolve_env(env, dt, env_kwargs, reward is not None)
     step_dt = _trajectory_dt(cls, env_kwargs)
     sdt = sampler_dt(value, step_dt)
     finish = _finisher(value, float(gamma))
     stream = _Stream(cls, policy, env_kwargs, horizon, seed, reward)
-    common = dict(
-        budget=int(budget),
-        confidence=confidence,
-        requested=method,
-        dt=step_dt,
-        gamma=float(gamma),
-        env=str(env_name),
-        value_kind=value,
-        env_kwargs=env_kwargs,
-        policy=name,
-        seed=seed,
-        horizon=horizon,
-        version=__version__,
-    )
-    spent, extra_est, extra_pts, extra_seeds = 0, [], [], []
-    bias = bias_se = None
-    if method == "auto":
-        f = 0.2 if param is None else float(param)
-        if not 0 < f < 1:
-            raise InvalidArgument(f"auto's param (pilot_fraction) must be in (0, 1), got {param!r}")
-        rng = np.random.default_rng(seed)
-        chosen, spent = _auto(stream, int(budget), f, dt=sdt, gamma=float(gamma), rng=rng, finish=finish)
-        if chosen is None:
-            return _result([], [], [], spent, "auto", f, spent, common)
-        family, param, keep, bias, bias_se, pvals, pcounts, pseeds = chosen
-        method = family
-        pname, base, opts = METHODS[family]
-        if keep:
-            extra_est, extra_pts, extra_seeds = pvals, pcounts, pseeds
-    sampler_param = param
-    if method == "shared":
-        base, sampler_param, spent, extra_est, extra_pts, extra_seeds = _shared(
-            stream, int(param), int(budget), opts, dt=sdt, gamma=float(gamma), finish=finish
+    stream.bar = progress_bar(int(budget), "evaluate", enabled=progress, unit="obs")
+    with contextlib.closing(stream):
+        common = dict(
+            budget=int(budget),
+            confidence=confidence,
+            requested=method,
+            dt=step_dt,
+            gamma=float(gamma),
+            env=str(env_name),
+            value_kind=value,
+            env_kwargs=env_kwargs,
+            policy=policy.name,
+            seed=seed,
+            horizon=horizon,
+            version=__version__,
         )
-        if base is None:
-            return _result([], [], [], spent, "shared", param, spent, common)
-    est, pts, seeds, dropped = _spend(
-        stream, base, sampler_param, opts, int(budget) - spent, dt=sdt, gamma=float(gamma), finish=finish
-    )
-    used = spent + sum(pts) + dropped
-    out = _result(extra_est + est, extra_pts + pts, extra_seeds + seeds, used, method, param, dropped, common)
-    return replace(out, bias_estimate=bias, bias_se=bias_se)
+        spent, extra_est, extra_pts, extra_seeds = 0, [], [], []
+        bias = bias_se = None
+        if method == "auto":
+            f = 0.2 if param is None else float(param)
+            if not 0 < f < 1:
+                raise InvalidArgument(f"auto's param (pilot_fraction) must be in (0, 1), got {param!r}")
+            rng = np.random.default_rng(seed)
+            chosen, spent = _auto(stream, int(budget), f, dt=sdt, gamma=float(gamma), rng=rng, finish=finish)
+            stream.charge(spent)
+            if chosen is None:
+                return _result([], [], [], spent, "auto", f, spent, common)
+            family, param, keep, bias, bias_se, pvals, pcounts, pseeds = chosen
+            method = family
+            pname, base, opts = METHODS[family]
+            if keep:
+                extra_est, extra_pts, extra_seeds = pvals, pcounts, pseeds
+        sampler_param = param
+        if method == "shared":
+            base, sampler_param, spent, extra_est, extra_pts, extra_seeds = _shared(
+                stream, int(param), int(budget), opts, dt=sdt, gamma=float(gamma), finish=finish
+            )
+            stream.charge(spent)
+            if base is None:
+                return _result([], [], [], spent, "shared", param, spent, common)
+        est, pts, seeds, dropped = _spend(
+            stream, base, sampler_param, opts, int(budget) - spent, dt=sdt, gamma=float(gamma), finish=finish
+        )
+        used = spent + sum(pts) + dropped
+        out = _result(extra_est + est, extra_pts + pts, extra_seeds + seeds, used, method, param, dropped, common)
+        return replace(out, bias_estimate=bias, bias_se=bias_se)
 
 
 def _shared(stream, n, budget, opts, *, dt, gamma, finish, pilot=4):

@@ -59,6 +59,8 @@ def register(sub) -> None:
                    help="at most this many steps per trajectory (default: the env's time limit)")
     p.add_argument("--seed", type=integer(0, INT64_MAX // 2), default=None,
                    help="trajectory m starts from reset(seed=SEED+m) (default: a fresh seed, reported)")
+    p.add_argument("--stochastic", action="store_true",
+                   help="sample an SB3 model's actions (default: its deterministic ones)")
     p.add_argument("--confidence", type=float, default=0.95, help="interval level (default 0.95)")
     p.add_argument("--json", action="store_true",
                    help="print only one JSON object on stdout (everything else goes to stderr)")
@@ -92,6 +94,8 @@ def _evaluate(args) -> int:
             confidence=args.confidence,
             env_kwargs=parse_kwargs(list(args.env_kwargs_old) + list(args.env_kwarg)),
             horizon=args.horizon,
+            deterministic=not args.stochastic,
+            progress=not args.quiet,
         )
     summary(res, sys.stderr if args.json else sys.stdout)
     if args.json:

@@ -74,6 +74,8 @@ class GymnasiumBatched:
     horizon: int | None = None  # the env's max_episode_steps, when it has one
     _make: Callable = None
     _instance: gymnasium.Env | None = None
+    _vector = None  # a gymnasium.vector.VectorEnv whose sub-envs are the batch
+    _vector_limited = False  # its sub-envs truncate themselves
     _dt: float | None = None
 
     @classmethod
@@ -107,10 +109,15 @@ class GymnasiumBatched:
         if cache is None:
             cache = cls._dt_cache = {}
         if key not in cache:
-            env = cls._env(env_kwargs)
-            dt = getattr(env.unwrapped, "dt", None)
-            if env is not cls._instance:
-                env.close()
+            if cls._vector is not None:
+                if env_kwargs:
+                    raise InvalidArgument(f"env kwargs {sorted(env_kwargs)} cannot apply to a VectorEnv instance")
+                dt = _vector_dt(cls._vector)
+            else:
+                env = cls._env(env_kwargs)
+                dt = getattr(env.unwrapped, "dt", None)
+                if env is not cls._instance:
+                    env.close()
             if dt is None:
                 dt = cls._dt
             if dt is None:
@@ -142,18 +149,24 @@ class GymnasiumBatched:
 
     @classmethod
     def rollout_batch(
-        cls, seeds, policy, *, horizon: int | None = None, on_steps=None, **env_kwargs
+        cls, seeds, policy, *, horizon: int | None = None, on_steps=None, pool=None, **env_kwargs
     ) -> list[np.ndarray]:
-        """Per-step rewards ``(L_j,) float64`` of one episode per seed (the module docstring's rules)."""
-        return [e.rewards for e in cls._simulate(seeds, policy, horizon, on_steps, env_kwargs, record=False)]
+        """Per-step rewards ``(L_j,) float64`` of one episode per seed (the module docstring's rules).
+
+        pool : a list (empty at first) of the Envs this class built, stepped instead of new ones: it
+        grows to the chunk's size and stays open, so a caller running many chunks builds each Env
+        once (``evaluate`` does; :func:`close_pool` closes them).
+        """
+        eps = cls._simulate(seeds, policy, horizon, on_steps, env_kwargs, record=False, pool=pool)
+        return [e.rewards for e in eps]
 
     @classmethod
-    def rollout_record(cls, seeds, policy, *, horizon: int | None = None, **env_kwargs) -> list[Episode]:
+    def rollout_record(cls, seeds, policy, *, horizon: int | None = None, pool=None, **env_kwargs) -> list[Episode]:
         """Like :meth:`rollout_batch`, also keeping each step's ``(obs, action, next_obs)``: Episodes."""
-        return cls._simulate(seeds, policy, horizon, None, env_kwargs, record=True)
+        return cls._simulate(seeds, policy, horizon, None, env_kwargs, record=True, pool=pool)
 
     @classmethod
-    def _simulate(cls, seeds, policy, horizon, on_steps, env_kwargs, record) -> list[Episode]:
+    def _simulate(cls, seeds, policy, horizon, on_steps, env_kwargs, record, pool=None) -> list[Episode]:
         from ..policies import resolve
 
         seeds = np.asarray(seeds)
@@ -165,11 +178,18 @@ class GymnasiumBatched:
             raise InvalidArgument(f"horizon must be a positive integer, got {horizon!r}")
         dt = cls.fine_dt(**env_kwargs)
         policy = resolve(policy)
+        if cls._vector is not None:
+            return cls._vector_waves(seeds, policy, horizon, dt, on_steps, record)
         if cls._instance is not None:  # one Env: its episodes one after another
             out = []
             for s in seeds:
                 out += cls._lockstep([cls._instance], [int(s)], policy, horizon, dt, on_steps, record)
             return out
+        if pool is not None:
+            while len(pool) < len(seeds):
+                pool.append(cls._env(env_kwargs))
+            return cls._lockstep(pool[: len(seeds)], [int(s) for s in seeds], policy, horizon, dt, on_steps,
+                                 record)
         envs = [cls._env(env_kwargs) for _ in seeds]
         try:
             return cls._lockstep(envs, [int(s) for s in seeds], policy, horizon, dt, on_steps, record)
@@ -186,6 +206,9 @@ class GymnasiumBatched:
         if limit is None:
             spec_limit = getattr(envs[0].spec, "max_episode_steps", None) if envs[0].spec else None
             limit = spec_limit
+        if limit is None and time_limit(envs[0]) is None:
+            raise InvalidArgument(f"env {cls.env_id!r} has no time limit (no max_episode_steps, no TimeLimit "
+                                  "wrapper): pass horizon, the most steps an episode may take")
         obs = [np.asarray(env.reset(seed=s)[0]) for env, s in zip(envs, seeds)]
         if obs[0].dtype == object:
             raise InvalidArgument(
@@ -194,6 +217,7 @@ class GymnasiumBatched:
             )
         act_space = envs[0].action_space
         batched = as_batched(policy, np.stack(obs))
+        batched.check_spaces(envs[0].observation_space, act_space, cls.env_id)
         traces = [([], [], [], []) for _ in range(n)]  # obs, actions, next_obs, rewards
         flags = [(False, False)] * n
         alive = list(range(n))
@@ -222,20 +246,118 @@ class GymnasiumBatched:
                 on_steps(len(alive))
             alive = still
             k += 1
-        if limit is None and alive:
-            raise InvalidArgument(f"env {cls.env_id!r} sets no max_episode_steps; pass horizon")
+        return cls._episodes(traces, flags, record, limit)
+
+    @classmethod
+    def _episodes(cls, traces, flags, record, limit) -> list[Episode]:
         out = []
-        for j in range(n):
-            o, acts, nos, rs = traces[j]
+        for (o, acts, nos, rs), flag in zip(traces, flags):
             if not rs:
                 raise InvalidArgument(f"env {cls.env_id!r}: an episode of 0 steps (horizon {limit!r})")
             rewards = np.asarray(rs, dtype=np.float64)
             if record:
-                out.append(Episode(np.stack(o), np.stack(acts), np.stack(nos), rewards, *flags[j]))
+                out.append(Episode(np.stack(o), np.stack(acts), np.stack(nos), rewards, *flag))
             else:
                 empty = np.zeros((0,))
-                out.append(Episode(empty, empty, empty, rewards, *flags[j]))
+                out.append(Episode(empty, empty, empty, rewards, *flag))
         return out
+
+    @classmethod
+    def _vector_waves(cls, seeds, policy, horizon, dt, on_steps, record) -> list[Episode]:
+        """Episodes of a ``VectorEnv``: waves of ``num_envs`` seeds, ``reset(seed=[...])`` and one
+        ``step`` of all sub-envs per step; a sub-env's episode ends at its first termination or
+        truncation (what autoreset does after it is ignored); a short last wave pads its seeds.
+        (Sync and async vector envs then give the episodes of ``reset(seed=s)``; a natively
+        vectorised env that takes a single seed gets the wave's first, and its starts are its own.)"""
+        from ..policies.loaders import as_batched
+
+        venv = cls._vector
+        k = int(venv.num_envs)
+        limit = horizon if horizon is not None else cls.horizon
+        if limit is None and not cls._vector_limited:
+            raise InvalidArgument(f"vector env {cls.env_id!r} has no time limit its adapter can see: pass "
+                                  "horizon, the most steps an episode may take")
+        batched = as_batched(policy)
+        space = venv.single_action_space
+        batched.check_spaces(venv.single_observation_space, space, cls.env_id)
+        same_step = "SAME" in str(venv.metadata.get("autoreset_mode", "")).upper()
+        out = []
+        for start in range(0, len(seeds), k):
+            wave = [int(s) for s in seeds[start : start + k]]
+            n = len(wave)
+            try:
+                obs, _ = venv.reset(seed=wave + [wave[-1]] * (k - n))
+            except (gymnasium.error.Error, TypeError, ValueError, AssertionError):
+                # a natively vectorised env takes one seed: its sub-envs' starts are its own
+                obs, _ = venv.reset(seed=wave[0])
+            obs = np.asarray(obs)
+            traces = [([], [], [], []) for _ in range(n)]
+            flags = [(False, False)] * n
+            alive = np.zeros(k, bool)
+            alive[:n] = True
+            step = 0
+            while alive.any() and (limit is None or step < limit):
+                actions = _shape_actions(np.asarray(batched(obs, np.full(k, step * dt))), k, space, cls.env_id)
+                nxt, r, term, trunc, info = venv.step(actions)
+                nxt = np.asarray(nxt)
+                live = np.flatnonzero(alive)
+                for j in live.tolist():
+                    o, acts, nos, rs = traces[j]
+                    done = bool(term[j] or trunc[j])
+                    if record:
+                        o.append(obs[j])
+                        acts.append(actions[j])
+                        nos.append(np.asarray(info["final_obs"][j]) if same_step and done else nxt[j])
+                    rs.append(float(r[j]))
+                    if done:
+                        flags[j] = (bool(term[j]), bool(trunc[j]))
+                        alive[j] = False
+                if on_steps is not None:
+                    on_steps(len(live))
+                obs = nxt
+                step += 1
+            if not same_step and any(f != (False, False) for f in flags):
+                # A sub-env that ended autoresets on its next step, and not every VectorEnv forgets
+                # that at reset(): take that step now, so the next wave starts from its own seeds.
+                venv.step(_shape_actions(np.asarray(batched(obs, np.full(k, step * dt))), k, space, cls.env_id))
+            out += cls._episodes(traces, flags, record, limit)
+        return out
+
+
+def time_limit(env) -> int | None:
+    """The ``max_episode_steps`` of a TimeLimit wrapper around ``env`` (or of its spec), else None."""
+    e = env
+    while e is not None:
+        if isinstance(e, gymnasium.wrappers.TimeLimit):
+            return int(e._max_episode_steps)
+        spec = getattr(e, "spec", None)
+        if spec is not None and getattr(spec, "max_episode_steps", None):
+            return int(spec.max_episode_steps)
+        e = getattr(e, "env", None)
+    return None
+
+
+def _vector_dt(venv):
+    try:
+        dts = venv.get_attr("dt")
+    except Exception:  # a sub-env without dt: the adapter's dt, else 1
+        return None
+    return dts[0] if len(dts) else None
+
+
+def _vector_limit(venv) -> int | None:
+    spec = getattr(venv, "spec", None)
+    if spec is not None and getattr(spec, "max_episode_steps", None):
+        return int(spec.max_episode_steps)
+    envs = getattr(venv, "envs", None)  # SyncVectorEnv: its sub-envs are at hand
+    return time_limit(envs[0]) if envs else None
+
+
+def close_pool(pool) -> None:
+    """Close the Envs of a ``pool`` of :meth:`GymnasiumBatched.rollout_batch`."""
+    for env in pool:
+        env.close()
+    pool.clear()
 
 
 def _shape_actions(actions, n, space, env_id) -> np.ndarray:
@@ -282,6 +404,11 @@ def adapter(env, *, dt: float | None = None, name: str | None = None) -> type[Gy
             horizon=spec.max_episode_steps,
             _make=staticmethod(lambda **kw: gymnasium.make(env_id, **kw)),
         )
+    elif isinstance(env, gymnasium.vector.VectorEnv):
+        limit = _vector_limit(env)
+        spec = getattr(env, "spec", None)
+        attrs.update(env_id=name or (spec.id if spec else type(env).__name__), _vector=env, horizon=None,
+                     _vector_limited=limit is not None)
     elif isinstance(env, gymnasium.Env):
         spec = env.spec
         attrs.update(
@@ -293,7 +420,8 @@ def adapter(env, *, dt: float | None = None, name: str | None = None) -> type[Gy
         attrs.update(env_id=name or getattr(env, "__name__", type(env).__name__), _make=staticmethod(env))
     else:
         raise InvalidArgument(
-            f"env must be a Gymnasium id, a gymnasium.Env or a factory, got {type(env).__name__}"
+            f"env must be a Gymnasium id, a gymnasium.Env, a gymnasium.vector.VectorEnv or a factory, "
+            f"got {type(env).__name__}"
         )
     cls = type(f"Gymnasium[{attrs['env_id']}]", (GymnasiumBatched,), attrs)
     if isinstance(env, str) and dt is None:

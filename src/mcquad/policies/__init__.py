@@ -35,15 +35,16 @@ def available() -> list[str]:
     return sorted(_BUILTIN) + dau
 
 
-def load(name: str):
+def load(name: str, *, deterministic: bool = True):
     """The shipped policy called ``name`` (e.g. ``"cartpole/drop"``, ``"dau/Hopper"``), or the one a
-    :mod:`.loaders` spec names (``"mypkg.mod:policy"``, ``"sb3:model.zip"``, ...)."""
+    :mod:`.loaders` spec names (``"mypkg.mod:policy"``, ``"sb3:model.zip"``, ...); ``deterministic``
+    applies to ``sb3:`` models."""
     if not isinstance(name, str):
         raise InvalidArgument(f"policy name must be a string, got {type(name).__name__}")
     from .loaders import is_spec, load_spec
 
     if is_spec(name):
-        return load_spec(name)
+        return load_spec(name, deterministic=deterministic)
     if name in _BUILTIN:
         module, factory = _BUILTIN[name].split(":")
         return getattr(import_module(module), factory)()
@@ -97,5 +98,10 @@ def fingerprint(name: str) -> str | None:
 
 
 def resolve(policy):
-    """A policy callable from a name or a callable."""
-    return load(policy) if isinstance(policy, str) else policy
+    """A policy callable from a name or a callable (an SB3 model or a torch module is wrapped as
+    :func:`.loaders.wrap` does)."""
+    if isinstance(policy, str):
+        return load(policy)
+    from .loaders import _is_sb3, _is_torch_module, wrap
+
+    return wrap(policy) if _is_sb3(policy) or _is_torch_module(policy) else policy

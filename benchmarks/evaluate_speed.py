@@ -1,0 +1,80 @@
+"""`mcquad.evaluate` with every step observed vs a plain Gymnasium loop over the same trajectories.
+
+Both simulate the episodes from ``reset(seed=s)`` for the same seeds with the same NumPy policy: the
+loop one Env, one step and one policy call at a time (what a user writes); evaluate through its
+Gymnasium adapter (Envs built once and reused, the policy called on the batch of running episodes),
+observing every step (``uniform``, h = 1, budget = the loop's steps).  Rounds alternate the two; the
+script prints each subject's best wall time, the speed ratio (loop time / evaluate time: above 1,
+evaluate is faster) and checks that both give the same returns.
+
+    python benchmarks/evaluate_speed.py [--envs InvertedPendulum-v5 Pendulum-v1] [--trajectories 60]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+
+import gymnasium
+import numpy as np
+
+import mcquad
+
+# Linear state feedback: stabilises the pole of InvertedPendulum-v5, swings Pendulum-v1.
+GAINS = {"InvertedPendulum-v5": np.array([[1.0, 8.0, 0.8, 1.2]]), "Pendulum-v1": np.array([[0.0, -8.0, -2.0]])}
+
+
+def make_policy(env_id):
+    k = GAINS[env_id]
+
+    def policy(obs, t=None):  # (n, obs_dim) -> (n, 1)
+        return np.clip(np.asarray(obs, np.float64) @ k.T, -2.0, 2.0)
+
+    return policy
+
+
+def plain_loop(env_id, policy, seeds):
+    env = gymnasium.make(env_id)
+    returns, steps = [], 0
+    for s in seeds:
+        obs, _ = env.reset(seed=int(s))
+        total, done = 0.0, False
+        while not done:
+            obs, r, term, trunc, _ = env.step(policy(obs[None])[0])
+            total += float(r)
+            steps += 1
+            done = term or trunc
+        returns.append(total)
+    env.close()
+    return np.array(returns), steps
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--envs", nargs="*", default=list(GAINS))
+    ap.add_argument("--trajectories", type=int, default=60)
+    ap.add_argument("--rounds", type=int, default=3)
+    args = ap.parse_args()
+    print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; best of {args.rounds} rounds")
+    print(f"{'env':22s} {'traj':>5s} {'steps':>7s} {'loop s':>8s} {'evaluate s':>11s} {'speed ratio':>12s}  "
+          "same returns")
+    seeds = np.arange(args.trajectories)
+    for env_id in args.envs:
+        policy = make_policy(env_id)
+        want, steps = plain_loop(env_id, policy, seeds)  # warm-up, and the budget
+        t_loop, t_eval = [], []
+        for _ in range(args.rounds):
+            t0 = time.perf_counter()
+            plain_loop(env_id, policy, seeds)
+            t_loop.append(time.perf_counter() - t0)
+            t0 = time.perf_counter()
+            res = mcquad.evaluate(env_id, policy, budget=steps, method="uniform", param=1, seed=0)
+            t_eval.append(time.perf_counter() - t0)
+        same = res.n_trajectories == len(seeds) and np.allclose(res.estimates, want, rtol=1e-9, atol=1e-9)
+        lo, ev = min(t_loop), min(t_eval)
+        print(f"{env_id:22s} {len(seeds):5d} {steps:7,d} {lo:8.3f} {ev:11.3f} {lo / ev:11.2f}x  {same}")
+
+
+if __name__ == "__main__":
+    main()
