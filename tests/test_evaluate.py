@@ -277,8 +277,8 @@ def test_cli_prints_the_estimate_and_json_on_the_last_line(user_module, capsys):
     captured = capsys.readouterr()
     d = json.loads(captured.out)  # stdout is the JSON object alone
     assert d["method"] == "global" and d["param"] == 9 and d["points_used"] <= 300
-    err = captured.err.splitlines()
-    assert "interval" in err[0] and "trajectories" in err[1]
+    err = captured.err  # the summary (and the progress bar) went to stderr
+    assert "return (gamma per step)" in err and "% interval [" in err and " trajectories, " in err
     assert d["value_kind"] == "return" and d["seed"] == 4 and d["env_kwargs"] == {"max_episode_steps": H}
     assert d["policy"] == f"{user_module}/user_defs.py:policy" and d["env"] == "Pendulum-v1"
     assert d["version"] == mcquad.__version__ and "estimates" not in d
