@@ -5,7 +5,7 @@ loop one Env, one step and one policy call at a time (what a user writes); evalu
 Gymnasium adapter (Envs built once and reused, the policy called on the batch of running episodes),
 observing every step (``uniform``, h = 1, budget = the loop's steps).  Rounds alternate the two; the
 script prints each subject's best wall time, the speed ratio (loop time / evaluate time: above 1,
-evaluate is faster) and checks that both give the same returns.
+evaluate is faster) and checks that both give the same returns (to a relative 1e-6).
 
     python benchmarks/evaluate_speed.py [--envs InvertedPendulum-v5 Pendulum-v1] [--trajectories 60]
 """
@@ -71,7 +71,8 @@ def main() -> None:
             t0 = time.perf_counter()
             res = mcquad.evaluate(env_id, policy, budget=steps, method="uniform", param=1, seed=0)
             t_eval.append(time.perf_counter() - t0)
-        same = res.n_trajectories == len(seeds) and np.allclose(res.estimates, want, rtol=1e-9, atol=1e-9)
+        # to 1e-6: the policy's products on a batch and on one row may differ in their last bits
+        same = res.n_trajectories == len(seeds) and np.allclose(res.estimates, want, rtol=1e-6, atol=1e-9)
         lo, ev = min(t_loop), min(t_eval)
         print(f"{env_id:22s} {len(seeds):5d} {steps:7,d} {lo:8.3f} {ev:11.3f} {lo / ev:11.2f}x  {same}")
 
