@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 
@@ -46,8 +45,8 @@ def register(sub) -> None:
     p.add_argument("--env-kwarg", action="append", default=[], metavar="KEY=VALUE",
                    help="an env keyword argument, repeated for more, as collect takes them; VALUE is read "
                    "as JSON when it parses (default: none)")
-    # the old spelling, kept working but not advertised
-    p.add_argument("--env-kwargs", nargs="*", default=[], dest="env_kwargs_old", help=argparse.SUPPRESS)
+    p.add_argument("--env-kwargs", nargs="*", default=[], dest="env_kwargs_old", metavar="KEY=VALUE",
+                   help="the older spelling: several KEY=VALUE after one flag (default: none)")
     p.add_argument("--value", choices=("return", "integral"), default="return",
                    help="return: sum of gamma^k r_k, gamma per step, as a Gymnasium loop or SB3 sums it "
                    "(default); integral: the paper's time integral, gamma per unit of time")
