@@ -558,10 +558,14 @@ def evaluate(
     opts = {**opts, **(options or {})}
     env_kwargs = dict(env_kwargs or {})
     from .version import __version__
+    from .policies import load
     from .policies.loaders import wrap
     from .values import sampler_dt
 
-    policy = wrap(policy, batched=batched, deterministic=deterministic,
+    name = policy_name(policy)
+    if isinstance(policy, str):
+        policy = load(policy, deterministic=deterministic)
+    policy = wrap(policy, name=name, batched=batched, deterministic=deterministic,
                   rng=np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,))))
     cls, env_name = _resolve_env(env, dt, env_kwargs, reward is not None)
     step_dt = _trajectory_dt(cls, env_kwargs)

@@ -325,7 +325,11 @@ class GymnasiumBatched:
 
 
 def time_limit(env) -> int | None:
-    """The ``max_episode_steps`` of a TimeLimit wrapper around ``env`` (or of its spec), else None."""
+    """The ``max_episode_steps`` of a TimeLimit wrapper around ``env`` (or of its spec), or the
+    ``horizon`` an mcquad env class declares (it ends its episodes itself), else None."""
+    own = getattr(getattr(env, "unwrapped", None), "horizon", None)
+    if isinstance(own, (int, np.integer)) and own > 0:
+        return int(own)
     e = env
     while e is not None:
         if isinstance(e, gymnasium.wrappers.TimeLimit):

@@ -330,22 +330,23 @@ class Policy:
         return f"Policy({self.name!r}, batched={self.batched})"
 
 
-def wrap(policy, *, batched: bool | None = None, deterministic: bool = True, rng=None) -> Policy:
-    """``policy`` as a :class:`Policy`: a name or spec, a callable, an SB3 model or a torch module.
+def wrap(policy, *, batched: bool | None = None, deterministic: bool = True, rng=None,
+         name: str | None = None) -> Policy:
+    """``policy`` as a :class:`Policy`: a callable, an SB3 model or a torch module (a name or spec is
+    loaded first, by :func:`mcquad.policies.load`).
 
     batched : overrides the policy's own ``batched`` attribute and the detection by shapes.
     deterministic : an SB3 model's deterministic actions (default) or sampled ones.
     rng : the generator a policy with an ``rng`` keyword receives (default: seeded 0).
+    name : how results and errors name it (default: :func:`policy_name`).
     """
     if batched is not None and not isinstance(batched, bool):
         raise InvalidArgument(f"batched must be True, False or None, got {batched!r}")
     if not isinstance(deterministic, bool):
         raise InvalidArgument(f"deterministic must be True or False, got {deterministic!r}")
-    name = policy_name(policy)
+    name = name or policy_name(policy)
     if isinstance(policy, str):
-        from . import load
-
-        policy = load(policy, deterministic=deterministic)
+        raise InvalidArgument(f"policy {policy!r}: load a name or spec with mcquad.policies.load first")
     if isinstance(policy, Policy):
         out = Policy(policy.fn, policy.name, batched=policy.batched, rng=rng if rng is not None else policy.rng,
                      observation_space=policy.observation_space, action_space=policy.action_space)
