@@ -283,3 +283,15 @@ def test_growing_n_starts_keeps_earlier_trajectories(name):
     np.testing.assert_array_equal(large[9], alone[0])
     for i in range(3):
         np.testing.assert_array_equal(large[9 + i], small[i])
+
+
+def test_a_start_alone_equals_itself_in_either_lane_of_a_large_batch():
+    # 66 starts run as two lanes of 33; starts 11 and 40 sit in different lanes, at other
+    # positions within the policy's row blocks than alone
+    from mcquad.collect import collect
+
+    _shipped("Ant")
+    kw = dict(horizon=1500, engine="serial", progress=False)
+    batch = collect("mcquad/Ant-v0", "dau/Ant", 66, seed0=0, chunk_size=66, **kw)
+    for s in (11, 40):
+        np.testing.assert_array_equal(batch[s], collect("mcquad/Ant-v0", "dau/Ant", 1, seed0=s, **kw)[0])

@@ -359,8 +359,11 @@ class InvertedDoublePendulumEnv(_FineMujoco, _IDPV5):
         x, y = v["site_xpos"][:, 0, 0], v["site_xpos"][:, 0, 2]
         terminated = y <= 1
         v1, v2 = v["qvel"][:, 1], v["qvel"][:, 2]
-        dist_penalty = 0.01 * x**2 + (y - 2) ** 2
-        vel_penalty = 1e-3 * v1**2 + 5e-3 * v2**2
+        # v5 squares np.float64 scalars with **, i.e. by pow(), which differs from x * x (NumPy's
+        # ** 2 on arrays) in the last bit for about 1 value in 1,000; np.float_power rounds as pow()
+        sq = np.float_power
+        dist_penalty = 0.01 * sq(x, 2) + sq(y - 2, 2)
+        vel_penalty = 1e-3 * sq(v1, 2) + 5e-3 * sq(v2, 2)
         alive_bonus = env._healthy_reward * ~terminated
         return alive_bonus - dist_penalty - vel_penalty, terminated
 
