@@ -153,4 +153,31 @@ def test_estimate_and_plot_run_with_quiet(data, tmp_path, capsys):
     argv = ["estimate", str(data / "good"), "--param", "1", "--budget", "500", "--trials", "3", "--quiet"]
     assert main(argv) == 0
     assert main(["plot", str(tmp_path), "--quiet"]) == 2  # parsed; refused only for holding no sweep
-    assert "no finished sweep" in capsys.readouterr().err
+    assert "not a sweep output of mcquad.s" in capsys.readouterr().err
+
+
+USER_CODE = '''
+import numpy as np
+
+def nan_policy(obs, t=None):
+    return np.full(np.shape(obs)[:-1] + (1,), np.nan)
+
+def raising_policy(obs, t=None):
+    raise RuntimeError("the policy exploded")
+'''
+
+
+@pytest.mark.parametrize("env", ["mcquad/CartPole-v0", "Pendulum-v1"])
+@pytest.mark.parametrize("fn, says", [("nan_policy", "non-finite action (nan)"),
+                                      ("raising_policy", "raised RuntimeError: the policy exploded")])
+def test_a_failing_policy_is_one_line_naming_it_and_writes_nothing(tmp_path, capsys, env, fn, says):
+    (tmp_path / "mine.py").write_text(USER_CODE)
+    argv = ["collect", env, "--policy", f"{tmp_path / 'mine.py'}:{fn}", "--n-starts", "2", "--horizon", "20",
+            "--engine", "serial", "--quiet", "--out", str(tmp_path / "set")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err and fn in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["mine.py"]  # no set, no .partial, no lock
+    assert main(argv + ["--traceback"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("Traceback") == (fn == "raising_policy") and says in err.splitlines()[-1]

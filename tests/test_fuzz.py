@@ -33,7 +33,7 @@ from hypothesis.extra import numpy as hnp  # noqa: E402
 from mcquad import quadrature as q  # noqa: E402
 from mcquad.errors import DataError, InvalidArgument  # noqa: E402
 from mcquad.testing.specs import cartpole_sweep  # noqa: E402
-from mcquad.trajectories import TrajectorySet  # noqa: E402
+from mcquad.trajectories import TrajectorySet, seal_meta  # noqa: E402
 
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow],
                 database=None)
@@ -265,6 +265,9 @@ damage = st.one_of(
     st.tuples(st.just("meta"), st.sampled_from(["format", "format_version", "sha256", "dt", "n_trajectories",
                                                 "dtype", "env_id"]), _json_values()),
     st.tuples(st.just("metajson"), _json_values()),
+    # a key edited and the metadata checksum fixed, so only the schema stands in the way
+    st.tuples(st.just("sealed"), st.sampled_from(["format_version", "sha256", "dt", "n_trajectories", "dtype"]),
+              _json_values()),
     # a valid .npy of another shape/dtype, with its checksum fixed, so only its content is wrong
     st.tuples(st.just("array"), st.sampled_from(FILES[:3]),
               hnp.arrays(st.sampled_from([np.float64, np.float32, np.int64, np.int8, np.bool_, np.complex64]),
@@ -302,6 +305,10 @@ def _apply1(root: Path, d) -> None:
         meta = json.loads((root / "meta.json").read_text())
         meta[args[0]] = args[1]
         (root / "meta.json").write_text(json.dumps(meta))
+    elif kind == "sealed":
+        meta = json.loads((root / "meta.json").read_text())
+        meta[args[0]] = args[1]
+        (root / "meta.json").write_text(json.dumps(seal_meta(meta)))
     elif kind == "metajson":
         (root / "meta.json").write_text(json.dumps(args[0]))
     elif kind == "array":
@@ -310,7 +317,7 @@ def _apply1(root: Path, d) -> None:
         np.save(root / args[0], args[1], allow_pickle=False)
         meta = json.loads((root / "meta.json").read_text())
         meta["sha256"][args[0][:-4]] = hashlib.sha256((root / args[0]).read_bytes()).hexdigest()
-        (root / "meta.json").write_text(json.dumps(meta))
+        (root / "meta.json").write_text(json.dumps(seal_meta(meta)))
 
 
 @pytest.fixture(scope="module")

@@ -21,9 +21,9 @@ from mcquad.collect import collect
 from mcquad.errors import DataError, InvalidArgument, OutputExists
 from mcquad.experiments.runner import locked, run_sweep
 from mcquad.experiments.spec import load_spec
-from mcquad.outputs import inside
+from mcquad.outputs import inside, mark
 from mcquad.testing.specs import cartpole_sweep
-from mcquad.trajectories import FORMAT_VERSION, TrajectorySet
+from mcquad.trajectories import FORMAT_VERSION, TrajectorySet, seal_meta
 
 MCQUAD = str(Path(sys.executable).parent / "mcquad")
 
@@ -53,7 +53,7 @@ def _rewrite_array(path: Path, name: str, arr) -> None:
     np.save(path / f"{name}.npy", arr, allow_pickle=True)
     meta = _meta(path)
     meta["sha256"][name] = hashlib.sha256((path / f"{name}.npy").read_bytes()).hexdigest()
-    (path / "meta.json").write_text(json.dumps(meta))
+    (path / "meta.json").write_text(json.dumps(seal_meta(meta)))
 
 
 # -- damaged sets -------------------------------------------------------------------------------
@@ -122,6 +122,7 @@ def test_corrupt_partial_chunk_is_a_data_error(tmp_path):
 
     spec = collection_spec(SMALL["env_id"], SMALL["policy"], SMALL["n_starts"], env_kwargs=SMALL["env_kwargs"])
     (partial / "spec.json").write_text(json.dumps(spec))
+    mark(partial, "partial")
     (partial / "chunk-00000-2.npz").write_bytes(b"PK\x03\x04 not really a zip")
     with pytest.raises(DataError, match="chunk-00000-2.npz"):
         collect(**SMALL, out=out)
@@ -448,3 +449,183 @@ def test_collected_data_record_the_git_revision(tmp_path):
 
     ts = collect(**SMALL, out=tmp_path / "set")
     assert "git_revision" in ts.meta and ts.meta["git_revision"] == git_revision()
+
+
+# -- ownership by marker only ---------------------------------------------------------------------
+
+def _user_sweep_lookalike(d: Path) -> None:
+    """A directory of a user's that holds the names a sweep writes, without mcquad's marker."""
+    (d / "parts").mkdir(parents=True)
+    (d / "parts" / "mine.txt").write_text("precious")
+    (d / "run.json").write_text("{}")
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_a_directory_is_mcquads_by_its_marker_not_by_its_file_names(specs, tmp_path, capsys, force):
+    out = tmp_path / "mine"
+    _user_sweep_lookalike(out)
+    before = _tree(tmp_path)
+    assert main(["sweep", str(specs[0]), "--out", str(out), "--engine", "serial", "--quiet"] + ["--force"] * force) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "holds no mcquad run" in err
+    assert _tree(tmp_path) == before
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_collect_never_removes_an_unmarked_partial_sibling(tmp_path, capsys, force):
+    partial = tmp_path / "set.partial"
+    partial.mkdir()
+    (partial / "spec.json").write_text('{"a": 1}')
+    (partial / "keep.txt").write_text("precious")
+    before = _tree(tmp_path)
+    assert main(COLLECT_ARGV + [str(tmp_path / "set")] + ["--force"] * force) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "set.partial" in err and "no .mcquad marker" in err
+    assert _tree(tmp_path) == before
+
+
+def test_a_users_file_inside_mcquads_partial_survives_the_collection(tmp_path):
+    out = tmp_path / "set"
+    partial = tmp_path / "set.partial"
+    partial.mkdir()
+    mark(partial, "partial")
+    (partial / "notes.txt").write_text("precious")
+    assert len(collect(**SMALL, out=out)) == 4
+    assert sorted(p.name for p in partial.iterdir()) == [".mcquad", "notes.txt"]  # chunks gone, the note kept
+
+
+@pytest.mark.parametrize("force", [False, True])
+def test_force_never_removes_a_users_file_inside_an_mcquad_set(tmp_path, capsys, force):
+    out = tmp_path / "set"
+    collect(**SMALL, out=out)
+    (out / "notes.txt").write_text("precious")
+    before = _tree(tmp_path)
+    assert main(COLLECT_ARGV + [str(out)] + ["--force"] * force) == 2  # another spec: a replacement
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and ("notes.txt" in err if force else "--force" in err)
+    assert _tree(tmp_path) == before
+
+
+def test_plot_writes_only_into_a_marked_sweep_and_never_over_a_users_file(run_a, tmp_path, capsys):
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    for name in ("results.parquet", "manifest.json"):
+        shutil.copy(run_a[0] / name, mine)
+    (mine / "report.md").write_text("precious")
+    before = _tree(tmp_path)
+    assert main(["plot", str(mine), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not a sweep output of mcquad's" in err
+    assert _tree(tmp_path) == before
+
+    out = _copy_run(run_a, tmp_path)
+    (out / "summary.csv").write_text("precious")  # in mcquad's sweep, but not recorded as mcquad's
+    assert main(["plot", str(out), "--quiet"]) == 2
+    assert "summary.csv" in capsys.readouterr().err and (out / "summary.csv").read_text() == "precious"
+    (out / "summary.csv").unlink()
+    assert main(["plot", str(out), "--quiet"]) == 0 and main(["plot", str(out), "--quiet"]) == 0  # its own: rewritten
+
+
+@pytest.mark.parametrize("content", [b"my notes", b"mcquad lock\nand more"])
+def test_a_lock_file_mcquad_did_not_write_is_left_alone(tmp_path, capsys, content):
+    lock_file = tmp_path / ".set.mcquad-lock"
+    lock_file.write_bytes(content)
+    assert main(COLLECT_ARGV + [str(tmp_path / "set")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "lock file" in err and "did not write" in err
+    assert lock_file.read_bytes() == content and not (tmp_path / "set").exists()
+
+
+@pytest.mark.parametrize("out", [".", "/"])
+def test_dot_and_root_as_output_are_one_line(tmp_path, capsys, monkeypatch, specs, out):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "thesis.tex").write_text("precious")
+    before = _tree(tmp_path)
+    for argv in (COLLECT_ARGV + [out], ["sweep", str(specs[0]), "--quiet", "--engine", "serial", "--out", out]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1, err
+    assert _tree(tmp_path) == before
+
+
+def test_collect_into_an_empty_current_directory(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(COLLECT_ARGV + ["."]) == 0
+    assert len(TrajectorySet.load(tmp_path)) == 2
+    assert sorted(p.name for p in tmp_path.parent.iterdir() if p.name.startswith(tmp_path.name)) == [tmp_path.name]
+
+
+# -- metadata that cannot lie ---------------------------------------------------------------------
+
+def test_hand_edited_meta_fails_its_checksum(saved, capsys):
+    meta = _meta(saved)
+    meta["dt"] = 1000.0  # would scale every value by 1000
+    (saved / "meta.json").write_text(json.dumps(meta))
+    with pytest.raises(DataError, match="checksum mismatch for .*meta.json"):
+        TrajectorySet.load(saved)
+    with pytest.raises(DataError, match="meta.json"):
+        TrajectorySet.load(saved, verify=False)  # the metadata's own checksum is always checked
+    assert main(["estimate", str(saved), "--method", "uniform", "--param", "1", "--budget", "50",
+                 "--trials", "2"]) == 2
+    assert "meta.json" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("key, value, match", [
+    ("format_version", True, "format version"), ("format_version", 2.0, "format version"),
+    ("n_trajectories", -4, "n_trajectories"), ("n_trajectories", 5, "says 5 trajectories"),
+    ("n_trajectories", True, "n_trajectories"), ("dt", True, "dt must be"), ("dt", "1", "dt must be"),
+    ("dt", 0, "dt must be"), ("dtype", "float32", "dtype"), ("sha256", None, "sha256"),
+])
+def test_meta_schema_holds_under_a_valid_checksum(saved, key, value, match):
+    meta = _meta(saved)
+    meta[key] = value
+    (saved / "meta.json").write_text(json.dumps(seal_meta(meta)))
+    with pytest.raises(DataError, match=match):
+        TrajectorySet.load(saved)
+
+
+def test_a_version_1_set_is_read_with_its_schema_checked(saved):
+    meta = {k: v for k, v in _meta(saved).items() if k != "meta_sha256"}
+    (saved / "meta.json").write_text(json.dumps({**meta, "format_version": 1}))
+    assert TrajectorySet.load(saved).dt == 0.5
+    (saved / "meta.json").write_text(json.dumps({**meta, "format_version": 1, "dt": -1}))
+    with pytest.raises(DataError, match="dt must be"):
+        TrajectorySet.load(saved)
+
+
+@pytest.mark.parametrize("stamp", [b"{bad", b"[1, 2]", b"\xff\xfe", None])
+def test_a_damaged_partial_spec_is_one_line_and_force_recovers(tmp_path, capsys, stamp):
+    out = tmp_path / "set"
+    partial = tmp_path / "set.partial"
+    partial.mkdir()
+    mark(partial, "partial")
+    (partial / "chunk-00000-2.npz").write_bytes(b"whose?")
+    if stamp is not None:
+        (partial / "spec.json").write_bytes(stamp)
+    assert main(COLLECT_ARGV + [str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "damaged spec.json" in err and "--force" in err
+    assert main(COLLECT_ARGV + [str(out), "--force"]) == 0
+    assert "discarded" in capsys.readouterr().err
+    assert len(TrajectorySet.load(out)) == 2 and not partial.exists()
+
+
+def test_the_partial_spec_is_written_atomically(tmp_path, monkeypatch):
+    import mcquad.collect as C
+
+    write_text = Path.write_text
+
+    def crash_half_way(self, text, *a, **k):  # a crash while spec.json is being written
+        if "spec.json" in self.name:
+            write_text(self, text[: len(text) // 2], *a, **k)
+            raise KeyboardInterrupt
+        return write_text(self, text, *a, **k)
+
+    out = tmp_path / "set"
+    spec = C.collection_spec(SMALL["env_id"], SMALL["policy"], SMALL["n_starts"], env_kwargs=SMALL["env_kwargs"])
+    C._partial_dir(out, spec)
+    monkeypatch.setattr(Path, "write_text", crash_half_way)
+    with pytest.raises(KeyboardInterrupt):
+        C._partial_dir(out, spec)
+    monkeypatch.undo()
+    assert json.loads((tmp_path / "set.partial" / "spec.json").read_text()) == spec  # the old stamp, whole

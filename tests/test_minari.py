@@ -145,3 +145,38 @@ def test_cli_round_trip(cartpole, tmp_path, capsys):
     ts = TrajectorySet.load(cartpole)
     assert back.rewards.tobytes() == ts.rewards.tobytes()
     assert json.dumps(back.meta, sort_keys=True) == json.dumps(ts.meta, sort_keys=True)
+
+
+@pytest.mark.parametrize("bad", ["../x-v0", "../../x-v0", "ns/../x-v0", "ns/env/..-v0", ".hidden/x-v0", "/abs/x-v0"])
+def test_dataset_ids_cannot_lead_outside_the_datasets_directory(bad, cartpole, tmp_path, minari_root, capsys):
+    before = sorted(p.name for p in tmp_path.iterdir())
+    for argv in (["export-minari", str(cartpole), "--dataset-id", bad, "--force"],
+                 ["import-minari", bad, "--out", str(tmp_path / "set")]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "dataset_id" in err and "Traceback" not in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == before  # nothing written beside the datasets
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_export_force_never_deletes_a_dataset_mcquad_did_not_write(cartpole, minari_root, capsys):
+    import gymnasium as gym
+    from minari.data_collector import EpisodeBuffer
+
+    buf = EpisodeBuffer(id=0, observations=np.zeros((3, 1)), actions=np.zeros((2, 1)), rewards=np.ones(2),
+                        terminations=np.array([False, True]), truncations=np.zeros(2, dtype=bool), infos={})
+    minari.create_dataset_from_buffers(DATASET, [buf], observation_space=gym.spaces.Box(-1, 1, (1,)),
+                                       action_space=gym.spaces.Box(-1, 1, (1,)), author="someone")
+    theirs = minari_root / DATASET
+    before = {p: p.read_bytes() for p in theirs.rglob("*") if p.is_file()}
+    assert main(["export-minari", str(cartpole), "--dataset-id", DATASET, "--force"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "not written by mcquad" in err
+    assert {p: p.read_bytes() for p in theirs.rglob("*") if p.is_file()} == before
+
+    minari_io.export_minari(cartpole, "mcquad/CartPole/mine-v0")  # mcquad's own: replaced with force
+    (minari_root / "mcquad/CartPole/mine-v0" / "notes.txt").write_text("precious")
+    with pytest.raises(OutputExists, match="not written by mcquad"):  # ... unless it holds a file of yours
+        minari_io.export_minari(cartpole, "mcquad/CartPole/mine-v0", force=True)
+    (minari_root / "mcquad/CartPole/mine-v0" / "notes.txt").unlink()
+    assert minari_io.export_minari(cartpole, "mcquad/CartPole/mine-v0", force=True).total_episodes == 5

@@ -72,6 +72,11 @@ BAD = [
         "finite",
     ),
     ("r.txt", lambda p: p.write_text("1 2 3"), "unknown format"),
+    # a row without an episode (or step) would be dropped by a groupby: refused instead
+    ("r.csv", lambda p: p.write_text("episode,step,reward\n0,0,1\n0,1,2\n,0,5\n"), "row 3 has no episode"),
+    ("r.csv", lambda p: p.write_text("episode,step,reward\n0,0,1\n0,,2\n"), "row 2 has no step"),
+    ("e.npy", lambda p: np.save(p, np.zeros((0, 5))), "no trajectories"),
+    ("e.npz", lambda p: np.savez(p, rewards=np.zeros(0), lengths=np.zeros(0, np.int64)), "non-empty"),
 ]
 
 
@@ -93,3 +98,11 @@ def test_cli_writes_a_set_and_bad_input_is_one_line(tmp_path, capsys):
     assert main(["import-rewards", str(tmp_path / "bad.npy"), "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "ragged" in err
+
+
+def test_an_empty_file_writes_nothing_and_is_one_line(tmp_path, capsys):
+    np.save(tmp_path / "e.npy", np.zeros((0, 5)))
+    assert main(["import-rewards", str(tmp_path / "e.npy"), "--out", str(tmp_path / "set")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no trajectories" in err
+    assert not (tmp_path / "set").exists()

@@ -11,6 +11,9 @@ from __future__ import annotations
 
 import functools
 import json
+import os
+import sys
+import uuid
 import zipfile
 from pathlib import Path
 
@@ -18,8 +21,9 @@ import numpy as np
 
 from .engines import run_jobs
 from .envs import env_class
-from .errors import DataError, InvalidArgument, OutputExists
-from .outputs import check_replaceable, check_target, is_empty_dir, lock, made_dirs, mark, remove_own
+from .errors import DataError, InvalidArgument, OutputExists, checked_policy
+from .outputs import (check_no_foreign, check_owned, check_target, is_empty_dir, lock, made_dirs, mark,
+                      remove_own)
 from .policies import fingerprint, resolve
 from .progress import progress_bar
 from .provenance import git_revision
@@ -53,7 +57,15 @@ def _chunk_job(job, on_steps=None):
     if path is not None and Path(path).is_file():
         return path
     cls = env_class(env_id)
-    rewards = cls.rollout_batch(seeds, resolve(policy), horizon=horizon, on_steps=on_steps, **env_kwargs)
+    # the policy's own failures and non-finite actions are one line naming it, not an env's traceback
+    checked = checked_policy(resolve(policy), name=policy if isinstance(policy, str) else None)
+    rewards = cls.rollout_batch(seeds, checked, horizon=horizon, on_steps=on_steps, **env_kwargs)
+    for s, r in zip(seeds, rewards):
+        r = np.asarray(r)
+        if r.dtype.kind not in "biuf" or not np.isfinite(r).all():
+            i = int(np.flatnonzero(~np.isfinite(r.astype(np.float64)))[0]) if r.dtype.kind in "biuf" else 0
+            raise DataError(f"env {env_id!r} gave a non-finite reward ({r[i]!r}) at step {i} of the start with "
+                            f"reset seed {s}; a set holds finite rewards only")
     lengths = np.array([len(r) for r in rewards], dtype=np.int64)
     flat = np.concatenate(rewards) if rewards else np.zeros(0)
     if path is None:
@@ -99,16 +111,18 @@ def _cached(out: Path, spec: dict, force: bool) -> TrajectorySet | None:
 
     ``out`` may be absent, an empty directory, or a set mcquad wrote: a different
     one is replaced only with ``force``, a damaged one (checksum, truncation) too.
-    Anything else (a file, a directory of other files) is never touched.
+    Anything else (a file, a directory of other files, a set of mcquad's holding
+    files mcquad did not write) is never touched.
     """
     check_target(out)
-    check_replaceable(out, "trajectory-set")
+    check_owned(out, "trajectory-set")
     if not out.exists() or is_empty_dir(out):
         return None
     try:
         existing = TrajectorySet.load(out)
     except DataError as e:
         if force:
+            check_no_foreign(out, "trajectory-set")
             return None
         raise OutputExists(f"output {str(out)!r} holds a damaged trajectory set ({e}); "
                            "use --force to recollect it") from None
@@ -116,19 +130,47 @@ def _cached(out: Path, spec: dict, force: bool) -> TrajectorySet | None:
         return existing  # equal specs give identical sets: reused, force or not
     if not force:
         raise OutputExists(f"output {str(out)!r} already holds a different run (use --force to replace it)")
+    check_no_foreign(out, "trajectory-set")
     return None
 
 
-def _partial_dir(out: Path, spec: dict) -> Path:
-    """``OUT.partial``, holding the finished chunks of this collection (those of another one are dropped)."""
+def _read_stamp(stamp: Path):
+    """The spec recorded in ``OUT.partial/spec.json``; None if absent, ``...`` if unreadable or not a spec."""
+    if not stamp.exists():
+        return None
+    try:
+        old = json.loads(stamp.read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return ...
+    return old if isinstance(old, dict) else ...
+
+
+def _partial_dir(out: Path, spec: dict, force: bool = False) -> Path:
+    """``OUT.partial``, holding the finished chunks of this collection (those of another one are dropped).
+
+    Only a directory marked as mcquad's partial collection is used or removed.  One whose
+    ``spec.json`` is damaged (or missing beside chunks) cannot say whose its chunks are:
+    refused with one line, and with ``force`` discarded with a notice on stderr.
+    """
     partial = out.with_name(f"{out.name}.partial")
-    check_replaceable(partial, "partial")
+    check_owned(partial, "partial")  # a directory without mcquad's marker is never used or removed
     stamp = partial / "spec.json"
-    if stamp.is_file() and json.loads(stamp.read_text()) != json.loads(json.dumps(spec)):
-        remove_own(partial, "partial")  # left over from another collection
+    if partial.is_dir() and not is_empty_dir(partial):
+        old = _read_stamp(stamp)
+        damaged = old is ... or (old is None and any(partial.glob("chunk-*.npz")))
+        if damaged and not force:
+            raise OutputExists(f"{str(partial)!r}, the unfinished collection of {str(out)!r}, has a damaged "
+                               "spec.json; use --force to discard its chunks and collect again")
+        if damaged:
+            remove_own(partial, "partial")
+            print(f"mcquad: discarded {str(partial)!r}: its spec.json was damaged", file=sys.stderr)
+        elif old is not None and old != json.loads(json.dumps(spec)):
+            remove_own(partial, "partial")  # left over from another collection
     partial.mkdir(exist_ok=True)
     mark(partial, "partial")
-    stamp.write_text(json.dumps(spec))
+    tmp = partial / f".spec.json.tmp-{uuid.uuid4().hex[:8]}"
+    tmp.write_text(json.dumps(spec))
+    os.replace(tmp, stamp)  # read back on every resume: never half written
     return partial
 
 
@@ -181,7 +223,7 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
         existing = _cached(out, spec, force)
         if existing is not None:
             return existing
-        partial = _partial_dir(out, spec)
+        partial = _partial_dir(out, spec, force)
     jobs = [(env_id, policy, c.tolist(), horizon, env_kwargs,
              None if partial is None else str(partial / f"chunk-{k:05d}-{chunk_size}.npz"))
             for k, c in enumerate(chunks)]
@@ -193,7 +235,7 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
                                progress=progress, desc=f"collect {env_id}")
     except BaseException:
         if partial is not None and not any(partial.glob("chunk-*[0-9].npz")):
-            remove_own(partial, "partial")  # nothing to resume from: leave nothing behind
+            remove_own(partial, "partial", keep_foreign=True)  # nothing to resume from: leave nothing behind
         raise
     lengths = np.concatenate([_chunk_part(res, "lengths") for res in results])
     offsets = np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64)
@@ -205,7 +247,7 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
         # Streamed from the chunk files to rewards.npy: the peak is one chunk, not the set.
         write_set(out, (_chunk_part(res, "rewards") for res in results), offsets, seeds, dt=dt, meta=meta,
                   dtype=dtype, overwrite=True)
-        remove_own(partial, "partial")
+        remove_own(partial, "partial", keep_foreign=True)
         return TrajectorySet.load(out)
     rewards = np.empty(int(offsets[-1]), dtype=dtype)  # filled chunk by chunk, each freed once copied
     for k, res in enumerate(results):

@@ -26,8 +26,11 @@ under ``MINARI_DATASETS_PATH`` (default ``~/.minari/datasets``), as Minari decid
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 import re
+import shutil
 import warnings
 from pathlib import Path
 
@@ -54,9 +57,43 @@ def _minari():
 
 
 def _check_id(dataset_id: str) -> str:
-    if not isinstance(dataset_id, str) or not _ID.match(dataset_id):
-        raise InvalidArgument(f"dataset_id must look like NAMESPACE/ENV/NAME-v0, got {dataset_id!r}")
+    """``dataset_id`` if it is a Minari id whose parts are plain names (no ``.``/``..``, nothing hidden or
+    absolute), so the dataset's directory lies inside ``MINARI_DATASETS_PATH``; else InvalidArgument."""
+    if (not isinstance(dataset_id, str) or not _ID.match(dataset_id)
+            or any(c.startswith(".") for c in dataset_id.split("/"))):
+        raise InvalidArgument(f"dataset_id must look like NAMESPACE/ENV/NAME-v0, each part a plain name "
+                              f"(no '.', '..' or leading dot), got {dataset_id!r}")
     return dataset_id
+
+
+def _dataset_dir(dataset_id: str) -> Path:
+    """The directory Minari keeps ``dataset_id`` in, checked to lie inside the datasets directory."""
+    from minari.storage import get_dataset_path
+
+    root = Path(get_dataset_path()).resolve()
+    path = Path(get_dataset_path(dataset_id))
+    if not path.resolve().is_relative_to(root) or path.resolve() == root:
+        raise InvalidArgument(f"dataset_id {dataset_id!r} leads outside the Minari datasets directory {str(root)!r}")
+    return path
+
+
+def _written_by_mcquad(path: Path, dataset_id: str) -> bool:
+    """True if the Minari dataset at ``path`` is ``dataset_id`` as :func:`export_minari` wrote it, and
+    holds nothing else at its top (Minari's own ``data`` folder only)."""
+    from minari.dataset.minari_storage import MinariStorage
+
+    try:
+        if sorted(p.name for p in path.iterdir()) != ["data"]:
+            return False
+        raw = MinariStorage.read_raw_metadata(str(path / "data"))
+    except Exception:  # unreadable: not provably ours, so never deleted
+        return False
+    info = raw.get(META_KEY) if isinstance(raw, dict) else None
+    if isinstance(info, str):
+        with contextlib.suppress(ValueError):
+            info = json.loads(info)
+    return (isinstance(info, dict) and info.get("format") == MINARI_FORMAT
+            and raw.get("dataset_id") == dataset_id)
 
 
 def _time_unit(ts: TrajectorySet) -> str:
@@ -67,18 +104,25 @@ def export_minari(trajectories, dataset_id: str, *, force: bool = False, descrip
     """Write a TrajectorySet (or the path of one) as the local Minari dataset ``dataset_id``.
 
     Raises :class:`OutputExists` if the dataset exists and ``force`` is false
-    (with ``force`` it is deleted first).  Returns the ``minari.MinariDataset``.
+    (with ``force`` it is replaced, but only if mcquad's export wrote it: a dataset
+    of anyone else's is never deleted).  ``dataset_id`` must be made of plain
+    names, so the dataset's directory lies inside ``MINARI_DATASETS_PATH``.
+    Returns the ``minari.MinariDataset``.
     """
     minari, EpisodeBuffer = _minari()
     import gymnasium as gym
 
     dataset_id = _check_id(dataset_id)
+    path = _dataset_dir(dataset_id)
     ts = trajectories if isinstance(trajectories, TrajectorySet) else TrajectorySet.load(trajectories)
-    if dataset_id in minari.list_local_datasets():
+    if os.path.lexists(path):
         if not force:
-            raise OutputExists(f"Minari dataset {dataset_id!r} already exists (use --force to replace it)")
-        minari.delete_dataset(dataset_id)
-    meta = {k: v for k, v in ts.meta.items() if k != "sha256"}  # recomputed when re-saved
+            raise OutputExists(f"Minari dataset {dataset_id!r} already exists at {str(path)!r} "
+                               "(use --force to replace it)")
+        if not _written_by_mcquad(path, dataset_id):
+            raise OutputExists(f"{str(path)!r} (Minari dataset {dataset_id!r}) was not written by mcquad's "
+                               "export-minari, or holds other files; it is never replaced, --force or not")
+    meta = {k: v for k, v in ts.meta.items() if k not in ("sha256", "meta_sha256")}  # recomputed when re-saved
     spec = meta.get("spec") if isinstance(meta.get("spec"), dict) else {}
     lengths = ts.lengths
     horizon = spec.get("horizon") or meta.get("horizon") or int(lengths.max())
@@ -103,6 +147,19 @@ def export_minari(trajectories, dataset_id: str, *, force: bool = False, descrip
             "env_kwargs": meta.get("env_kwargs", {}), "policy": meta.get("policy"),
             "seeds": [int(x) for x in ts.seeds], "reward_dtype": str(ts.rewards.dtype),
             "meta": json.loads(json.dumps(meta, default=_json_default))}
+    if os.path.lexists(path):  # checked above: mcquad's own export, replaced with force
+        shutil.rmtree(path)
+    try:
+        ds = _write_dataset(minari, gym, dataset_id, ts, buffers, meta, description, info)
+    except BaseException as e:
+        shutil.rmtree(path, ignore_errors=True)  # absent before this call (or mcquad's, replaced)
+        if isinstance(e, (ValueError, OSError)) and not isinstance(e, InvalidArgument):
+            raise InvalidArgument(f"cannot write Minari dataset {dataset_id!r}: {e}") from None
+        raise
+    return ds
+
+
+def _write_dataset(minari, gym, dataset_id, ts, buffers, meta, description, info):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)  # Minari nags about author/permalink/env spec
         # written in batches of episodes, so memory stays bounded for large sets

@@ -8,23 +8,34 @@ Every directory mcquad writes as an output carries a marker file ``.mcquad``
   figures and reports written into it, so a replaced run takes them along;
 - ``"partial"``: the finished chunks of an unfinished collection (``OUT.partial``).
 
-Directories written by an mcquad without markers are recognised by their own
-files (a TrajectorySet's ``meta.json``, a sweep's ``run.json``).  A directory
-that is neither empty nor marked is never replaced or deleted, ``force`` or
-not; a regular file is never taken for a directory.  Every path built from a
-label or a name goes through :func:`inside`, so nothing lands outside ``--out``.
+Ownership is read from the marker alone, never guessed from the files a
+directory holds: a directory of a user's that happens to contain a
+``run.json``, a ``parts/`` folder or a ``spec.json`` is not mcquad's.  The one
+exception is a TrajectorySet written by an mcquad without markers, recognised
+only when its ``meta.json`` names the format and every array matches its
+checksum (:func:`kind_of`).  Even a marked directory is replaced or deleted
+only while it holds nothing but the entries mcquad writes there
+(:func:`foreign_entries`): a file a user added to it is never removed, and the
+command says which file stopped it.  A directory that is neither empty nor
+marked is never replaced or deleted, ``force`` or not; a regular file is never
+taken for a directory.  Every path built from a label or a name goes through
+:func:`inside`, so nothing lands outside ``--out``.
 
 Locks (:func:`lock`) are files beside the output (``.NAME.mcquad-lock``), held
-with ``flock`` and removed when released.
+with ``flock``, holding the line :data:`LOCK_TAG`, and removed when released;
+a file of that name with other content is a user's and is left alone.
 """
 
 from __future__ import annotations
 
 import contextlib
 import fcntl
+import fnmatch
+import hashlib
 import json
 import os
 import shutil
+import stat
 import uuid
 from pathlib import Path
 
@@ -62,21 +73,73 @@ def _read_json(path: Path):
 
 
 def kind_of(path) -> str | None:
-    """What mcquad wrote at directory ``path`` (``"trajectory-set"``, ``"sweep"``, ...), or None."""
+    """What mcquad wrote at directory ``path`` (``"trajectory-set"``, ``"sweep"``, ...), or None.
+
+    Read from the marker; without one, only a TrajectorySet whose ``meta.json``
+    names the format and whose arrays all match their recorded checksums (as an
+    mcquad without markers wrote them) counts as mcquad's.
+    """
     p = Path(path)
     if not p.is_dir():
         return None
     info = _read_json(p / MARKER)
     if isinstance(info, dict) and isinstance(info.get("kind"), str):
         return info["kind"]
-    meta = _read_json(p / "meta.json")  # written by an mcquad without markers
-    if isinstance(meta, dict) and meta.get("format") == "mcquad.TrajectorySet":
-        return "trajectory-set"
-    if (p / "run.json").is_file():
-        return "sweep"
-    if p.name.endswith(".partial") and (p / "spec.json").is_file():
-        return "partial"
-    return None
+    return "trajectory-set" if _legacy_set(p) else None
+
+
+_SET_ARRAYS = ("rewards", "offsets", "seeds")
+
+
+def _legacy_set(p: Path) -> bool:
+    meta = _read_json(p / "meta.json")
+    if not (isinstance(meta, dict) and meta.get("format") == "mcquad.TrajectorySet"
+            and isinstance(meta.get("sha256"), dict)):
+        return False
+    for name in _SET_ARRAYS:
+        f = p / f"{name}.npy"
+        try:
+            with open(f, "rb") as fh:
+                if hashlib.file_digest(fh, "sha256").hexdigest() != meta["sha256"].get(name):
+                    return False
+        except OSError:
+            return False
+    return True
+
+
+# What mcquad itself writes at the top of each kind of output; anything else there is a user's.
+_OWN_ENTRIES = {
+    "trajectory-set": (MARKER, "meta.json", "rewards.npy", "offsets.npy", "seeds.npy"),
+    "partial": (MARKER, "spec.json", "chunk-*.npz", f"{MARKER}.tmp-*", ".spec.json.tmp-*"),
+    "sweep": (MARKER, "run.json", "results.parquet", "manifest.json", "parts", "data",
+              f"{MARKER}.tmp-*", ".*.tmp-*"),
+}
+
+
+def foreign_entries(path, kind: str) -> list[str]:
+    """The names at the top of mcquad's ``kind`` directory ``path`` that mcquad did not write there.
+
+    Own entries: those of the kind's layout (:data:`_OWN_ENTRIES`) and the files the
+    marker records (:func:`record`).  Sorted; empty when mcquad may remove the whole directory.
+    """
+    p = Path(path)
+    own = _OWN_ENTRIES.get(kind, (MARKER,))
+    recorded_names = {f.name for f in recorded(p)}
+    try:
+        names = sorted(os.listdir(p))
+    except OSError:
+        return []
+    return [n for n in names
+            if n not in recorded_names and not any(fnmatch.fnmatchcase(n, pat) for pat in own)]
+
+
+def check_no_foreign(path, kind: str) -> None:
+    """Raise :class:`OutputExists` if mcquad's ``kind`` directory ``path`` holds entries mcquad did not write."""
+    extra = foreign_entries(path, kind)
+    if extra:
+        shown = ", ".join(repr(n) for n in extra[:3]) + (f" and {len(extra) - 3} more" if len(extra) > 3 else "")
+        raise OutputExists(f"{str(path)!r} is an mcquad {kind} but also holds {shown}, which mcquad did not "
+                           "write; it is not replaced or deleted (move those away first)")
 
 
 def is_empty_dir(path) -> bool:
@@ -125,15 +188,21 @@ def recorded(directory) -> list[Path]:
 def check_target(out, what: str = "output") -> Path:
     """``out`` as a Path if a directory can be written there; else :class:`InvalidArgument`.
 
-    Refused: an empty name, a NUL, a regular file (or anything but a
-    directory) at ``out`` or at one of its ancestors.  The path is normalised
-    lexically (``a/../b`` is ``b``).  Whether the directory
-    can really be created is found by :func:`made_dirs`.
+    Refused: an empty name, a NUL, the root directory, a regular file (or
+    anything but a directory) at ``out`` or at one of its ancestors.  The path
+    is normalised lexically (``a/../b`` is ``b``); one without a name of its
+    own (``.``, ``..``) is made absolute, so its lock and ``.partial`` sibling
+    have a name.  Whether the directory can really be created is found by
+    :func:`made_dirs`.
     """
     s = str(out)
     if not s or "\0" in s:
         raise InvalidArgument(f"{what} must be a directory path, got {s!r}")
     p = Path(os.path.normpath(s))  # "new/../out" is "out": no directory "new" made on the way
+    if p.name in ("", ".", ".."):
+        p = Path(os.path.abspath(p))
+    if p.name == "":
+        raise InvalidArgument(f"{what} {s!r} is the root directory; give a directory of its own")
     a = p
     while not os.path.lexists(a) and a != a.parent:
         a = a.parent
@@ -143,17 +212,26 @@ def check_target(out, what: str = "output") -> Path:
     return p
 
 
-def check_replaceable(path, kind: str) -> None:
-    """Raise :class:`OutputExists` unless ``path`` is absent, an empty directory, or mcquad's own ``kind``
+def check_owned(path, kind: str) -> None:
+    """Raise :class:`OutputExists` unless ``path`` is absent, an empty directory, or marked mcquad's ``kind``
     (and :class:`InvalidArgument` if it is below a file, see :func:`check_target`)."""
     p = check_target(path)
     if not os.path.lexists(p) or is_empty_dir(p) or kind_of(p) == kind:
         return
     kind_found = kind_of(p)
     found = ("a file" if not p.is_dir() else f"an mcquad {kind_found}" if kind_found
-             else "files mcquad did not write")
+             else "files mcquad did not write (no .mcquad marker)")
     raise OutputExists(f"output {str(p)!r} holds {found}; mcquad replaces only its own {kind} directories "
                        "(choose another path, or move it away)")
+
+
+def check_replaceable(path, kind: str) -> None:
+    """Raise :class:`OutputExists` unless mcquad may replace or delete ``path`` as its ``kind``: absent,
+    empty, or marked ``kind`` and holding only what mcquad writes there (:func:`check_no_foreign`)."""
+    check_owned(path, kind)
+    p = Path(path)
+    if p.is_dir() and not p.is_symlink() and not is_empty_dir(p):
+        check_no_foreign(p, kind)
 
 
 @contextlib.contextmanager
@@ -191,19 +269,39 @@ def _remove_empty(dirs) -> None:
             return
 
 
-def remove_own(path, kind: str) -> None:
-    """Delete directory ``path`` if mcquad wrote it as ``kind``; raise :class:`OutputExists` otherwise."""
+def remove_own(path, kind: str, *, keep_foreign: bool = False) -> None:
+    """Delete directory ``path`` if mcquad wrote it as ``kind``; raise :class:`OutputExists` otherwise.
+
+    With ``keep_foreign``, a marked directory that also holds entries mcquad did
+    not write loses only mcquad's own files (and the directory, once empty);
+    the others stay where they are.
+    """
     p = Path(path)
     if not os.path.lexists(p):
         return
-    check_replaceable(p, kind)
-    shutil.rmtree(p)
+    if not keep_foreign:
+        check_replaceable(p, kind)  # marked kind, and nothing in it that mcquad did not write
+        shutil.rmtree(p)
+        return
+    check_owned(p, kind)
+    foreign = set(foreign_entries(p, kind))
+    for name in os.listdir(p):
+        if name not in foreign and name != MARKER:
+            q = p / name
+            shutil.rmtree(q) if q.is_dir() and not q.is_symlink() else q.unlink()
+    if not foreign:
+        (p / MARKER).unlink(missing_ok=True)
+        p.rmdir()
 
 
 def lock_path(out) -> Path:
     """The lock file of output ``out``: ``.NAME.mcquad-lock`` beside it."""
-    p = Path(os.path.abspath(out))
+    p = check_target(out)
+    p = Path(os.path.abspath(p))
     return p.with_name(f".{p.name}.mcquad-lock")
+
+
+LOCK_TAG = b"mcquad lock\n"  # what a lock file holds: a file of its name holding anything else is a user's
 
 
 @contextlib.contextmanager
@@ -212,11 +310,17 @@ def lock(out, *, wait: bool):
 
     The lock file is removed on release.  A waiter that then finds the path
     gone or replaced takes the lock again on the current file, so two holders
-    never coexist.
+    never coexist.  A file at the lock's path that holds anything but
+    :data:`LOCK_TAG` (or nothing, as just created) is not mcquad's: it is
+    neither written nor removed, and the command stops with :class:`OutputExists`.
     """
     path = lock_path(out)
     while True:
-        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW, 0o644)
+        except OSError as e:
+            raise OutputExists(f"cannot use the lock file {str(path)!r} of output {str(out)!r}: "
+                               f"{e.strerror or e}") from None
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | (0 if wait else fcntl.LOCK_NB))
         except BlockingIOError:
@@ -227,6 +331,13 @@ def lock(out, *, wait: bool):
         except FileNotFoundError:
             same = False
         if same:
+            content = os.pread(fd, len(LOCK_TAG) + 1, 0)
+            if content not in (b"", LOCK_TAG) or not stat.S_ISREG(os.fstat(fd).st_mode):
+                os.close(fd)
+                raise OutputExists(f"{str(path)!r}, the lock file of output {str(out)!r}, holds data "
+                                   "mcquad did not write; it is left alone (move it away)")
+            if not content:
+                os.pwrite(fd, LOCK_TAG, 0)
             break
         os.close(fd)
     try:
@@ -235,3 +346,4 @@ def lock(out, *, wait: bool):
         with contextlib.suppress(FileNotFoundError):
             os.unlink(path)
         os.close(fd)
+

@@ -9,8 +9,10 @@ Formats, by file suffix:
   ``step`` (0, 1, 2, ... per episode, in any row order) or ``time`` (equally spaced per episode;
   their spacing becomes ``dt`` unless ``dt`` is given).  Episodes are ordered by their ``episode`` value.
 
-Every reward must be finite; a step missing inside an episode, a repeated step, unequal time
-spacing and an empty episode are errors naming the episode.  Seeds are ``0 .. S-1`` (the files
+Every reward must be finite, and every row of a long-form file needs an episode and a step or
+time (a row without one is refused, not dropped).  A file without trajectories, a step missing
+inside an episode, a repeated step, unequal time spacing and an empty episode are errors naming
+the file or the episode.  Seeds are ``0 .. S-1`` (the files
 carry no reset seeds); ``meta["source"]`` names the file.
 """
 
@@ -102,6 +104,11 @@ def _from_long(path: Path) -> tuple[list[np.ndarray], float | None]:
             f"got {', '.join(map(str, df.columns))}"
         )
     key = "step" if "step" in cols else "time"
+    for col in ("episode", key):
+        missing = np.flatnonzero(df[col].isna().to_numpy())
+        if missing.size:  # groupby would drop such rows silently
+            raise DataError(f"{str(path)!r}: row {int(missing[0]) + 1} has no {col} ({missing.size} such rows); "
+                            f"every row needs an episode and a {key}")
     try:
         rewards = df["reward"].to_numpy(np.float64)
         order = df[key].to_numpy(np.float64)
@@ -150,5 +157,7 @@ def read_rewards(path, *, dt: float | None = None) -> TrajectorySet:
     if dt is not None and not (np.isfinite(dt) and dt > 0):
         raise InvalidArgument(f"dt must be a positive finite number, got {dt!r}")
     trajectories, spacing = readers[path.suffix](path)
+    if not trajectories:
+        raise DataError(f"{str(path)!r} holds no trajectories (a set needs at least one)")
     dt = dt if dt is not None else (spacing or 1.0)
     return TrajectorySet.from_list(trajectories, dt=dt, meta={"source": str(path), "env_id": path.stem})

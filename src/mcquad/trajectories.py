@@ -6,7 +6,16 @@ On disk a set is a directory::
     offsets.npy   (S + 1,) int64, trajectory s is rewards[offsets[s]:offsets[s+1]]
     seeds.npy     (S,) int64, the reset seed of each start state
     meta.json     format version, dt, env id/kwargs, policy, versions, created-at,
-                  and the sha256 of each array file
+                  the sha256 of each array file, and ``meta_sha256``: the sha256 of
+                  meta.json's own content (all keys but this one, as canonical JSON)
+
+Every byte a load reads is under a checksum: the arrays under ``sha256``, the
+metadata (``dt`` above all, which scales every value) under ``meta_sha256``.
+The keys mcquad reads back are checked against a schema too (``format_version``
+an integer, ``dt`` a positive finite number, ``n_trajectories`` the number of
+seeds, ``dtype`` the rewards' dtype), so a set that claims what it does not
+hold is a :class:`DataError`.  Version 1 sets (written before ``meta_sha256``)
+are still read, with the schema checked.
 
 The directory is written under a temporary name and renamed into place, so a
 crash never leaves a half-written set that looks whole.  Arrays are memory
@@ -31,13 +40,51 @@ from .errors import DataError, InvalidArgument, OutputExists
 from .outputs import check_replaceable, mark
 
 FORMAT = "mcquad.TrajectorySet"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
+READ_VERSIONS = (1, 2)  # version 1: no meta_sha256
 _ARRAYS = ("rewards", "offsets", "seeds")
 
 
 def _sha256(path: Path) -> str:
     with open(path, "rb") as f:
         return hashlib.file_digest(f, "sha256").hexdigest()  # through one fixed 256 KB buffer
+
+
+def _canonical_sha256(meta: dict) -> str:
+    """sha256 of ``meta`` without ``meta_sha256``, as sorted, compact, ASCII JSON."""
+    body = {k: v for k, v in meta.items() if k != "meta_sha256"}
+    text = json.dumps(body, sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def seal_meta(meta: dict) -> dict:
+    """``meta`` as JSON reads it back, with ``meta_sha256`` set to the checksum of the rest."""
+    meta = json.loads(json.dumps({k: v for k, v in meta.items() if k != "meta_sha256"}, default=_json_default))
+    meta["meta_sha256"] = _canonical_sha256(meta)
+    return meta
+
+
+def _check_meta(root: Path, meta: dict) -> None:
+    """Raise DataError unless ``meta`` (already known to name the format) is sealed and well typed."""
+    where = repr(str(root / "meta.json"))
+    version = meta.get("format_version")
+    if type(version) is not int or version not in READ_VERSIONS:
+        raise DataError(f"{str(root)!r} has format version {version!r}; "
+                        f"this mcquad reads versions {', '.join(map(str, READ_VERSIONS))}")
+    if version >= 2 and meta.get("meta_sha256") != _canonical_sha256(meta):
+        raise DataError(f"checksum mismatch for {where}: the metadata (dt, spec, ...) was modified or is "
+                        "corrupt")
+    dt = meta.get("dt")
+    if type(dt) not in (int, float) or not (np.isfinite(dt) and dt > 0):
+        raise DataError(f"{where}: dt must be a positive finite number, got {dt!r}")
+    n = meta.get("n_trajectories")
+    if type(n) is not int or n < 1:
+        raise DataError(f"{where}: n_trajectories must be a positive integer, got {n!r}")
+    if not isinstance(meta.get("sha256"), dict) or not all(
+            isinstance(meta["sha256"].get(a), str) for a in _ARRAYS):
+        raise DataError(f"{where}: sha256 must map {', '.join(_ARRAYS)} to their checksums")
+    if "dtype" in meta and not isinstance(meta["dtype"], str):
+        raise DataError(f"{where}: dtype must be a string, got {meta['dtype']!r}")
 
 
 def package_versions() -> dict[str, str]:
@@ -184,9 +231,7 @@ class TrajectorySet:
         if not isinstance(meta, dict) or meta.get("format") != FORMAT:
             fmt = meta.get("format") if isinstance(meta, dict) else None
             raise DataError(f"{str(root)!r} is not a trajectory set (format {fmt!r})")
-        if meta.get("format_version") != FORMAT_VERSION:
-            raise DataError(f"{str(root)!r} has format version {meta.get('format_version')!r}; "
-                            f"this mcquad reads version {FORMAT_VERSION}")
+        _check_meta(root, meta)
         arrays = {}
         for name in _ARRAYS:
             f = root / f"{name}.npy"
@@ -204,9 +249,15 @@ class TrajectorySet:
                 raise DataError(f"{str(root / (name + '.npy'))!r} holds {arrays[name].dtype}, not integers")
         try:
             ts = cls(arrays["rewards"], np.asarray(arrays["offsets"]), np.asarray(arrays["seeds"]),
-                     dt=meta.get("dt", 1.0), meta=meta)
-        except (InvalidArgument, TypeError, ValueError) as e:  # e.g. dt or an array of the wrong kind
+                     dt=meta["dt"], meta=meta)
+        except (InvalidArgument, TypeError, ValueError) as e:  # e.g. an array of the wrong kind
             raise DataError(f"{str(root)!r} is inconsistent: {e}") from None
+        if meta["n_trajectories"] != len(ts):
+            raise DataError(f"{str(root)!r} is inconsistent: meta.json says {meta['n_trajectories']} "
+                            f"trajectories, the arrays hold {len(ts)}")
+        if meta.get("dtype", str(ts.rewards.dtype)) != str(ts.rewards.dtype):
+            raise DataError(f"{str(root)!r} is inconsistent: meta.json says dtype {meta['dtype']!r}, "
+                            f"rewards.npy holds {ts.rewards.dtype}")
         if mmap:
             ts._mapped = ts.rewards
         return ts
@@ -220,7 +271,7 @@ class TrajectorySet:
     def map_rewards(self, fn, meta_update: dict | None = None) -> "TrajectorySet":
         """A new set whose concatenated rewards are ``fn(rewards, offsets)`` (same shape)."""
         new = np.asarray(fn(np.asarray(self.rewards), self.offsets))
-        meta = {k: v for k, v in self.meta.items() if k not in ("sha256", "created_at")}
+        meta = {k: v for k, v in self.meta.items() if k not in ("sha256", "meta_sha256", "created_at")}
         meta.update(meta_update or {})
         return TrajectorySet(new, self.offsets, self.seeds, dt=self.dt, meta=meta)
 
@@ -258,6 +309,8 @@ def write_set(path, reward_pieces, offsets, seeds, *, dt: float, meta: dict, dty
         raise InvalidArgument(f"rewards must be floats, got dtype {dtype}")
     n_rewards = int(offsets[-1]) if offsets.ndim == 1 and len(offsets) else 0
     _check_layout(n_rewards, offsets, seeds, dt)
+    if len(seeds) == 0:
+        raise InvalidArgument("a set to save needs at least one trajectory, got none")
     final = Path(path)
     if os.path.lexists(final) and not overwrite:
         raise OutputExists(f"output {str(final)!r} already exists (use overwrite/--force to replace it)")
@@ -284,8 +337,9 @@ def write_set(path, reward_pieces, offsets, seeds, *, dt: float, meta: dict, dty
         np.save(tmp / "offsets.npy", offsets, allow_pickle=False)
         np.save(tmp / "seeds.npy", seeds, allow_pickle=False)
         meta["sha256"] = {name: _sha256(tmp / f"{name}.npy") for name in _ARRAYS}
+        meta = seal_meta(meta)
         with open(tmp / "meta.json", "w") as f:
-            json.dump(meta, f, indent=2, sort_keys=True, default=_json_default)
+            json.dump(meta, f, indent=2, sort_keys=True)
             f.flush()
             os.fsync(f.fileno())
         mark(tmp, "trajectory-set")

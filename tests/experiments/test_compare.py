@@ -110,11 +110,13 @@ def test_the_report_follows_the_declared_kind_not_the_name(run, tmp_path):
     import shutil
 
     from mcquad.experiments.render import render
+    from mcquad.outputs import mark
 
     out, _, manifest = run
     for kind, name in (("compare", "mine"), ("sweep", "compare-mine")):
         d = tmp_path / kind
         d.mkdir()
+        mark(d, "sweep")  # plot writes only into a directory marked as a sweep of mcquad's
         shutil.copy(out / "results.parquet", d)
         (d / "manifest.json").write_text(json.dumps({**manifest, "report": kind, "name": name}))
         render(d, n_boot=50)

@@ -32,6 +32,13 @@ def _edit(old: str, new: str, text: str = BASE) -> str:
 
 # (what is wrong, the spec's text, what the message must say besides the file name)
 BAD = [
+    # a value given twice would run its cells twice: duplicated rows, doubled trial counts
+    ("duplicate value", _edit("values = [1, 4]", "values = [4, 4]"), "method[0].values gives the value 4 twice"),
+    ("duplicate as int and float", _edit("values = [1, 4]", "values = [4, 1, 4.0]"), "gives the value 4 twice"),
+    ("zero and minus zero", _edit("values = [0, 0.5]", "values = [0.0, -0.0]"),
+     "method[1].values gives the value 0.0 twice"),
+    ("grid of one value", _edit("values = [1, 4]", "grid = { base = 1.0, k_start = 0, k_stop = 2 }"),
+     "method[0].grid gives the value 1.0 twice"),
     ("misspelled top key", _edit("trials = 3", "trails = 3"),
      "unknown key 'trails' (did you mean 'trials'?)"),
     ("misspelled env key", _edit("n_starts = 4", "n_starts = 4\nhorizn = 100"),

@@ -1,6 +1,8 @@
 """The ``mcquad`` command.  Each command group lives in its own module with a
 ``register(subparsers)`` function.  A user error, whether argparse finds it or
-mcquad does, prints one line ``mcquad COMMAND: error: ...`` and exits 2."""
+mcquad does, prints one line ``mcquad COMMAND: error: ...`` and exits 2; an error raised by
+the user's own code (a policy, a reward function) is that one line too, naming the function
+and its exception, and ``--traceback`` prints the function's full traceback before it."""
 
 from __future__ import annotations
 
@@ -33,6 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
     for p in sub.choices.values():  # every command takes --quiet, whether or not it has bars to hide
         if "--quiet" not in p._option_string_actions:
             p.add_argument("--quiet", action="store_true", help="no progress bars")
+        p.add_argument("--traceback", action="store_true",
+                       help="on an error raised by your own code (a policy, a reward function), print its "
+                       "full traceback too")
     return parser
 
 
@@ -48,6 +53,10 @@ def main(argv: list[str] | None = None) -> int:
     try:
         rc = args.func(args)
     except McquadError as e:
+        if getattr(args, "traceback", False) and e.__cause__ is not None:
+            import traceback
+
+            traceback.print_exception(e.__cause__, file=sys.stderr)
         return _fail(args.command, str(e))
     except OSError as e:  # a path the system refuses (permissions, a full or read-only disk, ...)
         return _fail(args.command, f"{e.strerror or e}: {e.filename!r}" if e.filename else str(e))

@@ -15,8 +15,8 @@ from pathlib import Path
 import pandas as pd
 
 from .. import plotting
-from ..errors import DataError
-from ..outputs import record
+from ..errors import DataError, OutputExists
+from ..outputs import kind_of, record, recorded
 from . import figures, stats, tables
 from .methods import get_method
 
@@ -85,9 +85,26 @@ def render(out, *, n_boot: int = 2000) -> dict:
     The files are recorded in the output's marker, so a run that replaces this
     one (``--force``) removes them too.
     """
+    _check_own(Path(out))
     paths = _render(Path(out), n_boot)
     record(out, *paths["figure"], paths["report"], paths["summary"], *paths.get("tables", []))
     return paths
+
+
+def _check_own(out: Path) -> None:
+    """Refuse to write into ``out`` unless mcquad's marker says it is a sweep, and to overwrite a file there
+    that mcquad did not record as its own (a ``report.md`` of the user's, say)."""
+    if kind_of(out) != "sweep":
+        raise OutputExists(f"{str(out)!r} is not a sweep output of mcquad's (no .mcquad marker saying so); "
+                           "plot writes figures and report.md only into one")
+    _, manifest = load_run(out)
+    kind = manifest.get("report", "sweep")
+    stem = "compare" if kind == "compare" else manifest.get("name") if kind == "sweep" else kind
+    own = {p.name for p in recorded(out)}
+    for name in ("report.md", "summary.csv", "compare.csv", f"{stem}.png", f"{stem}.pdf"):
+        if (out / name).exists() and name not in own:
+            raise OutputExists(f"{str(out / name)!r} was not written by mcquad; plot does not overwrite it "
+                               "(move it away)")
 
 
 def _render(out: Path, n_boot: int) -> dict:

@@ -277,12 +277,25 @@ def _claim(out: Path, run: dict, force: bool) -> None:
         if finished and not force:
             raise OutputExists(f"output {str(out)!r} already holds a different run "
                                "(use --force to replace it)")
-        shutil.rmtree(out / "parts", ignore_errors=True)
+        _remove_parts(out / "parts")
         for f in [out / "results.parquet", out / "manifest.json", *recorded(out)]:
             f.unlink(missing_ok=True)
         mark(out, "sweep", keep_files=False)
     mark(out, "sweep")
     write_atomic(stamp, lambda p: p.write_text(json.dumps(run, indent=2)))
+
+
+def _remove_parts(parts: Path) -> None:
+    """Delete the result parts (``*.parquet``) under ``parts`` and the folders they leave empty; any
+    other file (not one a sweep writes) stays, with its folders."""
+    if not parts.is_dir() or parts.is_symlink():
+        return
+    for root, dirs, files in os.walk(parts, topdown=False):
+        for f in files:
+            if f.endswith(".parquet") or ".parquet.tmp-" in f:
+                os.unlink(os.path.join(root, f))
+        with contextlib.suppress(OSError):
+            os.rmdir(root)  # only once empty
 
 
 def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_jobs: int | None = None,

@@ -181,6 +181,17 @@ def _grid(g: dict, where: str, path: str) -> tuple:
     return tuple(vals)
 
 
+def _check_distinct(values, where: str, path: str) -> None:
+    """Refuse a value given twice (``4`` and ``4.0``, ``0.0`` and ``-0.0`` are one value): it would run
+    the same cells twice, duplicating rows and doubling their trial counts."""
+    seen: dict[float, int] = {}
+    for i, v in enumerate(values):
+        j = seen.setdefault(float(v), i)
+        if j != i:
+            raise InvalidArgument(f"{where}: {path} gives the value {values[j]!r} twice (at {j} and {i}, as "
+                                  f"{values[j]!r} and {v!r}); each value runs once, so give it once")
+
+
 def _method(m: dict, where: str, path: str) -> MethodSpec:
     if not isinstance(m, dict) or "name" not in m:
         raise InvalidArgument(f"{where}: missing the key {path + '.name'!r}")
@@ -196,6 +207,7 @@ def _method(m: dict, where: str, path: str) -> MethodSpec:
         values = _grid(checked["grid"], where, f"{path}.grid")
         for i, v in enumerate(values):
             method.check_value(v, f"{where}: {path}.grid, value {i}")
+    _check_distinct(values, where, f"{path}.{'values' if 'values' in m else 'grid'}")
     options = {k: v for k, v in m.items() if k not in _METHOD_KEYS}  # as written: the jobs see these
     label = m.get("label", m["name"] if not options.get("accept") else f"{m['name']}-{options['accept']}")
     _NAME(label, f"{where}: {path}.label")
