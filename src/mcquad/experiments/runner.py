@@ -22,7 +22,6 @@ import datetime as _dt
 import hashlib
 import json
 import os
-import shutil
 import time
 import uuid
 from pathlib import Path
