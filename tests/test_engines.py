@@ -284,3 +284,102 @@ def test_joblib_workers_die_with_their_sigkilled_parent(tmp_path):
                 os.kill(int(p.read_text()), signal.SIGKILL)
             except ProcessLookupError:
                 pass
+
+
+def _listener(reply: bytes | None):
+    """A TCP server on a free port that accepts and then says ``reply`` (or nothing): not a cluster."""
+    import threading
+
+    srv = socket.socket()
+    srv.bind(("127.0.0.1", 0))
+    srv.listen(16)
+    conns = []
+
+    def serve():
+        while True:
+            try:
+                c, _ = srv.accept()
+            except OSError:
+                return
+            conns.append(c)
+            if reply:
+                c.sendall(reply)
+
+    threading.Thread(target=serve, daemon=True).start()
+    return srv, conns
+
+
+@pytest.mark.parametrize("reply", [None, b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n"])
+@pytest.mark.parametrize("engine", ["ray", "dask"])
+def test_an_address_where_no_cluster_answers_is_one_line_within_seconds(engine, reply, tmp_path, capsys):
+    """Whatever answers on the port (a silent listener, a web server), Dask and Ray would wait for minutes."""
+    from mcquad.cli import main
+
+    srv, conns = _listener(reply)
+    port = srv.getsockname()[1]
+    address = f"127.0.0.1:{port}" if engine == "ray" else f"tcp://127.0.0.1:{port}"
+    try:
+        t0 = time.monotonic()
+        assert main(["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2",
+                     "--engine", engine, "--address", address, "--quiet", "--out", str(tmp_path / "set")]) == 2
+        assert time.monotonic() - t0 < 15  # the stated bound: 5 s to connect, 5 s for the answer
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "does not answer as a" in err, err
+        assert list(tmp_path.iterdir()) == []  # refused before anything was written
+        with pytest.raises(InvalidArgument, match="does not answer"):
+            run_jobs(abs, [1], engine=engine, address=address)
+    finally:
+        srv.close()
+        for c in conns:
+            c.close()
+
+
+POOL_PARENT = """
+import time
+from mcquad.engines import run_jobs
+
+run_jobs(time.sleep, [60, 60], engine="joblib", n_jobs=2, progress=False)
+"""
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                with open(f"/proc/{d}/stat") as f:
+                    if int(f.read().rsplit(")", 1)[1].split()[1]) == pid:
+                        out.append(int(d))
+            except OSError:
+                pass
+    return out
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="parent-death signal is Linux-only")
+def test_no_worker_outlives_a_run_killed_while_its_pool_starts(tmp_path):
+    """Killed before any worker got a job, the run leaves no process holding its output streams open."""
+    import threading
+
+    proc = subprocess.Popen([sys.executable, "-c", POOL_PARENT], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, cwd=tmp_path)
+    kids = []
+    try:
+        deadline = time.monotonic() + 120
+        while not kids:  # the pool is starting: its first process exists, no job has run
+            assert proc.poll() is None and time.monotonic() < deadline
+            kids = _children(proc.pid)
+            time.sleep(0.01)
+        proc.kill()
+        proc.wait(timeout=10)
+        closed = threading.Event()
+        threading.Thread(target=lambda: (proc.stderr.read(), closed.set()), daemon=True).start()
+        # the workers' start-up (seconds; more on a loaded machine) bounds it, not loky's 300 s idle timeout
+        assert closed.wait(90), "a process of the killed run still holds its stderr open"
+        time.sleep(1)
+        assert not any(_alive(k) for k in kids)
+    finally:
+        for k in kids + _children(proc.pid):
+            try:
+                os.kill(k, signal.SIGKILL)
+            except ProcessLookupError:
+                pass

@@ -3,7 +3,9 @@
 Both run the same picklable ``fn(item)`` jobs as joblib and return results in
 input order, so results never depend on the engine.  With ``address`` they join
 an existing cluster (a Dask scheduler ``tcp://host:port`` or a Ray cluster
-``host:port`` / ``"auto"``) and leave it running; without it they start a local
+``host:port`` / ``"auto"``) and leave it running; an address where nothing
+listens, or where something other than a scheduler or cluster answers, is one
+line within seconds (:func:`check_reachable`, :func:`check_speaks`); without it they start a local
 cluster of ``n_jobs`` single-threaded worker processes and shut it down after.
 Jobs write their own results atomically, so for resuming it does not matter
 which worker (or which machine) ran a job; on a real cluster the output
@@ -14,6 +16,7 @@ from __future__ import annotations
 
 import logging
 import socket
+import time
 import warnings
 from collections.abc import Callable, Sequence
 
@@ -25,6 +28,15 @@ def _missing(engine: str, e: ImportError) -> InvalidArgument:
     return InvalidArgument(f"engine {engine!r} needs {e.name or engine}: pip install \"mcquad[{engine}]\"")
 
 
+def _hostport(address: str) -> tuple[str, int] | None:
+    """``(host, port)`` of ``[scheme://]host:port``; None for other forms (``"auto"``, a scheduler file)."""
+    hostport = address.split("://", 1)[-1]
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit():
+        return None
+    return host.strip("[]") or "127.0.0.1", int(port)
+
+
 def check_reachable(address: str, what: str, timeout: float = 5.0) -> None:
     """Raise InvalidArgument within ``timeout`` seconds unless a TCP connection to ``address`` opens.
 
@@ -32,23 +44,86 @@ def check_reachable(address: str, what: str, timeout: float = 5.0) -> None:
     forms (``"auto"``, a scheduler file) are left to the engine.  Ray retries an
     unreachable address for minutes, so it is checked here first.
     """
-    hostport = address.split("://", 1)[-1]
-    host, sep, port = hostport.rpartition(":")
-    if not sep or not port.isdigit():
+    hp = _hostport(address)
+    if hp is None:
         return
-    host = host.strip("[]") or "127.0.0.1"
     try:
-        with socket.create_connection((host, int(port)), timeout=timeout):
+        with socket.create_connection(hp, timeout=timeout):
             pass
     except (OSError, OverflowError, ValueError) as e:
         reason = getattr(e, "strerror", None) or str(e) or type(e).__name__
         raise InvalidArgument(f"cannot reach the {what} at address {address!r}: {reason}") from None
 
 
+# An HTTP/2 client preface and an empty SETTINGS frame: a gRPC server (Ray's GCS and its client
+# server) answers with a SETTINGS frame of its own (frame type 4) before anything else.
+_H2_PREFACE = b"PRI * HTTP/2.0\r\n\r\nSM\r\n\r\n" + b"\x00\x00\x00\x04\x00\x00\x00\x00\x00"
+
+
+def _read(sock: socket.socket, n: int, deadline: float) -> bytes:
+    data = b""
+    while len(data) < n:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            break
+        sock.settimeout(left)
+        try:
+            chunk = sock.recv(n - len(data))
+        except (socket.timeout, OSError):
+            break
+        if not chunk:
+            break
+        data += chunk
+    return data
+
+
+def check_speaks(address: str, engine: str, timeout: float = 5.0) -> None:
+    """Raise InvalidArgument within ``timeout`` seconds unless what answers at ``address`` speaks ``engine``'s
+    protocol: a Dask scheduler sends its handshake (a frame naming ``compression`` and
+    ``pickle-protocol``) as soon as a connection opens; a Ray GCS or client server is gRPC and
+    answers an HTTP/2 preface with a SETTINGS frame.  Anything else on the port (a web server, a
+    database, a silent listener) would leave Dask or Ray waiting for minutes, so it is refused here.
+    Addresses that are not ``host:port`` (``"auto"``, a scheduler file, ``tls://``) are left to the engine.
+    """
+    hp = _hostport(address)
+    if hp is None or address.startswith(("tls://", "ucx://", "inproc://", "ws://", "wss://")):
+        return
+    what = "Dask scheduler" if engine == "dask" else "Ray cluster"
+    deadline = time.monotonic() + timeout
+    try:
+        with socket.create_connection(hp, timeout=timeout) as sock:
+            if engine == "ray":
+                sock.sendall(_H2_PREFACE)
+                head = _read(sock, 9, deadline)
+                ok = len(head) == 9 and head[3] == 0x04
+            else:
+                head = _read(sock, 8, deadline)
+                size = int.from_bytes(head, "little") if len(head) == 8 else 0
+                body = _read(sock, min(size, 1 << 16), deadline) if 0 < size <= 1 << 20 else b""
+                ok = b"compression" in body and b"pickle-protocol" in body
+    except (OSError, OverflowError, ValueError) as e:
+        reason = getattr(e, "strerror", None) or str(e) or type(e).__name__
+        raise InvalidArgument(f"cannot reach the {what} at address {address!r}: {reason}") from None
+    if not ok:
+        raise InvalidArgument(f"the server at address {address!r} does not answer as a {what} within "
+                              f"{timeout:g} s (something else listens on that port?)")
+
+
+def check_address(engine: str, address: str | None, timeout: float = 5.0) -> None:
+    """Refuse, within ``2 * timeout`` seconds and before Dask or Ray is even imported, an ``address`` where
+    nothing listens or where something else than ``engine``'s scheduler or cluster answers."""
+    if not address or engine not in ("dask", "ray"):
+        return
+    what = "Dask scheduler" if engine == "dask" else "Ray cluster"
+    check_reachable(address, what, timeout)
+    check_speaks(address, engine, timeout)
+
+
 def run_jobs(fn: Callable, items: Sequence, *, engine: str, n_jobs: int, address: str | None = None,
              progress: bool = True, desc: str = "jobs") -> list:
     """Run ``fn(item)`` for every item on Dask or Ray; the results in input order."""
     items = list(items)
+    check_address(engine, address)
     if engine == "dask":
         return _run_dask(fn, items, n_jobs, address, progress, desc)
     if engine == "ray":
@@ -64,7 +139,6 @@ def _run_dask(fn, items, n_jobs, address, progress, desc) -> list:
     cluster = None
     try:
         if address:
-            check_reachable(address, "Dask scheduler")
             try:
                 client = Client(address, timeout="20s")
             except (OSError, TimeoutError) as e:
@@ -104,7 +178,6 @@ def _run_ray(fn, items, n_jobs, address, progress, desc) -> list:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             if address:
-                check_reachable(address, "Ray cluster")
                 try:
                     ray.init(address=address, log_to_driver=False, logging_level=logging.WARNING)
                 except ConnectionError as e:

@@ -53,6 +53,19 @@ def _die_with(parent: int) -> None:
         os._exit(1)
 
 
+def _worker_start(parent: int) -> None:
+    """A pool worker's initializer: die with the dispatcher ``parent``, or now if it is already gone.
+
+    A pool's workers are direct children of the dispatching process, so a
+    worker whose parent is not ``parent`` any more was orphaned while it
+    started (the run was killed while its pool started): it exits at once
+    instead of waiting minutes for work, holding the run's output streams open.
+    """
+    if os.getppid() != parent:
+        os._exit(1)
+    _die_with(parent)
+
+
 def _guarded(fn: Callable, parent: int, item):
     """``fn(item)`` in a worker that dies with the process ``parent`` that dispatched it."""
     _die_with(parent)
@@ -87,11 +100,14 @@ def run_jobs(fn: Callable, items: Sequence, *, engine: str = "joblib", n_jobs: i
                 bar.update()
         return out
     if engine == "joblib":
-        from joblib import Parallel, delayed
+        from joblib import Parallel, delayed, parallel_config
 
         out = [None] * len(items)
         parent = os.getpid()
-        with progress_bar(len(items), desc, progress) as bar:
+        # Each worker arms its parent-death signal as it starts (the pool's initializer), not only when
+        # it receives a job: a run killed while its pool starts leaves no worker behind either.
+        with progress_bar(len(items), desc, progress) as bar, \
+                parallel_config(backend="loky", initializer=_worker_start, initargs=(parent,)):
             par = Parallel(n_jobs=min(n_jobs, len(items)), return_as="generator")
             for i, res in enumerate(par(delayed(_guarded)(fn, parent, it) for it in items)):
                 out[i] = res

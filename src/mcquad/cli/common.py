@@ -40,6 +40,10 @@ def check_engine_args(args) -> None:
     if args.address is not None and args.engine not in ("dask", "ray"):
         raise InvalidArgument(f"--address is for --engine dask or ray; engine {args.engine or 'default'!r} "
                               "runs on this machine")
+    if args.address is not None:
+        from ..cluster import check_address
+
+        check_address(args.engine, args.address)  # a silent or foreign server: one line in seconds
 
 
 def add_output_args(p) -> None:
