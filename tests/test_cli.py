@@ -153,7 +153,7 @@ def test_estimate_and_plot_run_with_quiet(data, tmp_path, capsys):
     argv = ["estimate", str(data / "good"), "--param", "1", "--budget", "500", "--trials", "3", "--quiet"]
     assert main(argv) == 0
     assert main(["plot", str(tmp_path), "--quiet"]) == 2  # parsed; refused only for holding no sweep
-    assert "not a sweep output of mcquad.s" in capsys.readouterr().err
+    assert "not a sweep output of mcquad" in capsys.readouterr().err
 
 
 USER_CODE = '''
@@ -181,3 +181,64 @@ def test_a_failing_policy_is_one_line_naming_it_and_writes_nothing(tmp_path, cap
     assert main(argv + ["--traceback"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("Traceback") == (fn == "raising_policy") and says in err.splitlines()[-1]
+
+
+EVAL_CODE = '''
+import numpy as np
+
+def zero(obs, t=None):
+    return np.zeros(np.shape(obs)[:-1] + (1,))
+
+def nan_policy(obs, t=None):
+    return np.full(np.shape(obs)[:-1] + (1,), np.nan)
+
+def raising_policy(obs, t=None):
+    raise RuntimeError("the policy exploded")
+
+def words(obs, action, next_obs):
+    return ["abc"] * len(obs)
+
+def raising_reward(obs, action, next_obs):
+    raise ZeroDivisionError("the reward exploded")
+
+def nan_reward(obs, action, next_obs):
+    return np.full(len(obs), np.nan)
+'''
+
+
+@pytest.mark.parametrize("extra, says", [
+    (["--policy", "{d}/mine.py:nan_policy"], "non-finite action"),
+    (["--policy", "{d}/mine.py:raising_policy"], "raised RuntimeError: the policy exploded"),
+    (["--policy", "{d}/mine.py:zero", "--reward", "{d}/mine.py:words"], "not numbers"),
+    (["--policy", "{d}/mine.py:zero", "--reward", "{d}/mine.py:raising_reward"],
+     "raised ZeroDivisionError: the reward exploded"),
+    (["--policy", "{d}/mine.py:zero", "--reward", "{d}/mine.py:nan_reward"], "non-finite reward"),
+    (["--policy", "{d}/mine.py:zero", "--env-kwargs", "g=abc"], "with env kwargs {'g': 'abc'} raised TypeError"),
+    (["--policy", "{d}/mine.py:zero", "--env-kwargs", "render_mode=7"], "raised AttributeError"),
+    (["--policy", "{d}/mine.py:zero", "--method", "uniform", "--param", "nan"], "must be an integer"),
+    (["--policy", "{d}/mine.py:zero", "--method", "global", "--param", "inf"], "must be an integer"),
+    (["--policy", "{d}/mine.py:zero", "--seed", "99999999999999999999999"], "seed"),
+])
+def test_user_code_and_bad_values_in_evaluate_are_one_line(tmp_path, capsys, extra, says):
+    (tmp_path / "mine.py").write_text(EVAL_CODE)
+    argv = ["evaluate", "Pendulum-v1", "--budget", "60", "--horizon", "20", "--quiet"]
+    argv += [a.format(d=tmp_path) for a in extra]
+    if "--method" not in argv:
+        argv += ["--method", "uniform", "--param", "2"]
+    assert main(argv) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if "WARN" not in line and "logger.warn" not in line]
+    assert len(err) == 1 and says in err[0] and "Traceback" not in err[0], err
+
+
+def test_a_budget_beyond_memory_is_refused_before_allocating(data, capsys, monkeypatch):
+    from mcquad import engines
+
+    argv = ["estimate", str(data / "good"), "--method", "uniform", "--param", "1", "--trials", "2"]
+    assert main(argv + ["--budget", str(2**40)]) == 2  # the largest accepted budget: terabytes per trial
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "of memory" in err and "--budget" in err
+    monkeypatch.setattr(engines, "available_memory", lambda: 10**6)  # a machine with 1 MB to spare
+    assert main(argv + ["--budget", str(10**8)]) == 2  # 40 MB of draws
+    assert "1 MB is available" in capsys.readouterr().err
+    monkeypatch.undo()
+    assert main(argv + ["--budget", "500"]) == 0

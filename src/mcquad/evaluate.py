@@ -36,7 +36,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from . import quadrature as quad
-from .errors import BudgetExhausted, InvalidArgument
+from .errors import BudgetExhausted, InvalidArgument, checked_policy, checked_reward
 
 # name -> (parameter name, base sampler, its options)
 METHODS = {
@@ -353,6 +353,9 @@ def _trajectory_dt(cls, env_kwargs) -> float:
     return float(getattr(cls, "trajectory_dt", lambda **kw: 1.0)(**env_kwargs))
 
 
+_MAX_SEED = 2**62  # trajectory m resets with seed + m, an int64 for any budget
+
+
 def _check(budget, gamma, confidence, seed):
     if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 1:
         raise InvalidArgument(f"budget must be a positive integer, got {budget!r}")
@@ -360,8 +363,8 @@ def _check(budget, gamma, confidence, seed):
         raise InvalidArgument(f"gamma must be in (0, 1], got {gamma!r}")
     if not (isinstance(confidence, float) and 0 < confidence < 1):
         raise InvalidArgument(f"confidence must be a float in (0, 1), got {confidence!r}")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise InvalidArgument(f"seed must be a non-negative integer, got {seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= _MAX_SEED:
+        raise InvalidArgument(f"seed must be an integer in [0, {_MAX_SEED:,}], got {seed!r}")
 
 
 def evaluate(
@@ -421,6 +424,7 @@ def evaluate(
         and (
             isinstance(param, bool)
             or not isinstance(param, (int, float, np.integer))
+            or not math.isfinite(float(param))
             or float(param) != int(param)
         )
     ):
@@ -429,7 +433,9 @@ def evaluate(
     env_kwargs = dict(env_kwargs or {})
     from .policies import resolve
 
-    policy = resolve(policy)
+    # user code that raises, NaN actions or non-numeric rewards: one line naming the function
+    policy = checked_policy(resolve(policy), name=policy if isinstance(policy, str) else None)
+    reward = checked_reward(reward) if reward is not None else None
     cls, env_name = _resolve_env(env, dt, env_kwargs, reward is not None)
     step_dt = _trajectory_dt(cls, env_kwargs)
     stream = _Stream(cls, policy, env_kwargs, horizon, seed, reward)

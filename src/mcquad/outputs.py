@@ -152,9 +152,19 @@ def mark(directory, kind: str, *, keep_files: bool = True) -> None:
     recorded so far, unless ``keep_files`` is false)."""
     d = Path(directory)
     info = _read_json(d / MARKER)
-    same = keep_files and isinstance(info, dict) and info.get("kind") == kind
-    files = info.get("files", []) if same else []
-    _write_marker(d, {"kind": kind, "written_by": "mcquad", "files": files})
+    same = isinstance(info, dict) and info.get("kind") == kind
+    files = info.get("files", []) if same and keep_files else []
+    new = {"kind": kind, "written_by": "mcquad", "files": files}
+    if not same or info.get("records_own_files"):  # an older mcquad's marker stays as it was
+        new["records_own_files"] = True
+    _write_marker(d, new)
+
+
+def records_own_files(directory) -> bool:
+    """True if ``directory``'s marker records every file mcquad writes at its top (markers of this
+    mcquad do; an older one's recorded only figures and reports)."""
+    info = _read_json(Path(directory) / MARKER)
+    return isinstance(info, dict) and info.get("records_own_files") is True
 
 
 def _write_marker(d: Path, info: dict) -> None:

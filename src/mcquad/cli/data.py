@@ -83,6 +83,20 @@ def _collect(args) -> int:
     return 0
 
 
+def _check_trial_memory(budget: int, costs) -> None:
+    """Refuse a budget whose trials would not fit in memory, before drawing any.
+
+    A trial draws about ``1.25 * budget / mean cost`` trajectories and holds, per draw, its
+    index, its cost, the running total and the value (4 x 8 bytes), twice over while the
+    block grows: 64 bytes a draw.
+    """
+    from ..engines import check_memory
+
+    draws = 1.25 * budget / max(float(np.mean(costs)), 1.0) + 32
+    check_memory(64 * draws, f"--budget {budget:,} ({draws:,.0f} trajectories drawn per trial)",
+                 "ask for a smaller --budget")
+
+
 def _estimate(args) -> int:
     from .. import quadrature as quad
     from ..estimator import budgeted_trials, trial_generators
@@ -101,6 +115,7 @@ def _estimate(args) -> int:
                                   f"(it takes {', '.join('--' + o for o in known) or 'no options'})")
     ts = TrajectorySet.load(args.data)
     values, costs = method.per_start(ts, param, dt=ts.dt, gamma=args.gamma, **options)
+    _check_trial_memory(args.budget, costs)
     truth = float(np.mean(quad.full_many(ts, dt=ts.dt, gamma=args.gamma)))
     tr = budgeted_trials(values, costs, args.budget,
                          trial_generators(args.trials, args.seed, str(args.data), args.method, args.param,

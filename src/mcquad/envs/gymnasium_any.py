@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import gymnasium
 import numpy as np
 
-from ..errors import InvalidArgument
+from ..errors import InvalidArgument, McquadError, UserCodeError, checked_policy
 from .protocol import check_horizon
 
 
@@ -87,10 +87,13 @@ class GymnasiumBatched:
             return cls._instance
         try:
             env = cls._make(**env_kwargs)
-        except InvalidArgument:
+        except McquadError:
             raise
         except TypeError as e:
             raise InvalidArgument(f"env {cls.env_id!r}: bad env kwargs {sorted(env_kwargs)}: {e}") from None
+        except Exception as e:  # the env's constructor on the user's kwargs (a render_mode of 7, ...)
+            kw = f" with env kwargs {env_kwargs!r}" if env_kwargs else ""
+            raise UserCodeError(f"env {cls.env_id!r}{kw} raised {type(e).__name__}: {e}") from e
         except gymnasium.error.Error as e:
             raise InvalidArgument(f"env {cls.env_id!r}: {e}") from None
         if not isinstance(env, gymnasium.Env):
@@ -164,18 +167,25 @@ class GymnasiumBatched:
         ):
             raise InvalidArgument(f"horizon must be a positive integer, got {horizon!r}")
         dt = cls.fine_dt(**env_kwargs)
-        policy = resolve(policy)
-        if cls._instance is not None:  # one Env: its episodes one after another
-            out = []
-            for s in seeds:
-                out += cls._lockstep([cls._instance], [int(s)], policy, horizon, dt, on_steps, record)
-            return out
-        envs = [cls._env(env_kwargs) for _ in seeds]
+        policy = checked_policy(resolve(policy))  # its failures are the policy's, not the env's
         try:
-            return cls._lockstep(envs, [int(s) for s in seeds], policy, horizon, dt, on_steps, record)
-        finally:
-            for env in envs:
-                env.close()
+            if cls._instance is not None:  # one Env: its episodes one after another
+                out = []
+                for s in seeds:
+                    out += cls._lockstep([cls._instance], [int(s)], policy, horizon, dt, on_steps, record)
+                return out
+            envs = []
+            try:
+                envs += [cls._env(env_kwargs) for _ in seeds]
+                return cls._lockstep(envs, [int(s) for s in seeds], policy, horizon, dt, on_steps, record)
+            finally:
+                for env in envs:
+                    env.close()
+        except McquadError:
+            raise
+        except Exception as e:  # the env's own code, run with the user's kwargs: one line naming both
+            kw = f" with env kwargs {env_kwargs!r}" if env_kwargs else ""
+            raise UserCodeError(f"env {cls.env_id!r}{kw} raised {type(e).__name__}: {e}") from e
 
     @classmethod
     def _lockstep(cls, envs, seeds, policy, horizon, dt, on_steps, record) -> list[Episode]:

@@ -34,7 +34,8 @@ from ..collect import collect, collection_spec
 from ..engines import run_jobs
 from ..errors import DataError, OutputExists
 from ..estimator import budgeted_trials, trial_generators
-from ..outputs import check_target, inside, is_empty_dir, kind_of, lock, made_dirs, mark, recorded
+from ..outputs import (check_target, inside, is_empty_dir, kind_of, lock, made_dirs, mark, record, recorded,
+                       records_own_files)
 from ..provenance import git_revision  # noqa: F401  (re-exported: the manifest's revision)
 from ..trajectories import TrajectorySet, package_versions
 from .methods import get_method
@@ -266,6 +267,8 @@ def _claim(out: Path, run: dict, force: bool) -> None:
                            "only into a new or empty directory or its own output (choose another --out)")
     if kind not in (None, "sweep"):
         raise OutputExists(f"output {str(out)!r} holds an mcquad {kind}, not a sweep (choose another --out)")
+    if kind == "sweep":
+        _check_own_files(out)
     stamp = out / "run.json"
     try:
         old = json.loads(stamp.read_text()) if stamp.is_file() else None
@@ -282,6 +285,22 @@ def _claim(out: Path, run: dict, force: bool) -> None:
         mark(out, "sweep", keep_files=False)
     mark(out, "sweep")
     write_atomic(stamp, lambda p: p.write_text(json.dumps(run, indent=2)))
+    record(out, stamp)
+
+
+_OWN_FILES = ("run.json", "results.parquet", "manifest.json")
+
+
+def _check_own_files(out: Path) -> None:
+    """Refuse to overwrite or delete a run.json, results.parquet or manifest.json in ``out`` that its
+    marker does not record as mcquad's (one a user put into mcquad's sweep directory)."""
+    if not records_own_files(out):
+        return  # an older marker: these files are the run's
+    own = {p.name for p in recorded(out)}
+    for name in _OWN_FILES:
+        if (out / name).exists() and name not in own:
+            raise OutputExists(f"{str(out / name)!r} was not written by mcquad (its marker does not record it); "
+                               "a sweep neither overwrites nor deletes it (move it away)")
 
 
 def _remove_parts(parts: Path) -> None:
@@ -329,6 +348,7 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
                          desc=f"sweep {spec.name}")
         df = pd.concat([_read_part(p) for p in parts], ignore_index=True)
         write_atomic(out / "results.parquet", lambda p: df.to_parquet(p, index=False))
+        record(out, out / "results.parquet")
         manifest = {"name": spec.name, "title": spec.title, "quick": quick, "spec": spec.raw,
                     "report": spec.report, "paper_tolerances": spec.paper_tolerances, "envs": stats,
                     "versions": package_versions(), "git_revision": git_revision(),
@@ -337,4 +357,5 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
                     "seconds": {"data": t_data, "sweep": time.perf_counter() - t0 - t_data}}
         text = json.dumps(manifest, indent=2, default=str)
         write_atomic(out / "manifest.json", lambda p: p.write_text(text))
+        record(out, out / "manifest.json")
     return df
