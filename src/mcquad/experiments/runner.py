@@ -284,8 +284,8 @@ def _claim(out: Path, run: dict, force: bool) -> None:
             f.unlink(missing_ok=True)
         mark(out, "sweep", keep_files=False)
     mark(out, "sweep")
+    record(out, stamp)  # recorded first: a kill between the two leaves no unrecorded file of mcquad's
     write_atomic(stamp, lambda p: p.write_text(json.dumps(run, indent=2)))
-    record(out, stamp)
 
 
 _OWN_FILES = ("run.json", "results.parquet", "manifest.json")
@@ -347,8 +347,8 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
         parts = run_jobs(_job, jobs, engine=engine, n_jobs=n_jobs, address=address, progress=progress,
                          desc=f"sweep {spec.name}")
         df = pd.concat([_read_part(p) for p in parts], ignore_index=True)
-        write_atomic(out / "results.parquet", lambda p: df.to_parquet(p, index=False))
         record(out, out / "results.parquet")
+        write_atomic(out / "results.parquet", lambda p: df.to_parquet(p, index=False))
         manifest = {"name": spec.name, "title": spec.title, "quick": quick, "spec": spec.raw,
                     "report": spec.report, "paper_tolerances": spec.paper_tolerances, "envs": stats,
                     "versions": package_versions(), "git_revision": git_revision(),
@@ -356,6 +356,6 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
                     "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(),
                     "seconds": {"data": t_data, "sweep": time.perf_counter() - t0 - t_data}}
         text = json.dumps(manifest, indent=2, default=str)
-        write_atomic(out / "manifest.json", lambda p: p.write_text(text))
         record(out, out / "manifest.json")
+        write_atomic(out / "manifest.json", lambda p: p.write_text(text))
     return df
