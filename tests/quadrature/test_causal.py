@@ -39,16 +39,34 @@ def test_causal_matches_reference_exactly(L):
 @given(hnp.arrays(np.float64, st.integers(2, 400), elements=st.floats(-100, 100)),
        st.floats(0, 1), st.floats(1e-6, 1e3), st.integers(0, 2**32 - 1),
        st.sampled_from(["trapezoid", "simpson"]))
-def test_prop_causal_pivots_before_t_ignore_the_future(r, u, tol, seed, rule):
+def test_prop_causal_reads_nothing_before_it_decides_to(r, u, tol, seed, rule):
+    """Each observation is chosen from the observations read before it: changing the rewards after
+    index t changes nothing until the first observation beyond t has been chosen."""
     L = len(r)
     t = int(u * (L - 1))
     changed = r.copy()
     changed[t + 1:] = np.random.default_rng(seed).normal(scale=50, size=L - t - 1)
-    a = q.causal(r, tol, rule=rule).pivots
-    b = q.causal(changed, tol, rule=rule).pivots
-    assert a[a <= t].tolist() == b[b <= t].tolist()
-    # Even the first observation after t is decided before it is read.
-    assert a[a > t][:1].tolist() == b[b > t][:1].tolist()
+    orders = []
+    for x in (r, changed):
+        order = []
+        causal_ref(x, tol, 1.0, 1.0, rule, 1, order)
+        orders.append(order)
+        src = q.CallbackSource([L], lambda traj, idx, x=x: x[idx])
+        asked = []
+        q.causal_many(q.CallbackSource([L], lambda traj, idx, x=x: asked.extend(idx.tolist()) or x[idx]), tol,
+                      rule=rule)
+        assert asked == order  # the compiled machine asks in the reference's order, one point a call
+        del src
+    a, b = orders
+    k = next(i for i, v in enumerate(a + [L]) if i == len(a) or v > t)  # the first read beyond t
+    assert a[:k + 1] == b[:k + 1]
+
+
+def test_causal_refines_the_terminal_jump_it_steps_over():
+    r = np.array([-1.0] * 64 + [0.0])
+    for rule in ("trapezoid", "simpson"):
+        assert q.causal(r, 1e-9, rule=rule).value == -63.5 == q.full(r)
+    assert q.causal(r, 5.0).value == -43.0  # a tolerance this large accepts the jump's step
 
 
 def test_causal_zero_tol_is_the_ground_truth_and_smooth_signals_grow_the_step():

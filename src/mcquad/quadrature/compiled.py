@@ -19,12 +19,10 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from . import simpson, trapezoid
+from . import bisection, simpson, trapezoid
+from .bisection import SIMPSON, TRAPEZOID
 from .kernels import batch_loop, batch_outputs, jit, stacks, trapezoid_over
 from .rules import Rule, register_rule
-
-TRAPEZOID = 0
-SIMPSON = 1
 
 
 @jit
@@ -40,13 +38,6 @@ def uniform_core(code, r, h, dt, gamma):
     if code == SIMPSON:
         return simpson.uniform_core(r, h, dt, gamma)
     return trapezoid.uniform_core(r, h, dt, gamma)
-
-
-@jit
-def adaptive_core(code, r, tol, dt, gamma, mode, record, piv, wi, wf):
-    if code == SIMPSON:
-        return simpson.adaptive_core(r, tol, dt, gamma, mode, record, piv, wi, wf)
-    return trapezoid.adaptive_core(r, tol, dt, gamma, mode, record, piv, wi, wf)
 
 
 @jit
@@ -85,14 +76,20 @@ def _adaptive_many(code, rewards, offsets, tols, dt, gamma, mode):
     T = tols.shape[0]
     values = np.empty((T, S), np.float64)
     counts = np.empty((T, S), np.int64)
-    dummy = np.empty(1, np.int64)  # never written: record is False
+    dummy = np.empty(1, np.int64)  # never written: record is False, the walk is not lazy
+    known = np.empty(1, np.bool_)
+    li = np.empty((2, 1), np.int64)
+    lv = np.empty(1, np.float64)
     for s in numba.prange(S):
         r = rewards[offsets[s] : offsets[s + 1]]
         wi, wf = stacks()
+        stt = np.empty(bisection.STATE, np.int64)
         for k in range(T):
-            values[k, s], counts[k, s] = adaptive_core(
-                code, r, tols[k], dt, gamma, mode, False, dummy, wi, wf
-            )
+            stt[:] = 0
+            bisection.machine(code, r, known, False, tols[k], dt, gamma, mode, False, dummy, wi, wf, li, lv,
+                              stt, dummy)
+            values[k, s] = wf[4, 0]
+            counts[k, s] = stt[bisection.N]
     return values, counts
 
 
@@ -106,11 +103,45 @@ def adaptive_many(code, rewards, offsets, tols, dt, gamma, mode, parallel):
     return _adaptive_many(code, rewards, offsets, tols, dt, gamma, mode, parallel=parallel)
 
 
+_ALL = np.arange(0, dtype=np.int64)
+
+
+def _all_pivots(L):
+    """A read-only view of arange(L), shared: tol = 0 needs no fresh L-sized array per call."""
+    global _ALL
+    if L > _ALL.shape[0]:
+        if L > 1 << 24:
+            return np.arange(L, dtype=np.int64)
+        _ALL = np.arange(max(L, 2 * _ALL.shape[0]), dtype=np.int64)
+        _ALL.setflags(write=False)
+    return _ALL[:L]
+
+
+def _adaptive_single(code, modes):
+    """The Rule's ``adaptive(r, tol, dt, gamma, accept) -> (value, pivots)``: the bisection machine
+    on one trajectory, recording its pivots."""
+    def adaptive(r, tol, dt, gamma, accept):
+        L = r.shape[0]
+        if tol == 0.0 and code == TRAPEZOID:  # every point is a pivot: no pivot buffer
+            return float(trapezoid.tree_sum(r, dt, gamma)), _all_pivots(L)
+        piv = np.empty(L, np.int64)
+        wi, wf = stacks()
+        stt = np.zeros(bisection.STATE, np.int64)
+        one = np.empty(1, np.int64)
+        bisection.machine(code, r, np.empty(1, np.bool_), False, tol, dt, gamma, modes.index(accept), True, piv,
+                          wi, wf, np.empty((2, 1), np.int64), np.empty(1), stt, one)
+        n = int(stt[bisection.N])
+        # Copy a short prefix so a result does not pin an L-sized buffer.
+        return float(wf[4, 0]), (piv[:n].copy() if 2 * n < L else piv[:n])
+    return adaptive
+
+
 def _register(module, name, code, **kw) -> Rule:
     """Register the compiled rule whose pieces are the functions of ``module`` (same names as Rule's)."""
     pieces = ("composite", "split", "points", "accepted", "node", "node_points", "root_points", "coarse",
-              "uniform", "adaptive")
+              "uniform")
     return register_rule(Rule(name=name, code=code, accept_modes=module.ACCEPT_MODES,
+                              adaptive=_adaptive_single(code, module.ACCEPT_MODES),
                               **{k: getattr(module, k) for k in pieces}, **kw))
 
 

@@ -13,8 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InvalidArgument
-from . import compiled, lazy, trapezoid
-from .kernels import use_parallel
+from . import bisection, compiled, lazy, trapezoid
+from .kernels import uniform_pivots, use_parallel
 from .validate import finite_results, validate
 
 
@@ -58,8 +58,8 @@ def uniform(rewards, h, *, dt=1.0, gamma=1.0, rule="trapezoid") -> QuadResult:
     """
     a = validate(rewards=rewards, h=h, dt=dt, gamma=gamma, rule=rule)
     if a.rule.code is None:
-        value, pivots = lazy.generic_single(a.rewards, lambda obs: lazy.uniform_tasks(
-            obs, a.rule, [a.h], a.dt, a.gamma))
+        value, pivots = lazy.generic_single(a.rewards, uniform_pivots(a.rewards.shape[0], a.h), a.rule,
+                                            a.dt, a.gamma)
     else:
         value, pivots = a.rule.uniform(a.rewards, a.h, a.dt, a.gamma)
     return QuadResult(float(value), int(len(pivots)), pivots)
@@ -82,8 +82,7 @@ def adaptive(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine"
     a = validate(rewards=rewards, tol=tol, dt=dt, gamma=gamma, rule=rule, accept=accept)
     if a.rule.code is None:
         mode = a.rule.accept_modes.index(a.accept)
-        value, pivots = lazy.generic_single(a.rewards, lambda obs: lazy.adaptive_tasks(
-            obs, a.rule, [a.tol], mode, a.dt, a.gamma))
+        value, pivots = bisection.python_single(a.rule, a.rewards, a.tol, a.dt, a.gamma, mode)
     else:
         value, pivots = a.rule.adaptive(a.rewards, a.tol, a.dt, a.gamma, a.accept)
     return QuadResult(float(value), int(len(pivots)), pivots)
@@ -100,7 +99,7 @@ def full_many(trajectories, *, dt=1.0, gamma=1.0, parallel=False) -> np.ndarray:
     """
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule="trapezoid")
     par = use_parallel(parallel)
-    return lazy.run(a, lambda obs: lazy.full_tasks(obs, a.dt, a.gamma),
+    return lazy.run(a, lazy.full_pivot_sets,
                     lambda r, o: compiled.uniform_many(a.rule.code, r, o, 1, a.dt, a.gamma, par))[0]
 
 
@@ -128,7 +127,7 @@ def uniform_many_hs(trajectories, hs, *, dt=1.0, gamma=1.0, rule="trapezoid", pa
                 np.array([c for _, c in out], np.int64).reshape(len(a.hs), S))
 
     S = len(a.source.lengths) if a.source is not None else len(a.ragged.offsets) - 1
-    return lazy.run(a, lambda obs: lazy.uniform_tasks(obs, a.rule, a.hs, a.dt, a.gamma), kernel,
+    return lazy.run(a, lambda lengths: lazy.uniform_pivot_sets(lengths, a.hs), kernel,
                     shape=(len(a.hs), S))
 
 
@@ -152,9 +151,10 @@ def adaptive_many_tols(trajectories, tols, *, dt=1.0, gamma=1.0, rule="trapezoid
     par = use_parallel(parallel)
     mode = a.rule.accept_modes.index(a.accept)
     S = len(a.source.lengths) if a.source is not None else len(a.ragged.offsets) - 1
-    return lazy.run(a, lambda obs: lazy.adaptive_tasks(obs, a.rule, a.tols, mode, a.dt, a.gamma),
-                    lambda r, o: compiled.adaptive_many(a.rule.code, r, o, a.tols, a.dt, a.gamma, mode, par),
-                    shape=(len(a.tols), S))
+    if a.rule.code is not None and a.source is None:
+        return compiled.adaptive_many(a.rule.code, a.ragged.rewards, a.ragged.offsets, a.tols, a.dt, a.gamma,
+                                      mode, par)
+    return bisection.many(a, mode, (len(a.tols), S))
 
 
 def h_hat(lengths, n_points):

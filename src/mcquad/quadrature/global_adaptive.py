@@ -40,7 +40,10 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+import types
+
 from ..errors import InvalidArgument
+from .bisection import FULL, SIMPSON
 from .compiled import coarse, node, node_cost
 from .kernels import batch_loop, batch_outputs, heap_pop, heap_push, jit
 from . import lazy
@@ -48,87 +51,192 @@ from .validate import finite_results, point_budget, validate
 
 
 
-@jit
-def _global_core(r, tol, max_points, dt, gamma, code, root_mid, record, piv):
-    """Global adaptive on one trajectory: (value, n_points); pivots (unsorted) into piv when record.
+START, ROOT, LOOP, FINISH, DONE = 0, 1, 2, 3, 4
+N, NL, SIZE, PHASE = 0, 1, 2, 3  # stt, the machine's counters
+STATE = 4
+ESUM, VALUE = 0, 1  # fst
 
-    ``max_points`` is at least the rule's minimum and is clipped here to L; ``piv`` holds
-    >= min(max_points, L) entries.
+
+@jit
+def _cost(code, i, j):
+    """Points that evaluating node [i, j] observes (its ends, and for Simpson its midpoint, observed)."""
+    return node_cost(code, j - i)
+
+
+@jit
+def _need(code, i, j, known, req, nreq):
+    """Append to ``req[nreq:]`` the points evaluating node [i, j] observes that are not known; the new count."""
+    m = j - i
+    c = (i + j) // 2
+    if code == SIMPSON:
+        if m <= 4:
+            for k in range(i + 1, j):
+                if k != c and not known[k]:
+                    req[nreq] = k
+                    nreq += 1
+            return nreq
+        for k in ((i + c) // 2, (c + j) // 2):
+            if not known[k]:
+                req[nreq] = k
+                nreq += 1
+        return nreq
+    if m > 1 and not known[c]:
+        req[nreq] = c
+        nreq += 1
+    return nreq
+
+
+@jit
+def _root_need(code, L, root_mid, known, req, nreq):
+    """Append the unknown points observed before the root is evaluated: 0, L-1 (and Simpson's midpoint)."""
+    for k in (0, L - 1):
+        if not known[k]:
+            req[nreq] = k
+            nreq += 1
+    if root_mid and L >= 3 and not known[(L - 1) // 2]:
+        req[nreq] = (L - 1) // 2
+        nreq += 1
+    return nreq
+
+
+@jit
+def machine(code, r, known, lazy, tol, max_points, dt, gamma, root_mid, record, piv, he, hi, hj, hv, li, lv,
+            stt, fst, req):
+    """Advance global adaptive on one trajectory; returns the number of points asked (0: finished).
+
+    ``max_points`` is at least the rule's minimum and is clipped here to L.  The heap (``he``,
+    ``hi``, ``hj``, ``hv``) and the finished leaves (``li``, ``lv``) are the caller's arrays;
+    ``stt`` (STATE,) int64 and ``fst`` (2,) float64 the counters, zero to start.  When
+    ``record`` (arrays only), the pivots (unsorted) go into ``piv`` (>= min(max_points, L) + 1
+    entries).  Against a reward source (``lazy``, ``known`` the rewards read) the machine peeks at
+    the worst node and asks the points its halves need before it pops it, so a call asks at most
+    one split's points; :data:`.bisection.FULL` when an array must grow.  When finished the value
+    is ``fst[VALUE]`` and the point count ``stt[N]``.
     """
     L = r.shape[0]
-    max_points = min(max_points, L)
-    if record:
-        piv[0] = 0
-    if L == 1:
-        return 0.0, 1
+    mp = min(max_points, L)
     last = L - 1
-    if record:
-        piv[1] = last
-    n = 2
-    if root_mid and last >= 2:
+    if stt[PHASE] == START:
+        if lazy:
+            m = _root_need(code, L, root_mid, known, req, 0)
+            if m:
+                return m
         if record:
-            piv[2] = last // 2
-        n = 3
-    cap = max_points + 2
-    he = np.empty(cap, np.float64)
-    hi = np.empty(cap, np.int64)
-    hj = np.empty(cap, np.int64)
-    hv = np.empty(cap, np.float64)
-    li = np.empty(cap, np.int64)  # finished leaves: left end, value
-    lv = np.empty(cap, np.float64)
-    nl = 0
-    size = 0
-    esum = 0.0
-    if node_cost(code, last) <= max_points - n:
-        v, e, exact = node(code, r, 0, last, dt, gamma, record, piv, n)
-        n += node_cost(code, last)
-        if exact:
-            li[nl] = 0
-            lv[nl] = v
-            nl += 1
-        else:
-            size = heap_push(he, hi, hj, hv, size, e, 0, last, v)
-            esum = e
-    else:
-        li[nl] = 0
-        lv[nl] = coarse(code, r, 0, last, dt, gamma)
-        nl += 1
-    while size > 0 and n < max_points and not (tol > 0.0 and esum <= tol):
-        e, i, j = he[0], hi[0], hj[0]
-        size = heap_pop(he, hi, hj, hv, size)
-        esum -= e
-        c = (i + j) // 2
-        left = max_points - n
-        full_split = node_cost(code, c - i) + node_cost(code, j - c) <= left
-        for side in range(2):
-            a = i if side == 0 else c
-            b = c if side == 0 else j
-            k = node_cost(code, b - a)
-            if k <= max_points - n:
-                v, ec, exact = node(code, r, a, b, dt, gamma, record, piv, n)
-                n += k
-                if exact:
-                    li[nl] = a
-                    lv[nl] = v
-                    nl += 1
-                else:
-                    size = heap_push(he, hi, hj, hv, size, ec, a, b, v)
-                    esum += ec
+            piv[0] = 0
+        if L == 1:
+            fst[VALUE] = 0.0
+            stt[N] = 1
+            stt[PHASE] = DONE
+            return 0
+        if record:
+            piv[1] = last
+        n = 2
+        if root_mid and last >= 2:
+            if record:
+                piv[2] = last // 2
+            n = 3
+        stt[N] = n
+        stt[PHASE] = ROOT
+    if stt[PHASE] == ROOT:
+        n = stt[N]
+        k = _cost(code, 0, last)
+        if k <= mp - n:
+            if lazy:
+                m = _need(code, 0, last, known, req, 0)
+                if m:
+                    return m
+            v, e, exact = node(code, r, 0, last, dt, gamma, record, piv, n)
+            n += k
+            if exact:
+                li[0] = 0
+                lv[0] = v
+                stt[NL] = 1
             else:
-                li[nl] = a
-                lv[nl] = coarse(code, r, a, b, dt, gamma)
-                nl += 1
-        if not full_split:
-            break
-    for k in range(size):
-        li[nl] = hi[k]
-        lv[nl] = hv[k]
-        nl += 1
-    order = np.argsort(li[:nl])
-    s = 0.0
-    for k in range(nl):
-        s += lv[order[k]]
-    return s, n
+                stt[SIZE] = heap_push(he, hi, hj, hv, 0, e, 0, last, v)
+                fst[ESUM] = e
+        else:
+            li[0] = 0
+            lv[0] = coarse(code, r, 0, last, dt, gamma)
+            stt[NL] = 1
+        stt[N] = n
+        stt[PHASE] = LOOP
+    n, nl, size, esum = stt[N], stt[NL], stt[SIZE], fst[ESUM]
+    if stt[PHASE] == LOOP:
+        while size > 0 and n < mp and not (tol > 0.0 and esum <= tol):
+            if lazy and (size + 2 > he.shape[0] or nl + 2 > li.shape[0]):
+                stt[N], stt[NL], stt[SIZE], fst[ESUM] = n, nl, size, esum
+                return FULL
+            e, i, j = he[0], hi[0], hj[0]
+            c = (i + j) // 2
+            left = mp - n
+            k0 = _cost(code, i, c)
+            k1 = _cost(code, c, j)
+            full_split = k0 + k1 <= left
+            if lazy:
+                m = 0
+                if k0 <= left:
+                    m = _need(code, i, c, known, req, m)
+                if k1 <= left - (k0 if k0 <= left else 0):
+                    m = _need(code, c, j, known, req, m)
+                if m:
+                    stt[N], stt[NL], stt[SIZE], fst[ESUM] = n, nl, size, esum
+                    return m
+            size = heap_pop(he, hi, hj, hv, size)
+            esum -= e
+            for side in range(2):
+                a = i if side == 0 else c
+                b = c if side == 0 else j
+                k = k0 if side == 0 else k1
+                if k <= mp - n:
+                    v, ec, exact = node(code, r, a, b, dt, gamma, record, piv, n)
+                    n += k
+                    if exact:
+                        li[nl] = a
+                        lv[nl] = v
+                        nl += 1
+                    else:
+                        size = heap_push(he, hi, hj, hv, size, ec, a, b, v)
+                        esum += ec
+                else:
+                    li[nl] = a
+                    lv[nl] = coarse(code, r, a, b, dt, gamma)
+                    nl += 1
+            if not full_split:
+                break
+        stt[N], stt[NL], stt[SIZE], fst[ESUM] = n, nl, size, esum
+        stt[PHASE] = FINISH
+    if stt[PHASE] == FINISH:
+        if nl + size > li.shape[0]:
+            return FULL
+        for k in range(size):
+            li[nl] = hi[k]
+            lv[nl] = hv[k]
+            nl += 1
+        order = np.argsort(li[:nl])
+        s = 0.0
+        for k in range(nl):
+            s += lv[order[k]]
+        fst[VALUE] = s
+        stt[PHASE] = DONE
+    return 0
+
+
+@jit
+def _arrays(cap):
+    """Heap (e, i, j, value) and leaves (i, value) with room for ``cap`` entries, and the counters."""
+    return (np.empty(cap, np.float64), np.empty(cap, np.int64), np.empty(cap, np.int64), np.empty(cap, np.float64),
+            np.empty(cap, np.int64), np.empty(cap, np.float64), np.zeros(STATE, np.int64), np.zeros(2, np.float64))
+
+
+@jit
+def _core(r, tol, max_points, dt, gamma, code, root_mid, record, piv):
+    """Global adaptive on one trajectory of known rewards: (value, n_points); pivots (unsorted) into piv
+    when record."""
+    he, hi, hj, hv, li, lv, stt, fst = _arrays(min(max_points, r.shape[0]) + 2)
+    known = np.empty(1, np.bool_)
+    machine(code, r, known, False, tol, max_points, dt, gamma, root_mid, record, piv, he, hi, hj, hv, li, lv,
+            stt, fst, piv)
+    return fst[VALUE], stt[N]
 
 
 @batch_loop
@@ -137,8 +245,56 @@ def _many(rewards, offsets, tol, max_points, dt, gamma, code, root_mid):
     dummy = np.empty(1, np.int64)  # never written: record is False
     for s in numba.prange(S):
         r = rewards[offsets[s]:offsets[s + 1]]
-        values[s], counts[s] = _global_core(r, tol, max_points, dt, gamma, code, root_mid, False, dummy)
+        values[s], counts[s] = _core(r, tol, max_points, dt, gamma, code, root_mid, False, dummy)
     return values, counts
+
+
+def python_machine(rule):
+    """:func:`machine` as plain Python with the pieces of ``rule`` (a Rule without compiled kernels)."""
+    def need(code, i, j, known, req, nreq):
+        for k in rule.node_points(i, j):
+            if not known[k]:
+                req[nreq] = k
+                nreq += 1
+        return nreq
+
+    def root_need(code, L, root_mid, known, req, nreq):
+        for k in [0, L - 1] + list(rule.root_points(L)):
+            if not known[k]:
+                req[nreq] = k
+                nreq += 1
+        return nreq
+
+    f = machine.py_func
+    g = dict(f.__globals__, _cost=lambda code, i, j: len(rule.node_points(i, j)), _need=need, _root_need=root_need,
+             node=lambda code, *a: rule.node(*a), coarse=lambda code, *a: rule.coarse(*a))
+    return types.FunctionType(f.__code__, g, f.__name__, f.__defaults__, f.__closure__)
+
+
+class Walk(lazy.Walk):
+    """Global adaptive on trajectory ``s`` of a reward source (:func:`.lazy.drive` advances it)."""
+
+    def __init__(self, s, L, code, tol, max_points, dt, gamma, root_mid, run=machine):
+        super().__init__(s)
+        self.args = (code, tol, max_points, dt, gamma, root_mid)
+        cap = min(max_points, int(L), 62) + 2
+        self.arrays = list(_arrays.py_func(cap))
+        self.req = np.empty(int(L) + 2 if code is None else 8, np.int64)
+        self.run = run
+
+    def ask(self, r, known):
+        code, tol, mp, dt, gamma, root_mid = self.args
+        while True:
+            he, hi, hj, hv, li, lv, stt, fst = self.arrays
+            k = self.run(code, r, known, True, tol, mp, dt, gamma, root_mid, False, self.req, he, hi, hj, hv, li,
+                         lv, stt, fst, self.req)
+            if k != FULL:
+                break
+            self.arrays = [np.concatenate([x, np.empty_like(x)]) for x in self.arrays[:6]] + [stt, fst]
+        if k:
+            return self.req[:k].copy()
+        self.value, self.n_points = float(fst[VALUE]), int(stt[N])
+        return None
 
 
 # -- public functions ---------------------------------------------------------------------------
@@ -169,13 +325,15 @@ def global_adaptive(rewards, *, tol=None, max_points=None, dt=1.0, gamma=1.0, ru
     tol, max_points = _check(tol, max_points, a.rule)
     L = a.rewards.shape[0]
     mp = L if max_points is None else min(max_points, L)
-    if a.rule.code is None:
-        value, pivots = lazy.generic_single(a.rewards, lambda obs: lazy.global_tasks(
-            obs, a.rule, tol, mp, a.dt, a.gamma))
-        return QuadResult(float(value), len(pivots), pivots)
     piv = np.empty(mp + 1, np.int64)
     root_mid = bool(a.rule.root_points(3))
-    value, n = _global_core(a.rewards, tol, mp, a.dt, a.gamma, a.rule.code, root_mid, True, piv)
+    if a.rule.code is None:
+        he, hi, hj, hv, li, lv, stt, fst = _arrays.py_func(mp + 2)
+        python_machine(a.rule)(None, a.rewards, None, False, tol, mp, a.dt, a.gamma, root_mid, True, piv, he, hi,
+                               hj, hv, li, lv, stt, fst, piv)
+        value, n = fst[VALUE], stt[N]
+    else:
+        value, n = _core(a.rewards, tol, mp, a.dt, a.gamma, a.rule.code, root_mid, True, piv)
     return QuadResult(float(value), int(n), np.sort(piv[:n]))
 
 
@@ -190,5 +348,9 @@ def global_adaptive_many(trajectories, *, tol=None, max_points=None, dt=1.0, gam
     tol, max_points = _check(tol, max_points, a.rule)
     mp = np.iinfo(np.int64).max if max_points is None else max_points
     code, root_mid = a.rule.code, bool(a.rule.root_points(3))
-    return lazy.run(a, lambda obs: lazy.global_tasks(obs, a.rule, tol, mp, a.dt, a.gamma),
-                    lambda r, o: _many(r, o, tol, mp, a.dt, a.gamma, code, root_mid, parallel=parallel))
+    if code is not None and a.source is None:
+        return _many(a.ragged.rewards, a.ragged.offsets, tol, mp, a.dt, a.gamma, code, root_mid, parallel=parallel)
+    obs = lazy.observed(a)
+    run = machine if code is not None else python_machine(a.rule)
+    walks = [Walk(s, L, code, tol, mp, a.dt, a.gamma, root_mid, run) for s, L in enumerate(obs.lengths)]
+    return lazy.results(lazy.drive(obs, walks), (len(obs),))

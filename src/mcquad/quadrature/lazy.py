@@ -1,49 +1,38 @@
-"""Every sampler, written once over a rule's local pieces, reading rewards on demand.
+"""Running the samplers against a reward source: ask a batch, compute it, tell, resume.
 
-Each sampler is a Python generator per (trajectory, parameter) *task*: it
-yields the indices it must observe next, reads their rewards from a buffer
-once they are filled, and returns its value.  :func:`_drive` advances all
-tasks in lockstep and fetches every pending request of a round with **one**
-``source.values`` call.  Batching follows what each algorithm allows:
+A reward source (:mod:`.sources`) computes a reward only when a sampler observes it.  Every
+sampler's decisions are written once, as a compiled state machine next to its array kernel
+(:mod:`.bisection` for adaptive, :mod:`.global_adaptive`, :mod:`.causal`, :mod:`.neighbour`): it
+runs until it needs rewards it has not seen, *asks* for them, and resumes where it stopped once
+they are *told*.  This module holds what every sampler shares:
 
-- uniform (every step of a sweep), fixed, full: all pivots are known in
-  advance, one request in all;
-- adaptive: breadth first, one request per level of the bisection tree (the
-  points of every open interval of every trajectory and tolerance);
-- global: one request per round, each trajectory's next pop (the halves of its
-  worst node: the next pop depends on their errors);
-- causal: one request per round, each trajectory's next observation.
+- :class:`Observed`: the rewards read so far (a ragged float64 buffer, NaN where unread, and a
+  mask), filled by **one** ``source.values`` call per round;
+- :func:`drive`: advances a list of :class:`Walk` objects (one per trajectory and parameter) in
+  lockstep, so that a round asks the points of every trajectory at once.  How much a round asks
+  is each sampler's: adaptive asks one level of its bisection tree, global the halves of each
+  trajectory's worst node, causal and neighbour one point per trajectory;
+- :func:`run`: the samplers whose points are known in advance (full, uniform, fixed): one request
+  for every pivot, then the array kernel over the buffer, which reads only its pivots and so gives
+  the array path's values and counts by construction.
 
-The tasks call the rule's pieces (:mod:`.rules`) with the same expressions
-and in the same order as the compiled kernels (the adaptive value is folded
-bottom up over the bisection tree, the recursion's sum tree; global sums its
-leaves left to right), so they make the same decisions and, for the compiled
-rules, give the same values bitwise.
-
-Two uses (:func:`run`):
-
-- a **lazy reward source** with a compiled rule: the tasks decide which points
-  to observe; the values then come from the compiled kernels run on the
-  buffer of observed rewards (NaN elsewhere).  A kernel reads only its
-  pivots, so it gives the array path's values and counts by construction; its
-  counts are checked against the points the tasks requested;
-- a rule without compiled kernels (``code=None``), on arrays or a lazy source:
-  the tasks' own values and pivots are the result.
+On arrays (every reward known) the machines run straight through in their batch loops, never
+asking: the same code, so a reward source gives the array path's values and counts bitwise.
 """
 
 from __future__ import annotations
 
-import heapq
-
 import numpy as np
 
 from ..errors import InvalidArgument
-from .kernels import exact_trapezoid, trapezoid_over, uniform_pivots, wr
+from .kernels import uniform_pivots
 from .sources import check_lengths
 
 
 class Observed:
-    """Rewards read so far from ``source``: a ragged float64 buffer (NaN where unread) and a mask."""
+    """Rewards read so far from ``source``: a ragged float64 buffer (NaN where unread) and a mask.
+
+    Without a source (``rewards`` and ``offsets`` given) every reward is known."""
 
     def __init__(self, source=None, *, rewards=None, offsets=None):
         self.source = source
@@ -51,7 +40,7 @@ class Observed:
             self.offsets = offsets
             self.lengths = np.diff(offsets)
             self.rewards = np.asarray(rewards, np.float64)
-            self.known = None
+            self.known = np.ones(self.rewards.shape[0], bool)
             return
         self.lengths = check_lengths(source.lengths, "source.lengths")
         self.offsets = np.zeros(len(self.lengths) + 1, np.int64)
@@ -66,9 +55,13 @@ class Observed:
         """A view of trajectory s's buffer: filled in place by :meth:`fetch`."""
         return self.rewards[self.offsets[s]:self.offsets[s + 1]]
 
+    def known_of(self, s: int) -> np.ndarray:
+        """A view of trajectory s's mask of rewards read."""
+        return self.known[self.offsets[s]:self.offsets[s + 1]]
+
     def fetch(self, flat: np.ndarray) -> None:
         """Read the rewards at the flat buffer positions ``flat`` not read yet, in one request."""
-        if self.known is None:
+        if self.source is None:
             return
         need = np.unique(flat)
         need = need[~self.known[need]]
@@ -89,82 +82,68 @@ class Observed:
         self.known[need] = True
 
 
-def _drive(obs: Observed, tasks) -> tuple[list, list]:
-    """Run ``tasks``, (trajectory s, generator) pairs, in lockstep: (pivots, value) of each."""
-    seen: list[list] = [[] for _ in tasks]
-    values = [0.0] * len(tasks)
-    live = []
+class Walk:
+    """One run of a sampler's machine on trajectory ``s``: :meth:`ask` advances it.
 
-    def step(k, s, g, send):
-        try:
-            live.append((k, s, g, np.asarray(g.send(None) if send else next(g), np.int64)))
-        except StopIteration as stop:
-            values[k] = stop.value
+    Subclasses keep the machine's arrays and set ``value`` and ``n_points`` when it finishes."""
 
-    for k, (s, g) in enumerate(tasks):
-        step(k, s, g, False)
+    value: float = 0.0
+    n_points: int = 0
+
+    def __init__(self, s: int):
+        self.s = s
+
+    def ask(self, r: np.ndarray, known: np.ndarray):
+        """Advance on the rewards ``r`` (read where ``known``): the (k,) int64 indices it needs next,
+        or None when finished."""
+        raise NotImplementedError
+
+
+def drive(obs: Observed, walks: list) -> list:
+    """Advance ``walks`` in lockstep until all finish, one ``source.values`` call per round; returns them."""
+    live = list(walks)
     while live:
-        batch, live[:] = list(live), []
-        for k, _, _, req in batch:
-            seen[k].append(req)
-        obs.fetch(np.concatenate([obs.offsets[s] + req for _, s, _, req in batch]))
-        for k, s, g, _ in batch:
-            step(k, s, g, True)
-    pivots = [np.unique(np.concatenate(p)) if p else np.zeros(0, np.int64) for p in seen]
-    return pivots, values
+        request, still = [], []
+        for w in live:
+            idx = w.ask(obs.trajectory(w.s), obs.known_of(w.s))
+            if idx is not None:
+                request.append(obs.offsets[w.s] + idx)
+                still.append(w)
+        if request:
+            obs.fetch(np.concatenate(request))
+        live = still
+    return walks
 
 
-def run(a, make_tasks, kernel, shape=None):
-    """A batch sampler call: ``a`` the validated arguments (``a.ragged`` or ``a.source``, ``a.rule``),
-    ``make_tasks(obs)`` its tasks, ``kernel(rewards, offsets) -> (values, counts)`` its compiled form.
-
-    Returns ``(values, counts)`` of shape ``shape`` (default (S,)); see the module docstring.
-    """
-    if a.rule.code is not None and a.source is None:
-        return kernel(a.ragged.rewards, a.ragged.offsets)
+def observed(a) -> Observed:
+    """The :class:`Observed` of validated arguments ``a``: its reward source, or its arrays (all known)."""
     if a.source is not None:
-        obs = Observed(a.source)
-    else:
-        obs = Observed(rewards=a.ragged.rewards, offsets=a.ragged.offsets)
-    shape = (len(obs),) if shape is None else shape
-    pivots, vals = _drive(obs, make_tasks(obs))
-    expected = np.array([len(p) for p in pivots], np.int64).reshape(shape)
-    if a.rule.code is None:
-        return np.array(vals, np.float64).reshape(shape), expected
-    values, counts = kernel(obs.rewards, obs.offsets)
-    if not np.array_equal(counts, expected) or not np.all(np.isfinite(values)):
-        raise RuntimeError("lazy sampler observed other points than the array kernel (a bug in mcquad)")
-    return values, counts
+        return Observed(a.source)
+    return Observed(rewards=a.ragged.rewards, offsets=a.ragged.offsets)
 
 
-def generic_single(rewards, make_tasks):
-    """(value, pivots) of a one-trajectory call under a rule without compiled kernels."""
-    r = np.asarray(rewards)
-    obs = Observed(rewards=r, offsets=np.array([0, r.shape[0]], np.int64))
-    pivots, vals = _drive(obs, make_tasks(obs))
-    return vals[0], pivots[0]
+def results(walks: list, shape) -> tuple[np.ndarray, np.ndarray]:
+    """(values, n_points) of finished walks, reshaped to ``shape``."""
+    return (np.array([w.value for w in walks], np.float64).reshape(shape),
+            np.array([w.n_points for w in walks], np.int64).reshape(shape))
 
 
 # -- point sets known in advance ------------------------------------------------------------------
 
-def _composite_task(r, pivots, rule, dt, gamma):
-    yield pivots
-    return rule.composite(r, pivots, pivots.shape[0], dt, gamma)
+class _Pivots(Walk):
+    """Asks its pivots once; valued by ``rule.composite`` (a rule without compiled kernels)."""
 
+    def __init__(self, s, pivots, rule, dt, gamma):
+        super().__init__(s)
+        self.pivots, self.rule, self.dt, self.gamma, self.asked = pivots, rule, dt, gamma, False
 
-def _full_task(r, dt, gamma):
-    piv = np.arange(r.shape[0], dtype=np.int64)
-    yield piv
-    return trapezoid_over(r, piv, piv.shape[0], dt, gamma)
-
-
-def full_tasks(obs, dt, gamma):
-    return [(s, _full_task(obs.trajectory(s), dt, gamma)) for s in range(len(obs))]
-
-
-def uniform_tasks(obs, rule, hs, dt, gamma):
-    return [(s, _composite_task(obs.trajectory(s), uniform_pivots(int(L), h), rule, dt, gamma))
-            for h in hs for s, L in enumerate(obs.lengths)]
+    def ask(self, r, known):
+        if not self.asked:
+            self.asked = True
+            return self.pivots
+        self.value = float(self.rule.composite(r, self.pivots, self.pivots.shape[0], self.dt, self.gamma))
+        self.n_points = self.pivots.shape[0]
+        return None
 
 
 def clip_schedule(pivots: np.ndarray, L: int) -> np.ndarray:
@@ -173,164 +152,36 @@ def clip_schedule(pivots: np.ndarray, L: int) -> np.ndarray:
     return np.concatenate([[0], inner, [L - 1] if L > 1 else []]).astype(np.int64)
 
 
-def fixed_tasks(obs, rule, pivots, dt, gamma):
-    return [(s, _composite_task(obs.trajectory(s), clip_schedule(pivots, int(L)), rule, dt, gamma))
-            for s, L in enumerate(obs.lengths)]
+def uniform_pivot_sets(lengths, hs):
+    """The pivots of Uniform(h) for every h in ``hs`` and trajectory length: [(s, pivots)] in (h, s) order."""
+    return [(s, uniform_pivots(int(L), h)) for h in hs for s, L in enumerate(lengths)]
 
 
-# -- adaptive: one level of the bisection tree per request ------------------------------------------
-
-def _adaptive_task(r, tol, rule, mode, dt, gamma):
-    """Breadth-first bisection of [0, L-1]; the value folded bottom up (the recursion's sum tree)."""
-    L = r.shape[0]
-    if L == 1:
-        yield [0]
-        return 0.0
-    # Nodes: (i, j, t, children); value[k] once known.
-    nodes = [(0, L - 1, tol)]
-    kids: list = [None]
-    value = [0.0]
-    level = [0]
-    first = [0, L - 1]
-    while level:
-        req = list(first)
-        first = []
-        for k in level:
-            i, j, _ = nodes[k]
-            p = rule.points(i, j)
-            req.extend(range(i + 1, j) if p is None else p)
-        if req:
-            yield req
-        nxt = []
-        for k in level:
-            i, j, t = nodes[k]
-            if rule.points(i, j) is None:
-                value[k] = exact_trapezoid(r, i, j, dt, gamma)
-            elif rule.split(r, i, j, t, dt, gamma):
-                c = (i + j) // 2
-                kids[k] = (len(nodes), len(nodes) + 1)
-                nodes += [(i, c, t / 2), (c, j, t / 2)]
-                kids += [None, None]
-                value += [0.0, 0.0]
-                nxt += list(kids[k])
-            else:
-                value[k] = rule.accepted(r, i, j, dt, gamma, mode)
-        level = nxt
-    for k in range(len(nodes) - 1, -1, -1):  # children come after their parent
-        if kids[k] is not None:
-            value[k] = value[kids[k][0]] + value[kids[k][1]]
-    return value[0]
+def schedule_pivot_sets(lengths, pivots):
+    """A schedule's pivots on every trajectory: [(s, pivots)]."""
+    return [(s, clip_schedule(pivots, int(L))) for s, L in enumerate(lengths)]
 
 
-def adaptive_tasks(obs, rule, tols, mode, dt, gamma):
-    return [(s, _adaptive_task(obs.trajectory(s), float(t), rule, mode, dt, gamma))
-            for t in tols for s in range(len(obs))]
+def full_pivot_sets(lengths):
+    return [(s, np.arange(int(L), dtype=np.int64)) for s, L in enumerate(lengths)]
 
 
-# -- global: each trajectory's next pop per request ----------------------------------------------------
-
-def _global_task(r, rule, tol, max_points, dt, gamma):
-    L = r.shape[0]
-    if L == 1:
-        yield [0]
-        return 0.0
-    mp = min(max_points, L)
-    last = L - 1
-    first = [0, last] + list(rule.root_points(L))
-    n = len(first)
-    yield first
-    dummy = np.empty(1, np.int64)
-    heap: list = []  # (-error, i, j, value): larger error first, then leftmost, as the kernel's heap
-    leaves: list = []  # (i, value)
-    esum = 0.0
-    p = rule.node_points(0, last)
-    if len(p) <= mp - n:
-        if p:
-            yield p
-        v, e, exact = rule.node(r, 0, last, dt, gamma, False, dummy, 0)
-        n += len(p)
-        if exact:
-            leaves.append((0, v))
-        else:
-            heapq.heappush(heap, (-e, 0, last, v))
-            esum = e
-    else:
-        leaves.append((0, rule.coarse(r, 0, last, dt, gamma)))
-    while heap and n < mp and not (tol > 0.0 and esum <= tol):
-        ne, i, j, _ = heapq.heappop(heap)
-        esum -= -ne
-        c = (i + j) // 2
-        halves = [(i, c, rule.node_points(i, c)), (c, j, rule.node_points(c, j))]
-        full_split = len(halves[0][2]) + len(halves[1][2]) <= mp - n
-        req = []
-        m = n
-        for a, b, pts in halves:
-            if len(pts) <= mp - m:
-                req.extend(pts)
-                m += len(pts)
-        if req:
-            yield req
-        for a, b, pts in halves:
-            if len(pts) <= mp - n:
-                v, ec, exact = rule.node(r, a, b, dt, gamma, False, dummy, 0)
-                n += len(pts)
-                if exact:
-                    leaves.append((a, v))
-                else:
-                    heapq.heappush(heap, (-ec, a, b, v))
-                    esum += ec
-            else:
-                leaves.append((a, rule.coarse(r, a, b, dt, gamma)))
-        if not full_split:
-            break
-    leaves += [(i, v) for _, i, _, v in heap]
-    s = 0.0
-    for _, v in sorted(leaves):
-        s += v
-    return s
+def run(a, pivot_sets, kernel, shape=None):
+    """A batch call of a sampler whose pivots are known in advance: ``pivot_sets(lengths) -> [(s,
+    pivots)]``, ``kernel(rewards, offsets) -> (values, counts)`` its compiled form (None for a rule
+    without compiled kernels).  Returns ``(values, counts)`` of shape ``shape`` (default (S,)).
+    """
+    if a.rule.code is not None and a.source is None:
+        return kernel(a.ragged.rewards, a.ragged.offsets)
+    obs = observed(a)
+    shape = (len(obs),) if shape is None else shape
+    sets = pivot_sets(obs.lengths)
+    if a.rule.code is None:
+        return results(drive(obs, [_Pivots(s, p, a.rule, a.dt, a.gamma) for s, p in sets]), shape)
+    obs.fetch(np.concatenate([obs.offsets[s] + p for s, p in sets]))
+    return kernel(obs.rewards, obs.offsets)
 
 
-def global_tasks(obs, rule, tol, max_points, dt, gamma):
-    return [(s, _global_task(obs.trajectory(s), rule, tol, max_points, dt, gamma)) for s in range(len(obs))]
-
-
-# -- causal: each trajectory's next observation per request -------------------------------------------
-
-def _causal_task(r, rule, tol, dt, gamma, min_step, divided, next_step):
-    L = r.shape[0]
-    yield [0]
-    if L == 1:
-        return 0.0
-    last = L - 1
-    T = last * dt
-    p = rule.order
-    ts = np.empty(5, np.int64)
-    ys = np.empty(5, np.float64)
-    d = np.empty(5, np.float64)
-    tt = np.empty(5, np.float64)
-    piv = [0]
-    ts[0] = 0
-    ys[0] = wr(r, 0, dt, gamma)
-    k = 0
-    t = 0
-    ramp = True
-    hf = float(min_step)
-    step = min_step
-    while t < last:
-        nxt = min(t + step, last)
-        yield [nxt]
-        k += 1
-        ts[k % 5] = nxt
-        ys[k % 5] = wr(r, nxt, dt, gamma)
-        piv.append(nxt)
-        t = nxt
-        if k >= p and k % rule.panel == 0:
-            TD = T * abs(divided(ts, ys, k, p, dt, d, tt))
-            hf, ramp, step = next_step(TD, hf, ramp, tol, p, rule.error_constant, dt, min_step)
-    pv = np.array(piv, np.int64)
-    return rule.composite(r, pv, pv.shape[0], dt, gamma)
-
-
-def causal_tasks(obs, rule, tol, dt, gamma, min_step, divided, next_step):
-    return [(s, _causal_task(obs.trajectory(s), rule, tol, dt, gamma, min_step, divided, next_step))
-            for s in range(len(obs))]
+def generic_single(rewards, pivots, rule, dt, gamma):
+    """(value, pivots) of a one-trajectory call on known ``pivots`` under a rule without compiled kernels."""
+    return float(rule.composite(rewards, pivots, pivots.shape[0], dt, gamma)), pivots

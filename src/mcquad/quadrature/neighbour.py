@@ -79,6 +79,7 @@ import numpy as np
 from ..errors import InvalidArgument
 from . import lazy
 from .kernels import batch_loop, batch_outputs, heap_pop, heap_push, jit
+from .bisection import FULL
 from .compiled import composite
 from .rules import get_rule
 from .validate import point_budget, validate
@@ -179,48 +180,68 @@ def _update(sa, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size
     return esum, size
 
 
-@jit
-def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
-    """One trajectory: (value, n_points); the sorted pivots into ``piv`` when ``record``.
+N, SIZE, PHASE = 0, 1, 2  # stt: points observed, heap entries, phase
+STATE = 3
+START, LOOP, DONE = 0, 1, 2
 
-    ``max_points`` is >= 2 and is clipped here to L; ``piv`` holds >= min(max_points, L) entries.
+
+@jit
+def machine(r, known, lazy, tol, max_points, dt, gamma, ix, prv, nxt, yv, err, ver, he, hi, hj, hv, stt, fst, req):
+    """Advance the neighbour selection on one trajectory; returns the number of points asked (0: finished).
+
+    ``max_points`` is >= 2 and is clipped here to L.  The pivots live in slots (the order they
+    were observed: index ``ix``, neighbours ``prv``/``nxt``, weighted value ``yv``, indicator
+    ``err`` and its version ``ver``), the heap in ``he``, ``hi``, ``hj``, ``hv``: the caller's
+    arrays (:func:`_arrays`); ``stt`` (STATE,) int64 and ``fst`` (1,) float64 (the indicator sum)
+    its counters, zero to start.  Against a reward source (``lazy``, ``known`` the rewards read)
+    it peeks at the interval to split and asks its midpoint before it pops it, one point a call
+    (:data:`.bisection.FULL` when the slots must grow).  When finished, ``stt[N]`` pivots are in the
+    slots; :func:`_value` values them.
     """
     L = r.shape[0]
-    max_points = min(max_points, L)
-    if L == 1:
-        if record:
-            piv[0] = 0
-        return 0.0, 1
+    m = min(max_points, L)
     last = L - 1
-    m = max_points
-    ix = np.empty(m, np.int64)
-    prv = np.empty(m, np.int64)
-    nxt = np.empty(m, np.int64)
-    yv = np.empty(m, np.float64)
-    err = np.empty(m, np.float64)  # entries are set when a slot is filled: nothing O(L) is touched
-    ver = np.empty(m, np.int64)
-    err[:3] = 0.0
-    ver[:3] = 0
-    n = 3 if (m >= 3 and L >= 3) else 2
-    ix[0] = 0
-    ix[1] = last
-    if n == 3:
-        ix[2] = last // 2
-    yv[:n] = _values(r, ix[:n], dt, gamma)
-    if n == 3:  # slots 0, 2, 1 from left to right
-        nxt[0], prv[2], nxt[2], prv[1] = 2, 0, 1, 2
-    else:
-        nxt[0], prv[1] = 1, 0
-    cap = 4 * m + 8
-    he = np.empty(cap, np.float64)
-    hi = np.empty(cap, np.int64)
-    hj = np.empty(cap, np.int64)
-    hv = np.empty(cap, np.float64)
-    size = 0
-    esum = 0.0
-    esum, size = _update(0, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
-    if n == 3:
-        esum, size = _update(2, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+    if stt[PHASE] == START:
+        if L == 1:
+            if lazy and not known[0]:
+                req[0] = 0
+                return 1
+            ix[0] = 0
+            yv[0] = 0.0
+            stt[N] = 1
+            stt[PHASE] = DONE
+            return 0
+        n = 3 if (m >= 3 and L >= 3) else 2
+        ix[0] = 0
+        ix[1] = last
+        if n == 3:
+            ix[2] = last // 2
+        if lazy:
+            k = 0
+            for q in range(n):
+                if not known[ix[q]]:
+                    req[k] = ix[q]
+                    k += 1
+            if k:
+                return k
+        err[:3] = 0.0  # entries are set when a slot is filled: nothing O(L) is touched
+        ver[:3] = 0
+        yv[:n] = _values(r, ix[:n], dt, gamma)
+        if n == 3:  # slots 0, 2, 1 from left to right
+            nxt[0], prv[2], nxt[2], prv[1] = 2, 0, 1, 2
+        else:
+            nxt[0], prv[1] = 1, 0
+        size = 0
+        esum = 0.0
+        esum, size = _update(0, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+        if n == 3:
+            esum, size = _update(2, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
+        stt[N], stt[SIZE], fst[0] = n, size, esum
+        stt[PHASE] = LOOP
+    if stt[PHASE] == DONE:
+        return 0
+    n, size, esum = stt[N], stt[SIZE], fst[0]
+    cap = he.shape[0]
     one = np.empty(1, np.int64)
     while n < m and not (tol > 0.0 and esum <= tol):
         while size > 0 and hv[0] != ver[hj[0]]:  # drop stale entries
@@ -228,10 +249,18 @@ def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
         if size == 0:
             break
         sa = hj[0]
-        size = heap_pop(he, hi, hj, hv, size)
         sb = nxt[sa]
-        sc = n
         one[0] = (ix[sa] + ix[sb]) // 2
+        if lazy:
+            if n + 1 > ix.shape[0]:
+                stt[N], stt[SIZE], fst[0] = n, size, esum
+                return FULL
+            if not known[one[0]]:
+                stt[N], stt[SIZE], fst[0] = n, size, esum
+                req[0] = one[0]
+                return 1
+        size = heap_pop(he, hi, hj, hv, size)
+        sc = n
         ix[sc] = one[0]
         yv[sc] = _values(r, one, dt, gamma)[0]
         err[sc] = 0.0
@@ -247,7 +276,7 @@ def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
         esum, size = _update(sc, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
         if ix[sb] < last:
             esum, size = _update(sb, last, ix, prv, nxt, yv, dt, err, ver, esum, he, hi, hj, hv, size)
-        if size + 4 > cap:  # compact: keep the live entries only
+        if size + 4 > cap:  # compact: keep the live entries only (the pops do not depend on the layout)
             k2 = 0
             for k in range(size):
                 if hv[k] == ver[hj[k]]:
@@ -256,6 +285,28 @@ def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
             size = 0
             for k in range(k2):
                 size = heap_push(he, hi, hj, hv, size, he[k], hi[k], hj[k], hv[k])
+    stt[N], stt[SIZE], fst[0] = n, size, esum
+    stt[PHASE] = DONE
+    return 0
+
+
+@jit
+def _arrays(m):
+    """The slots (m pivots) and the heap (4 m + 8 entries) of :func:`machine`, and its counters."""
+    cap = 4 * m + 8
+    return (np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m, np.int64), np.empty(m, np.float64),
+            np.empty(m, np.float64), np.empty(m, np.int64), np.empty(cap, np.float64), np.empty(cap, np.int64),
+            np.empty(cap, np.int64), np.empty(cap, np.float64), np.zeros(STATE, np.int64), np.zeros(1, np.float64))
+
+
+@jit
+def _value(r, dt, gamma, rule, ix, nxt, yv, n, record, piv):
+    """The value of the n pivots in the slots: the neighbour cubics (``rule == CUBIC``) or a compiled
+    rule over them (reading r there only); the sorted pivots into ``piv`` when ``record``."""
+    if n == 1:
+        if record:
+            piv[0] = 0
+        return 0.0
     p = np.empty(n, np.int64)  # pivots left to right, and their values
     y = np.empty(n, np.float64)
     s = 0
@@ -266,8 +317,8 @@ def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
             s = nxt[s]
     if record:
         piv[:n] = p
-    if rule != CUBIC:  # a compiled rule over the pivots, reading r there only
-        return composite(rule, r, p, n, dt, gamma), n
+    if rule != CUBIC:
+        return composite(rule, r, p, n, dt, gamma)
     total = 0.0
     for k in range(n - 1):
         a = p[k]
@@ -286,7 +337,20 @@ def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
         else:
             jc, jd = k - 1, k + 2
         total += _cubic_share(a, b, p[jc], p[jd], y[k], y[k + 1], y[jc], y[jd], dt, 2)
-    return total, n
+    return total
+
+
+@jit
+def _neighbour_core(r, tol, max_points, dt, gamma, rule, record, piv):
+    """One trajectory of known rewards: (value, n_points); the sorted pivots into ``piv`` when ``record``.
+
+    ``max_points`` is >= 2; ``piv`` holds >= min(max_points, L) entries.
+    """
+    ix, prv, nxt, yv, err, ver, he, hi, hj, hv, stt, fst = _arrays(min(max_points, r.shape[0]))
+    machine(r, np.empty(1, np.bool_), False, tol, max_points, dt, gamma, ix, prv, nxt, yv, err, ver, he, hi, hj, hv,
+            stt, fst, piv)
+    n = stt[N]
+    return _value(r, dt, gamma, rule, ix, nxt, yv, n, record, piv), n
 
 
 @batch_loop
@@ -297,6 +361,42 @@ def _many(rewards, offsets, tol, max_points, dt, gamma, rule):
         r = rewards[offsets[s]:offsets[s + 1]]
         values[s], counts[s] = _neighbour_core(r, tol, max_points, dt, gamma, rule, False, dummy)
     return values, counts
+
+
+class Walk(lazy.Walk):
+    """Neighbour refinement on trajectory ``s`` of a reward source (:func:`.lazy.drive` advances it);
+    ``code`` the value code, ``python_rule`` a rule without compiled kernels or None."""
+
+    def __init__(self, s, L, tol, max_points, dt, gamma, code, python_rule):
+        super().__init__(s)
+        self.args = (tol, max_points, dt, gamma)
+        self.code, self.python_rule = code, python_rule
+        self.arrays = list(_arrays.py_func(min(max_points, int(L), 64)))
+        self.req = np.empty(3, np.int64)
+
+    def ask(self, r, known):
+        tol, mp, dt, gamma = self.args
+        while True:
+            k = machine(r, known, True, tol, mp, dt, gamma, *self.arrays, self.req)
+            if k != FULL:
+                break
+            m = 2 * self.arrays[0].shape[0]
+            grown = list(_arrays.py_func(m))
+            for old, new in zip(self.arrays[:6], grown[:6]):
+                new[:old.shape[0]] = old
+            for old, new in zip(self.arrays[6:10], grown[6:10]):
+                new[:old.shape[0]] = old
+            self.arrays = grown[:10] + self.arrays[10:]
+        if k:
+            return self.req[:k].copy()
+        ix, nxt, yv, stt = self.arrays[0], self.arrays[2], self.arrays[3], self.arrays[10]
+        n = int(stt[N])
+        piv = np.empty(n, np.int64)
+        self.value = float(_value(r, dt, gamma, self.code, ix, nxt, yv, n, True, piv))
+        if self.python_rule is not None:
+            self.value = _python_rule(self.python_rule, r, piv, n, dt, gamma)
+        self.n_points = n
+        return None
 
 
 # -- public functions ---------------------------------------------------------------------------
@@ -362,7 +462,9 @@ def neighbour_many(trajectories, *, max_points=None, tol=None, dt=1.0, gamma=1.0
     mp = np.iinfo(np.int64).max if max_points is None else max_points
     python_rule = None if rule_ is None or rule_.code is not None else rule_
     if a.source is not None:
-        return _lazy_many(a.source, tol, mp, a.dt, a.gamma, code, python_rule)
+        obs = lazy.observed(a)
+        walks = [Walk(s, L, tol, mp, a.dt, a.gamma, code, python_rule) for s, L in enumerate(obs.lengths)]
+        return lazy.results(lazy.drive(obs, walks), (len(obs),))
     rg = a.ragged
     if python_rule is not None:
         return _python_many(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, python_rule)
@@ -379,42 +481,4 @@ def _python_many(rewards, offsets, tol, mp, dt, gamma, rule):
         piv = np.empty(min(mp, r.shape[0]), np.int64)
         _, counts[s] = _neighbour_core(r, tol, mp, dt, gamma, CUBIC, True, piv)
         values[s] = _python_rule(rule, r, piv, counts[s], dt, gamma)
-    return values, counts
-
-
-def _lazy_many(source, tol, mp, dt, gamma, code, python_rule=None):
-    """:func:`neighbour_many` against a lazy reward source, reading only the points it charges.
-
-    The kernel is prefix-consistent: its first k points do not depend on ``max_points``.  So round k
-    runs it with k points on the rewards read so far (the k-th, not read yet, is only placed), and
-    reads the one new point of every trajectory still refining in one request; a trajectory is done
-    when a round places no new point (its tolerance is met) or it has its budget.  The values are
-    then the kernel's on the rewards read, bitwise those of the array path.
-    """
-    obs = lazy.Observed(source)
-    caps = np.minimum(mp, obs.lengths)
-    k = np.minimum(3, caps)  # the first round places 0, L-1 and (L-1)//2
-    placed = np.zeros(len(obs), np.int64)
-    piv = np.empty(max(int(caps.max(initial=1)), 1), np.int64)
-    live = list(range(len(obs)))
-    while live:
-        request, still = [], []
-        for s in live:
-            _, n = _neighbour_core(obs.trajectory(s), tol, int(k[s]), dt, gamma, CUBIC, True, piv)
-            if n == placed[s]:
-                continue
-            request.append(obs.offsets[s] + piv[:n])  # the points read before are not read again
-            placed[s] = n
-            if n < caps[s]:
-                k[s] = n + 1
-                still.append(s)
-        if request:
-            obs.fetch(np.concatenate(request))
-        live = still
-    if python_rule is not None:
-        values, counts = _python_many(obs.rewards, obs.offsets, tol, mp, dt, gamma, python_rule)
-    else:
-        values, counts = _many.serial(obs.rewards, obs.offsets, tol, mp, dt, gamma, code)
-    if not np.array_equal(counts, placed) or not np.all(np.isfinite(values)):
-        raise RuntimeError("lazy neighbour observed other points than the array kernel (a bug in mcquad)")
     return values, counts

@@ -33,10 +33,10 @@ Numba-compiled functions (then callable from Python too).
 
 Rules compiled into the batch kernels carry a ``code`` (:mod:`.compiled`) and
 their fast ``uniform``/``adaptive`` single-trajectory kernels; a rule with
-``code=None`` runs every sampler through the generic implementation of
-:mod:`.lazy`, which calls the pieces above from Python: same pivots and
-counts, values equal up to summation order (adaptive), so it is for trying a
-rule, not for speed.
+``code=None`` runs the samplers' state machines as plain Python with these
+pieces (:func:`.bisection.python_machine`, :func:`.global_adaptive.python_machine`):
+the same decisions, so the same pivots and counts, and the compiled rules'
+values bitwise when given their pieces; it is for trying a rule, not for speed.
 """
 
 from __future__ import annotations

@@ -93,8 +93,8 @@ def fixed(rewards, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid"):
     a = validate(rewards=rewards, dt=dt, gamma=gamma, rule=rule)
     p = check_pivots(pivots)
     if a.rule.code is None:
-        value, piv = lazy.generic_single(a.rewards,
-                                         lambda obs: lazy.fixed_tasks(obs, a.rule, p, a.dt, a.gamma))
+        value, piv = lazy.generic_single(a.rewards, lazy.clip_schedule(p, a.rewards.shape[0]), a.rule, a.dt,
+                                         a.gamma)
         return QuadResult(float(value), len(piv), piv)
     out = np.empty(p.shape[0] + 2, np.int64)
     value, n = _fixed_core(a.rewards, p, a.dt, a.gamma, a.rule.code, out)
@@ -109,5 +109,5 @@ def fixed_many(trajectories, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid", par
     """
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
     p = check_pivots(pivots)
-    return lazy.run(a, lambda obs: lazy.fixed_tasks(obs, a.rule, p, a.dt, a.gamma),
+    return lazy.run(a, lambda lengths: lazy.schedule_pivot_sets(lengths, p),
                     lambda r, o: _many(r, o, p, a.dt, a.gamma, a.rule.code, parallel=parallel))

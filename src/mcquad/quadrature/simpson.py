@@ -48,9 +48,8 @@ benchmarks/README.md).
 
 from __future__ import annotations
 
-import numpy as np
 
-from .kernels import exact_trapezoid, jit, pop, push, push_halves, push_value, stacks, uniform_pivots, wr
+from .kernels import exact_trapezoid, jit, uniform_pivots, wr
 
 ACCEPT_MODES = ("fine", "coarse", "richardson")
 
@@ -101,52 +100,32 @@ def composite(r, piv, n, dt, gamma):
 
 
 @jit
-def _adaptive_core(r, tol, dt, gamma, mode, record, piv, wi, wf):
-    """Adaptive Simpson on one trajectory: (value, n_points); pivots into ``piv`` when ``record``.
+def judge(r, i, j, t, dt, gamma, mode):
+    """Adaptive: (kind, value) of [i, j] at tolerance t: 0, a leaf (j - i <= 4, the exact trapezoid);
+    1, accepted (:func:`_accept` of ``mode``: 0 fine, 1 coarse, 2 richardson); 2, split."""
+    if j - i <= 4:
+        return 0, exact_trapezoid(r, i, j, dt, gamma)
+    s1, s2 = panel(r, i, j, dt, gamma)
+    if abs(s2 - s1) > 15.0 * t or t == 0.0:
+        return 2, 0.0
+    return 1, _accept(s1, s2, mode)
 
-    Explicit stack, depth first and left first, so leaves come out left to
-    right and each leaf emits its new indices in increasing order after the
-    initial 0 (sorted, unique).  ``mode``: 0 fine, 1 coarse, 2 richardson.
-    """
-    L = r.shape[0]
+
+@jit
+def emit(i, j, kind, record, piv, n):
+    """Adaptive: the pivots a finished [i, j] adds: i+1..j (a leaf), or c1, c, c2, j (accepted)."""
+    if kind == 0:
+        if record:
+            for k in range(i + 1, j + 1):
+                piv[n + k - i - 1] = k
+        return n + j - i
     if record:
-        piv[0] = 0
-    if L == 1:
-        return 0.0, 1
-    si, sj, sd, vd = wi[0], wi[1], wi[2], wi[3]
-    st, vs = wf[0], wf[1]
-    nv = 0
-    n = 1
-    st[0] = tol
-    top = push(si, sj, sd, 0, 0, L - 1, 0)
-    while top > 0:
-        top, i, j, d = pop(si, sj, sd, top)
-        t = st[top]
-        if j - i <= 4:
-            v = exact_trapezoid(r, i, j, dt, gamma)
-            if record:
-                for k in range(i + 1, j + 1):
-                    piv[n + k - i - 1] = k
-            n += j - i
-        else:
-            c = (i + j) // 2
-            c1 = (i + c) // 2
-            c2 = (c + j) // 2
-            s1, s2 = panel(r, i, j, dt, gamma)
-            if abs(s2 - s1) > 15.0 * t or t == 0.0:
-                st[top] = t / 2
-                st[top + 1] = t / 2
-                top = push_halves(si, sj, sd, top, i, c, j, d)
-                continue
-            v = _accept(s1, s2, mode)
-            if record:
-                piv[n] = c1
-                piv[n + 1] = c
-                piv[n + 2] = c2
-                piv[n + 3] = j
-            n += 4
-        nv = push_value(vs, vd, nv, v, d)
-    return vs[0], n
+        c = (i + j) // 2
+        piv[n] = (i + c) // 2
+        piv[n + 1] = c
+        piv[n + 2] = (c + j) // 2
+        piv[n + 3] = j
+    return n + 4
 
 
 @jit
@@ -218,12 +197,6 @@ def uniform_core(r, h, dt, gamma):
 
 
 @jit
-def adaptive_core(r, tol, dt, gamma, mode, record, piv, wi, wf):
-    """Adaptive Simpson on one trajectory (``wi``, ``wf``: stacks from :func:`.kernels.stacks`)."""
-    return _adaptive_core(r, tol, dt, gamma, mode, record, piv, wi, wf)
-
-
-@jit
 def node(r, i, j, dt, gamma, record, piv, n):
     """Global adaptive: evaluate node [i, j] (its ends and midpoint observed).
 
@@ -272,10 +245,3 @@ def coarse(r, i, j, dt, gamma):
 def uniform(r, h, dt, gamma):
     pivots = uniform_pivots(r.shape[0], h)
     return float(composite(r, pivots, pivots.shape[0], dt, gamma)), pivots
-
-
-def adaptive(r, tol, dt, gamma, accept):
-    L = r.shape[0]
-    piv = np.empty(L, np.int64)
-    value, n = _adaptive_core(r, tol, dt, gamma, ACCEPT_MODES.index(accept), True, piv, *stacks())
-    return float(value), (piv[:n].copy() if 2 * n < L else piv[:n])

@@ -90,7 +90,7 @@ def _t4(q, o):
 
 
 @jit
-def _tree_sum(r, dt, gamma):
+def tree_sum(r, dt, gamma):
     """Adaptive(tol=0): every interval splits, so the value is the leaves Q(k, k+1)
     summed over the bisection tree of [0, L-1].  Blocks of <= 8 leaves are
     unrolled in the same tree order (a block of n splits into n//2 and n - n//2)."""
@@ -135,74 +135,51 @@ def _tree_sum(r, dt, gamma):
 
 
 @jit
-def _adaptive_core(r, tol, dt, gamma, coarse, record, piv, wi, wf):
-    """Algorithm 1 on one trajectory.  Returns (value, n_points); when ``record``,
-    writes the sorted pivots into ``piv[:n_points]`` (``piv`` must hold L entries).
-    ``wi``, ``wf``: stacks from :func:`.kernels.stacks`.
+def judge(r, i, j, t, dt, gamma, mode, wf, top):
+    """Adaptive: (kind, value) of the interval [i, j] popped from column ``top`` of the stacks ``wf``
+    (rows: tolerance, w_i r_i, w_j r_j, Q(i, j), computed by its parent with the very same
+    expressions, so an interval reads one sample, its midpoint, and evaluates one pow at most).
 
-    Each stack entry carries its endpoints' weighted rewards and its Q, computed
-    by the parent with the very same expression, so a node reads one sample
-    (its midpoint) and evaluates one pow at most.  Leaves (intervals returned
-    without splitting) come out left to right, so emitting each leaf's new
-    points (its midpoint if it was an accepted split candidate, then its right
-    end) after the initial 0 yields the pivots already sorted and unique.
+    kind 0: a unit interval, value Q(i, j); 1: accepted, Q(i,c) + Q(c,j) (``mode`` 0, "fine") or
+    Q(i, j) (1, "coarse"); 2: split, the halves' rows written at ``top`` (right) and ``top + 1`` (left).
     """
-    L = r.shape[0]
-    if record:
-        piv[0] = 0
-    if L == 1:
-        return 0.0, 1
-    if tol == 0.0:
+    sxi, sxj, sq = wf[1], wf[2], wf[3]
+    xi = sxi[top]
+    xj = sxj[top]
+    qij = sq[top]
+    if j - i <= 1:
+        return 0, qij
+    c = (i + j) // 2
+    _prefetch(r, (i + c) // 2)
+    _prefetch(r, (c + j) // 2)
+    xc = wr(r, c, dt, gamma)
+    qic = (c - i) * dt * (xi + xc) / 2
+    qcj = (j - c) * dt * (xc + xj) / 2
+    if abs(qij - qic - qcj) > t or t == 0.0:
+        # Right half below the left one: the left half is processed first.
+        sxi[top] = xc
+        sxj[top] = xj
+        sq[top] = qcj
+        sxi[top + 1] = xi
+        sxj[top + 1] = xc
+        sq[top + 1] = qic
+        return 2, 0.0
+    return 1, (qij if mode == 1 else qic + qcj)
+
+
+@jit
+def emit(i, j, kind, record, piv, n):
+    """Adaptive: the pivots a finished [i, j] adds after those left of it: j, or (accepted) c and j.
+
+    Leaves finish left to right in the depth-first walk, so the pivots come out sorted and unique."""
+    if kind == 0:
         if record:
-            for k in range(L):
-                piv[k] = k
-        return _tree_sum(r, dt, gamma), L
-    si, sj, sd, vd = wi[0], wi[1], wi[2], wi[3]
-    st, sxi, sxj, sq, vs = wf[0], wf[1], wf[2], wf[3], wf[4]
-    nv = 0
-    n = 1
-    st[0] = tol
-    sxi[0] = wr(r, 0, dt, gamma)
-    sxj[0] = wr(r, L - 1, dt, gamma)
-    sq[0] = (L - 1) * dt * (sxi[0] + sxj[0]) / 2
-    top = push(si, sj, sd, 0, 0, L - 1, 0)
-    while top > 0:
-        top, i, j, d = pop(si, sj, sd, top)
-        t = st[top]
-        xi = sxi[top]
-        xj = sxj[top]
-        qij = sq[top]
-        if j - i <= 1:
-            v = qij
-            if record:
-                piv[n] = j
-            n += 1
-        else:
-            c = (i + j) // 2
-            _prefetch(r, (i + c) // 2)
-            _prefetch(r, (c + j) // 2)
-            xc = wr(r, c, dt, gamma)
-            qic = (c - i) * dt * (xi + xc) / 2
-            qcj = (j - c) * dt * (xc + xj) / 2
-            if abs(qij - qic - qcj) > t or t == 0.0:
-                # Right half below the left one: the left half is processed first.
-                st[top] = t / 2
-                sxi[top] = xc
-                sxj[top] = xj
-                sq[top] = qcj
-                st[top + 1] = t / 2
-                sxi[top + 1] = xi
-                sxj[top + 1] = xc
-                sq[top + 1] = qic
-                top = push_halves(si, sj, sd, top, i, c, j, d)
-                continue
-            v = qij if coarse else qic + qcj
-            if record:
-                piv[n] = c
-                piv[n + 1] = j
-            n += 2
-        nv = push_value(vs, vd, nv, v, d)
-    return vs[0], n
+            piv[n] = j
+        return n + 1
+    if record:
+        piv[n] = (i + j) // 2
+        piv[n + 1] = j
+    return n + 2
 
 
 @jit
@@ -253,12 +230,6 @@ def uniform_core(r, h, dt, gamma):
 
 
 @jit
-def adaptive_core(r, tol, dt, gamma, mode, record, piv, wi, wf):
-    """Adaptive(tol) on one trajectory, ``mode`` the index of the accept mode in ACCEPT_MODES."""
-    return _adaptive_core(r, tol, dt, gamma, mode == 1, record, piv, wi, wf)
-
-
-@jit
 def node(r, i, j, dt, gamma, record, piv, n):
     """Global adaptive: evaluate node [i, j] (its ends observed): observe c = (i+j)//2 (into piv[n] when
     record); (value Q(i,c) + Q(c,j), error |Q(i,j) - value|, exact: j - i <= 2)."""
@@ -300,28 +271,3 @@ def uniform(r, h, dt, gamma):
     if pivots[-1] != L - 1:
         pivots = np.append(pivots, np.int64(L - 1))
     return float(_uniform_core(r, h, dt, gamma)), pivots
-
-
-_ALL = np.arange(0, dtype=np.int64)
-
-
-def _all_pivots(L):
-    """A read-only view of arange(L), shared: tol = 0 needs no fresh L-sized array per call."""
-    global _ALL
-    if L > _ALL.shape[0]:
-        if L > 1 << 24:
-            return np.arange(L, dtype=np.int64)
-        _ALL = np.arange(max(L, 2 * _ALL.shape[0]), dtype=np.int64)
-        _ALL.setflags(write=False)
-    return _ALL[:L]
-
-
-def adaptive(r, tol, dt, gamma, accept):
-    L = r.shape[0]
-    if tol == 0.0:
-        # Every point is a pivot: skip the pivot buffer and the split tests.
-        return float(_tree_sum(r, dt, gamma)), _all_pivots(L)
-    piv = np.empty(L, np.int64)
-    value, n = _adaptive_core(r, tol, dt, gamma, accept == "coarse", True, piv, *stacks())
-    # Copy a short prefix so a result does not pin an L-sized buffer.
-    return float(value), (piv[:n].copy() if 2 * n < L else piv[:n])

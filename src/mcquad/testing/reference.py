@@ -266,25 +266,48 @@ def divided(ts, ys, dt):
     return float(math.factorial(len(ts) - 1)) * dd(0, len(ts) - 1)
 
 
-def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
-    """Reads r only through observe(), which records the index: the pivots are what was read."""
+def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1, order=None):
+    """Reads r only through wr at the observed indices; returns (value, pivots).
+
+    A step whose error estimate, from the divided difference through its end, exceeds twice its
+    share of tol is refined: its end is kept for later and the step is halved.  ``order``, a list,
+    receives the indices in the order they are read."""
     simpson = rule == "simpson"
     L = len(r)
+    order = [] if order is None else order
+    order.append(0)
     piv, ys = [0], [wr(r, 0, dt, gamma)]
     if L == 1:
         return 0.0, piv
     p, C, period = (4, 180.0, 2) if simpson else (2, 12.0, 1)
     T = (L - 1) * dt
-    step, hf, ramp, s = min_step, float(min_step), True, 0.0
+    step, hf, ramp = min_step, float(min_step), True
+    ahead = []  # (index, weighted value) read but not yet reached, nearest last
     while piv[-1] < L - 1:
-        nxt = min(piv[-1] + step, L - 1)
-        y = wr(r, nxt, dt, gamma)
-        s += (nxt - piv[-1]) * dt * (ys[-1] + y) / 2
+        t = piv[-1]
+        nxt = min(t + step, L - 1)
+        if ahead and ahead[-1][0] <= nxt:
+            nxt, y = ahead.pop()
+        else:
+            y = wr(r, nxt, dt, gamma)
+            order.append(nxt)
         piv.append(nxt)
         ys.append(y)
         k = len(piv) - 1
-        if k >= p and k % period == 0:
+        if k >= p:
             TD = T * abs(divided(piv[-p - 1:], ys[-p - 1:], dt))
+            gap = nxt - t
+            if (tol > 0 and gap >= 2 and gap > min_step and (period == 1 or nxt == L - 1)
+                    and TD * (gap * dt) ** p / C > 2.0 * tol):
+                ahead.append((piv.pop(), ys.pop()))
+                step = max(gap // 2, min_step)
+                hf, ramp = float(step), False
+                continue
+            if k % period:
+                continue
+            if tol == 0:
+                hf, ramp, step = float(min_step), False, min_step
+                continue
             grow = 4.0 if ramp else 1.1
             want = hf * grow if TD == 0.0 else 0.9 * (C * tol / TD) ** (1.0 / p) / dt
             if TD != 0.0 and want <= hf * grow:
@@ -292,7 +315,10 @@ def causal_ref(r, tol, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
             hf = max(min(max(want, hf * 0.9), hf * grow), float(min_step))
             step = math.floor(hf)
     if simpson:
-        s = composite_simpson(r, piv, dt, gamma)
+        return composite_simpson(r, piv, dt, gamma), piv
+    s = 0.0
+    for a, b, ya, yb in zip(piv[:-1], piv[1:], ys[:-1], ys[1:]):
+        s += (b - a) * dt * (ya + yb) / 2
     return s, piv
 
 
