@@ -242,3 +242,11 @@ def test_a_budget_beyond_memory_is_refused_before_allocating(data, capsys, monke
     assert "1 MB is available" in capsys.readouterr().err
     monkeypatch.undo()
     assert main(argv + ["--budget", "500"]) == 0
+
+
+@pytest.mark.parametrize("option", ["--budget", "--horizon"])
+def test_evaluate_integer_options_beyond_their_range_are_one_line(capsys, option):
+    argv = ["evaluate", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--budget", "100", "--quiet"]
+    assert main(argv + [option, "99999999999999999999999"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and option in err and "must be an integer in" in err

@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 
-from .common import parse_kwargs
+from ..collect import MAX_HORIZON
+from .common import integer, parse_kwargs
+from .data import MAX_BUDGET
 
 
 def register(sub) -> None:
@@ -21,7 +23,8 @@ def register(sub) -> None:
         required=True,
         help="a shipped policy name, module:attr, path/to/file.py:attr, sb3:model.zip or onnx:policy.onnx",
     )
-    p.add_argument("--budget", type=int, required=True, help="observations B the evaluation may charge")
+    p.add_argument("--budget", type=integer(1, MAX_BUDGET), required=True,
+                   help="observations B the evaluation may charge")
     p.add_argument(
         "--method",
         default="auto",
@@ -46,7 +49,7 @@ def register(sub) -> None:
     p.add_argument("--gamma", type=float, default=1.0, help="discount per unit of time (default 1)")
     p.add_argument("--dt", type=float, default=None,
                    help="time per step (default: the env's unwrapped.dt, else 1 step)")
-    p.add_argument("--horizon", type=int, default=None,
+    p.add_argument("--horizon", type=integer(1, MAX_HORIZON), default=None,
                    help="at most this many steps per trajectory (default: the env's time limit)")
     p.add_argument("--seed", type=int, default=0,
                    help="trajectory m starts from reset(seed=SEED+m) (default: %(default)s)")
