@@ -27,6 +27,44 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
+def available_memory() -> int | None:
+    """Bytes this process may still allocate: the kernel's ``MemAvailable``, capped by ``RLIMIT_AS``
+    headroom when one is set; None where neither can be read."""
+    avail = None
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    avail = int(line.split()[1]) * 1024
+                    break
+    except (OSError, ValueError):
+        pass
+    try:
+        import resource
+
+        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if soft not in (resource.RLIM_INFINITY, -1):
+            with open("/proc/self/statm") as f:
+                used = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+            avail = min(avail, soft - used) if avail is not None else soft - used
+    except (OSError, ValueError, ImportError):
+        pass
+    return avail
+
+
+def check_memory(nbytes: float, what: str, advice: str) -> None:
+    """Raise InvalidArgument, before anything is allocated, if ``what`` needs more than the memory
+    available (:func:`available_memory`); ``advice`` says what to ask for instead."""
+    avail = available_memory()
+    if avail is not None and nbytes > avail:
+        raise InvalidArgument(f"{what} needs about {_gb(nbytes)} of memory; {_gb(max(avail, 0))} is available "
+                              f"({advice})")
+
+
+def _gb(n: float) -> str:
+    return f"{n / 2**30:,.1f} GB" if n >= 2**30 else f"{n / 2**20:,.0f} MB"
+
+
 _GUARDED: set[int] = set()  # the dispatcher pids this worker process already dies with
 
 
@@ -51,6 +89,19 @@ def _die_with(parent: int) -> None:
         _GUARDED.add(parent)
     if os.getppid() != parent:  # the parent died before the signal was armed
         os._exit(1)
+
+
+def _worker_start(parent: int) -> None:
+    """A pool worker's initializer: die with the dispatcher ``parent``, or now if it is already gone.
+
+    A pool's workers are direct children of the dispatching process, so a
+    worker whose parent is not ``parent`` any more was orphaned while it
+    started (the run was killed while its pool started): it exits at once
+    instead of waiting minutes for work, holding the run's output streams open.
+    """
+    if os.getppid() != parent:
+        os._exit(1)
+    _die_with(parent)
 
 
 def _guarded(fn: Callable, parent: int, item):
@@ -87,11 +138,14 @@ def run_jobs(fn: Callable, items: Sequence, *, engine: str = "joblib", n_jobs: i
                 bar.update()
         return out
     if engine == "joblib":
-        from joblib import Parallel, delayed
+        from joblib import Parallel, delayed, parallel_config
 
         out = [None] * len(items)
         parent = os.getpid()
-        with progress_bar(len(items), desc, progress) as bar:
+        # Each worker arms its parent-death signal as it starts (the pool's initializer), not only when
+        # it receives a job: a run killed while its pool starts leaves no worker behind either.
+        with progress_bar(len(items), desc, progress) as bar, \
+                parallel_config(backend="loky", initializer=_worker_start, initargs=(parent,)):
             par = Parallel(n_jobs=min(n_jobs, len(items)), return_as="generator")
             for i, res in enumerate(par(delayed(_guarded)(fn, parent, it) for it in items)):
                 out[i] = res

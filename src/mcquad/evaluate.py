@@ -40,7 +40,7 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 
 from . import quadrature as quad
-from .errors import BudgetExhausted, InvalidArgument, McquadError
+from .errors import BudgetExhausted, InvalidArgument, McquadError, checked_reward
 from .policies.loaders import policy_name
 from .progress import progress_bar
 
@@ -447,7 +447,7 @@ def _trajectory_dt(cls, env_kwargs) -> float:
     return float(getattr(cls, "trajectory_dt", lambda **kw: 1.0)(**env_kwargs))
 
 
-MAX_SEED = 2**63 - 1  # seed + m must stay a valid reset seed
+_MAX_SEED = 2**62  # trajectory m resets with seed + m, an int64 for any budget
 
 
 def _check(budget, gamma, confidence, seed, value):
@@ -460,9 +460,9 @@ def _check(budget, gamma, confidence, seed, value):
     if not (isinstance(confidence, float) and 0 < confidence < 1):
         raise InvalidArgument(f"confidence must be a float in (0, 1), got {confidence!r}")
     if seed is not None and (
-        isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= MAX_SEED // 2
+        isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed <= _MAX_SEED
     ):
-        raise InvalidArgument(f"seed must be None or an integer in [0, 2**62], got {seed!r}")
+        raise InvalidArgument(f"seed must be None or an integer in [0, {_MAX_SEED:,}], got {seed!r}")
     check_value_kind(value)
 
 
@@ -551,6 +551,7 @@ def evaluate(
         and (
             isinstance(param, bool)
             or not isinstance(param, (int, float, np.integer))
+            or not math.isfinite(float(param))
             or float(param) != int(param)
         )
     ):
@@ -567,6 +568,7 @@ def evaluate(
         policy = load(policy, deterministic=deterministic)
     policy = wrap(policy, name=name, batched=batched, deterministic=deterministic,
                   rng=np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(1,))))
+    reward = checked_reward(reward) if reward is not None else None  # non-numeric or NaN rewards: one line
     cls, env_name = _resolve_env(env, dt, env_kwargs, reward is not None)
     step_dt = _trajectory_dt(cls, env_kwargs)
     sdt = sampler_dt(value, step_dt)

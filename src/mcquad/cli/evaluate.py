@@ -5,7 +5,9 @@ from __future__ import annotations
 import json
 import sys
 
+from ..collect import MAX_HORIZON
 from .common import INT64_MAX, integer, parse_kwargs
+from .data import MAX_BUDGET
 
 
 def register(sub) -> None:
@@ -22,7 +24,8 @@ def register(sub) -> None:
         required=True,
         help="a shipped policy name, module:attr, path/to/file.py:attr, sb3:model.zip or onnx:policy.onnx",
     )
-    p.add_argument("--budget", type=int, required=True, help="observations B the evaluation may charge")
+    p.add_argument("--budget", type=integer(1, MAX_BUDGET), required=True,
+                   help="observations B the evaluation may charge")
     p.add_argument(
         "--method",
         default="auto",
@@ -54,7 +57,7 @@ def register(sub) -> None:
                    help="discount, per step (return) or per unit of time (integral) (default 1)")
     p.add_argument("--dt", type=float, default=None,
                    help="time per step (default: the env's unwrapped.dt, else 1 step)")
-    p.add_argument("--horizon", type=int, default=None,
+    p.add_argument("--horizon", type=integer(1, MAX_HORIZON), default=None,
                    help="at most this many steps per trajectory (default: the env's time limit)")
     p.add_argument("--seed", type=integer(0, INT64_MAX // 2), default=None,
                    help="trajectory m starts from reset(seed=SEED+m) (default: a fresh seed, reported)")

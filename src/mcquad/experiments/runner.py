@@ -22,7 +22,6 @@ import datetime as _dt
 import hashlib
 import json
 import os
-import shutil
 import time
 import uuid
 from pathlib import Path
@@ -35,7 +34,8 @@ from ..collect import collect, collection_spec
 from ..engines import run_jobs
 from ..errors import DataError, OutputExists
 from ..estimator import budgeted_trials, trial_generators
-from ..outputs import check_target, inside, is_empty_dir, kind_of, lock, made_dirs, mark, recorded
+from ..outputs import (check_target, inside, is_empty_dir, kind_of, lock, made_dirs, mark, record, recorded,
+                       records_own_files)
 from ..provenance import git_revision  # noqa: F401  (re-exported: the manifest's revision)
 from ..trajectories import TrajectorySet, package_versions
 from .methods import get_method
@@ -267,6 +267,8 @@ def _claim(out: Path, run: dict, force: bool) -> None:
                            "only into a new or empty directory or its own output (choose another --out)")
     if kind not in (None, "sweep"):
         raise OutputExists(f"output {str(out)!r} holds an mcquad {kind}, not a sweep (choose another --out)")
+    if kind == "sweep":
+        _check_own_files(out)
     stamp = out / "run.json"
     try:
         old = json.loads(stamp.read_text()) if stamp.is_file() else None
@@ -277,12 +279,41 @@ def _claim(out: Path, run: dict, force: bool) -> None:
         if finished and not force:
             raise OutputExists(f"output {str(out)!r} already holds a different run "
                                "(use --force to replace it)")
-        shutil.rmtree(out / "parts", ignore_errors=True)
+        _remove_parts(out / "parts")
         for f in [out / "results.parquet", out / "manifest.json", *recorded(out)]:
             f.unlink(missing_ok=True)
         mark(out, "sweep", keep_files=False)
     mark(out, "sweep")
+    record(out, stamp)  # recorded first: a kill between the two leaves no unrecorded file of mcquad's
     write_atomic(stamp, lambda p: p.write_text(json.dumps(run, indent=2)))
+
+
+_OWN_FILES = ("run.json", "results.parquet", "manifest.json")
+
+
+def _check_own_files(out: Path) -> None:
+    """Refuse to overwrite or delete a run.json, results.parquet or manifest.json in ``out`` that its
+    marker does not record as mcquad's (one a user put into mcquad's sweep directory)."""
+    if not records_own_files(out):
+        return  # an older marker: these files are the run's
+    own = {p.name for p in recorded(out)}
+    for name in _OWN_FILES:
+        if (out / name).exists() and name not in own:
+            raise OutputExists(f"{str(out / name)!r} was not written by mcquad (its marker does not record it); "
+                               "a sweep neither overwrites nor deletes it (move it away)")
+
+
+def _remove_parts(parts: Path) -> None:
+    """Delete the result parts (``*.parquet``) under ``parts`` and the folders they leave empty; any
+    other file (not one a sweep writes) stays, with its folders."""
+    if not parts.is_dir() or parts.is_symlink():
+        return
+    for root, dirs, files in os.walk(parts, topdown=False):
+        for f in files:
+            if f.endswith(".parquet") or ".parquet.tmp-" in f:
+                os.unlink(os.path.join(root, f))
+        with contextlib.suppress(OSError):
+            os.rmdir(root)  # only once empty
 
 
 def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_jobs: int | None = None,
@@ -316,6 +347,7 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
         parts = run_jobs(_job, jobs, engine=engine, n_jobs=n_jobs, address=address, progress=progress,
                          desc=f"sweep {spec.name}")
         df = pd.concat([_read_part(p) for p in parts], ignore_index=True)
+        record(out, out / "results.parquet")
         write_atomic(out / "results.parquet", lambda p: df.to_parquet(p, index=False))
         manifest = {"name": spec.name, "title": spec.title, "quick": quick, "spec": spec.raw,
                     "report": spec.report, "paper_tolerances": spec.paper_tolerances, "envs": stats,
@@ -324,5 +356,6 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
                     "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(),
                     "seconds": {"data": t_data, "sweep": time.perf_counter() - t0 - t_data}}
         text = json.dumps(manifest, indent=2, default=str)
+        record(out, out / "manifest.json")
         write_atomic(out / "manifest.json", lambda p: p.write_text(text))
     return df

@@ -257,8 +257,7 @@ def _signature(fn) -> tuple[bool | None, bool]:
         return None, False
     positional = [p for p in params if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD)]
     takes_t = len(positional) >= 2 or any(p.kind == p.VAR_POSITIONAL for p in params)
-    takes_rng = any(p.name == "rng" and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) for p in params) \
-        or any(p.kind == p.VAR_KEYWORD for p in params)
+    takes_rng = any(p.name == "rng" and p.kind in (p.KEYWORD_ONLY, p.POSITIONAL_OR_KEYWORD) for p in params)
     if takes_rng and len(positional) >= 2 and positional[1].name == "rng":
         takes_t = False  # fn(obs, rng=None): its second parameter is the generator, not t
     return takes_t, takes_rng
