@@ -212,7 +212,7 @@ def accuracy(names, starts=5, steps=5000):
         same_len = all(len(x) == len(y) for x, y in zip(a, b))
         d = [np.abs(x[:len(y)] - y[:len(x)]) for x, y in zip(a, b)]
         rel = max(float(np.max(di / np.maximum(np.abs(y[:len(di)]), 1e-300))) for di, y in zip(d, b))
-        first = min((int(np.argmax(di > 0)) if (di > 0).any() else len(di) for di in d))
+        first = min(int(np.argmax(di > 0)) if (di > 0).any() else len(di) for di in d)
         dg = [max(abs(x.sum() - y.sum()) / abs(y.sum()) for x, y in zip(u, b)) for u in (a, c)]
         print(f"{name:<24}{max(di.max() for di in d):>10.1e}{rel:>10.1e}{first:>8}{dg[0]:>10.1e}"
               f"{'yes' if same_len else 'no':>9}{dg[1]:>12.1e}", flush=True)

@@ -26,8 +26,8 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import time  # noqa: E402
 
-from mcquad.policies import available, load  # noqa: E402
 from mcquad.dau.evaluate import evaluate, table_row  # noqa: E402
+from mcquad.policies import available, load  # noqa: E402
 from mcquad.policies.mlp import load_npz  # noqa: E402
 
 

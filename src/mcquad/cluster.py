@@ -69,7 +69,7 @@ def _read(sock: socket.socket, n: int, deadline: float) -> bytes:
         sock.settimeout(left)
         try:
             chunk = sock.recv(n - len(data))
-        except (socket.timeout, OSError):
+        except (TimeoutError, OSError):
             break
         if not chunk:
             break

@@ -22,13 +22,11 @@ import numpy as np
 from .engines import run_jobs
 from .envs import env_class
 from .errors import DataError, InvalidArgument, OutputExists, checked_policy
-from .outputs import (check_no_foreign, check_owned, check_target, is_empty_dir, lock, made_dirs, mark,
-                      remove_own)
+from .outputs import check_no_foreign, check_owned, check_target, is_empty_dir, lock, made_dirs, mark, remove_own
 from .policies import fingerprint, resolve
 from .progress import progress_bar
 from .provenance import git_revision
 from .trajectories import TrajectorySet, write_set
-
 
 MAX_STARTS = 10**8  # start states per collection
 MAX_HORIZON = 10**9  # fine steps per trajectory

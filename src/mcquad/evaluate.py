@@ -220,10 +220,14 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma):
     Trajectories go to the sampler in batches whose most possible points fit in what is left, so
     a batch never runs out; a single trajectory that might not fit is attempted alone (capped).
     """
-    est, pts, seeds, cache = [], [], [], {}
+    est: list[float] = []
+    pts: list[int] = []
+    seeds: list[int] = []
+    cache: dict = {}
     kw = dict(dt=dt, gamma=gamma, options=options)
     while remaining > 0:
-        batch, room = [], remaining
+        batch: list = []
+        room = remaining
         while True:
             ((seed, ep),) = stream.peek(len(batch) + 1)[-1:]
             bound, exact = _cost_bound(base, param, len(ep), cache, **kw)
@@ -265,7 +269,7 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng
 
     # Sized as experiments.methods.auto.auto_trials sizes its pilot.
     first = stream.peek(n_pilot)
-    per, n = pilot_sizes(np.mean([len(e) for _, e in first]), budget, pilot_fraction, n_pilot,
+    per, n = pilot_sizes(float(np.mean([len(e) for _, e in first])), budget, pilot_fraction, n_pilot,
                          MAX_PILOT_POINTS, max_pilots)
     seeds, eps = zip(*stream.take(n))
     spent, pvals, pivs, full = 0, [], [], []

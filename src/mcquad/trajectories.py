@@ -146,7 +146,7 @@ class TrajectorySet:
     # -- construction -------------------------------------------------------------
     @classmethod
     def from_list(cls, trajectories: Sequence[np.ndarray], seeds=None, dt: float = 1.0,
-                  meta: dict | None = None, dtype=np.float64) -> "TrajectorySet":
+                  meta: dict | None = None, dtype=np.float64) -> TrajectorySet:
         """Build a set from a list of 1-D reward arrays."""
         if isinstance(trajectories, np.ndarray) and trajectories.ndim == 1 and trajectories.dtype != object:
             raise InvalidArgument("trajectories must be a sequence of 1-D reward arrays, got one 1-D array "
@@ -212,7 +212,7 @@ class TrajectorySet:
         return Path(path)
 
     @classmethod
-    def load(cls, path, *, verify: bool = True, mmap: bool = True) -> "TrajectorySet":
+    def load(cls, path, *, verify: bool = True, mmap: bool = True) -> TrajectorySet:
         """Load a set saved by :meth:`save`; checksums are verified unless ``verify=False``.
 
         Raises :class:`DataError` naming the problem when the directory is
@@ -262,13 +262,13 @@ class TrajectorySet:
             ts._mapped = ts.rewards
         return ts
 
-    def subset(self, index) -> "TrajectorySet":
+    def subset(self, index) -> TrajectorySet:
         """A new in-memory set holding the trajectories ``index`` (array of ints)."""
         index = np.asarray(index, dtype=np.int64)
         return TrajectorySet.from_list([self[int(i)] for i in index], seeds=self.seeds[index],
                                        dt=self.dt, meta=self.meta, dtype=self.rewards.dtype)
 
-    def map_rewards(self, fn, meta_update: dict | None = None) -> "TrajectorySet":
+    def map_rewards(self, fn, meta_update: dict | None = None) -> TrajectorySet:
         """A new set whose concatenated rewards are ``fn(rewards, offsets)`` (same shape)."""
         new = np.asarray(fn(np.asarray(self.rewards), self.offsets))
         meta = {k: v for k, v in self.meta.items() if k not in ("sha256", "meta_sha256", "created_at")}
@@ -322,7 +322,7 @@ def write_set(path, reward_pieces, offsets, seeds, *, dt: float, meta: dict, dty
         meta = dict(meta)
         meta.update(format=FORMAT, format_version=FORMAT_VERSION, dt=float(dt), n_trajectories=len(seeds),
                     dtype=str(dtype))
-        meta.setdefault("created_at", _dt.datetime.now(_dt.timezone.utc).isoformat())
+        meta.setdefault("created_at", _dt.datetime.now(_dt.UTC).isoformat())
         meta.setdefault("versions", package_versions())
         with open(tmp / "rewards.npy", "wb") as f:
             np.lib.format.write_array_header_1_0(f, {"descr": np.lib.format.dtype_to_descr(dtype),

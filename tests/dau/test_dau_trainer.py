@@ -11,8 +11,8 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from mcquad.dau import trainer as T  # noqa: E402
-from mcquad.policies.mlp import load_npz  # noqa: E402
 from mcquad.errors import DataError  # noqa: E402
+from mcquad.policies.mlp import load_npz  # noqa: E402
 
 
 def tiny(dt, gamma=0.7):

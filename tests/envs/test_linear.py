@@ -13,7 +13,8 @@ import mcquad  # noqa: F401  (registers mcquad/ ids)
 from mcquad import quadrature as q
 from mcquad.collect import collect
 from mcquad.envs import check_batched_env
-from mcquad.envs.linear import DEFAULTS, LinearQuadraticEnv as LQ
+from mcquad.envs.linear import DEFAULTS
+from mcquad.envs.linear import LinearQuadraticEnv as LQ
 from mcquad.errors import InvalidArgument
 from mcquad.policies import load
 

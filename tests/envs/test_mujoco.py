@@ -176,7 +176,7 @@ def test_episode_ends_equal_gymnasium(name):
         env.unwrapped.model.opt.timestep = 0.001
         o, _ = env.reset(seed=s)
         assert ep.x_start[j] == position(env.unwrapped.data)
-        for k in range(len(ep.rewards[j])):
+        for _ in range(len(ep.rewards[j])):
             o, _, term, _, _ = env.step(policy(o[None])[0])
         np.testing.assert_allclose(ep.final_obs[j], o, rtol=1e-11 if name == "Ant" else 0, atol=0)
         assert ep.x_end[j] == pytest.approx(position(env.unwrapped.data), rel=1e-12)

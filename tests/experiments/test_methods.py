@@ -20,7 +20,7 @@ def ts():
     """30 smooth trajectories of different lengths with a sharp fall at the end (like CartPole's)."""
     rng = np.random.default_rng(0)
     out = []
-    for s in range(30):
+    for _ in range(30):
         L = int(rng.integers(400, 460))
         t = np.arange(L)
         out.append(1 + 0.1 * np.sin(t / 60 + rng.uniform(0, 3)) - np.sqrt(np.maximum(0, t - (L - 40)) / 40))

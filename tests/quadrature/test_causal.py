@@ -10,9 +10,8 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-
 from mcquad import quadrature as q
-from mcquad.testing.reference import (LENGTHS, SETTINGS, causal_ref, check_pivots, signals)
+from mcquad.testing.reference import LENGTHS, SETTINGS, causal_ref, check_pivots, signals
 
 EPS = np.finfo(np.float64).eps
 

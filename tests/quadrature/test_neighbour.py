@@ -138,7 +138,7 @@ def test_matches_reference(L, dt, gamma):
 def test_rules_match_reference_and_fixed_schedule(rule):
     rng = np.random.default_rng(5)
     for L in (2, 3, 5, 17, 500):
-        for name, r in signals(rng, L).items():
+        for r in signals(rng, L).values():
             for mp in (2, 3, 6, 40):
                 res = q.neighbour(r, max_points=mp, rule=rule, dt=0.5, gamma=0.99)
                 value, piv = neighbour_ref(r, max_points=mp, rule=rule, dt=0.5, gamma=0.99)
@@ -220,7 +220,7 @@ def test_reads_only_the_pivots():
 @pytest.mark.parametrize("L", LENGTHS)
 def test_point_accounting(L):
     rng = np.random.default_rng(L + 1)
-    for name, r in signals(rng, L).items():
+    for r in signals(rng, L).values():
         for mp in (2, 3, 4, 10, 100, 10_000):
             res = q.neighbour(r, max_points=mp)
             p = res.pivots

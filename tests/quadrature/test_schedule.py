@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-
 import numpy as np
 import pytest
-
 
 from mcquad import TrajectorySet
 from mcquad import quadrature as q
 from mcquad.errors import InvalidArgument
-from mcquad.testing.reference import (composite_simpson)
+from mcquad.testing.reference import composite_simpson
 
 EPS = np.finfo(np.float64).eps
 

@@ -8,11 +8,9 @@ import numpy as np
 import pytest
 import scipy.integrate
 
-
 from mcquad import TrajectorySet
 from mcquad import quadrature as q
-from mcquad.testing.reference import (LENGTHS, SETTINGS, adaptive_simpson, composite_simpson,
-                                      signals, uniform_pivots)
+from mcquad.testing.reference import LENGTHS, SETTINGS, adaptive_simpson, composite_simpson, signals, uniform_pivots
 
 EPS = np.finfo(np.float64).eps
 

@@ -72,7 +72,7 @@ class Config:
     eval_episodes: int = 4
     ckpt_every: int = 25_000
 
-    def resolved(self) -> "Config":
+    def resolved(self) -> Config:
         t = task(self.env)
         c = Config(**asdict(self))
         c.dt = t.dt if c.dt is None else c.dt

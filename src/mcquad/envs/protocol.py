@@ -42,7 +42,8 @@ The contract
 from __future__ import annotations
 
 import numbers
-from typing import Callable, ClassVar, Protocol, runtime_checkable
+from collections.abc import Callable
+from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 

@@ -34,8 +34,18 @@ from ..collect import collect, collection_spec
 from ..engines import run_jobs
 from ..errors import DataError, OutputExists
 from ..estimator import budgeted_trials, trial_generators
-from ..outputs import (check_target, inside, is_empty_dir, kind_of, lock, made_dirs, mark, record, recorded,
-                       records_own_files)
+from ..outputs import (
+    check_target,
+    inside,
+    is_empty_dir,
+    kind_of,
+    lock,
+    made_dirs,
+    mark,
+    record,
+    recorded,
+    records_own_files,
+)
 from ..provenance import git_revision  # noqa: F401  (re-exported: the manifest's revision)
 from ..trajectories import TrajectorySet, package_versions
 from .methods import get_method
@@ -308,7 +318,7 @@ def _remove_parts(parts: Path) -> None:
     other file (not one a sweep writes) stays, with its folders."""
     if not parts.is_dir() or parts.is_symlink():
         return
-    for root, dirs, files in os.walk(parts, topdown=False):
+    for root, _dirs, files in os.walk(parts, topdown=False):
         for f in files:
             if f.endswith(".parquet") or ".parquet.tmp-" in f:
                 os.unlink(os.path.join(root, f))
@@ -353,7 +363,7 @@ def run_sweep(spec: SweepSpec, out, *, data_dir=None, engine: str = "joblib", n_
                     "report": spec.report, "paper_tolerances": spec.paper_tolerances, "envs": stats,
                     "versions": package_versions(), "git_revision": git_revision(),
                     "git_revision_at_start": rev_at_start, "engine": engine, "n_jobs": n_jobs,
-                    "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(),
+                    "created_at": _dt.datetime.now(_dt.UTC).isoformat(),
                     "seconds": {"data": t_data, "sweep": time.perf_counter() - t0 - t_data}}
         text = json.dumps(manifest, indent=2, default=str)
         record(out, out / "manifest.json")

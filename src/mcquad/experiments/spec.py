@@ -23,15 +23,15 @@ declared options; the defaults are the dataclass defaults below, and nowhere els
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import tomllib
-import dataclasses
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 
-from ..errors import InvalidArgument
 from ..envs import env_ids
+from ..errors import InvalidArgument
 from . import schema
 from .methods import METHODS, get_method
 

@@ -135,7 +135,7 @@ def compare_rows(summary: pd.DataFrame, *, uniform: Sequence[str], adaptive: Seq
     pts = summary.set_index(["env", "budget", "method", "param"])["mean_points"]
     w["mean_points"] = [pts.get((r.env, r.budget, r.method, r.param), np.nan) for r in w.itertuples()]
     out = []
-    for (env, b), g in w.groupby(["env", "budget"], sort=True):
+    for _, g in w.groupby(["env", "budget"], sort=True):
         err = g.set_index("method")["mean_abs_error"]
         uni = min((err[m] for m in uniform if m in err), default=np.nan)
         ada = min((err[m] for m in adaptive if m in err), default=np.nan)

@@ -57,10 +57,10 @@ import numba
 import numpy as np
 
 from ..errors import InvalidArgument
+from . import lazy
 from .bisection import FULL
 from .compiled import composite
 from .kernels import batch_loop, batch_outputs, jit, wr
-from . import lazy
 from .validate import finite_results, validate
 
 SAFETY = 0.9

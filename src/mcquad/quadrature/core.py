@@ -58,7 +58,7 @@ def uniform(rewards, h, *, dt=1.0, gamma=1.0, rule="trapezoid") -> QuadResult:
     """
     a = validate(rewards=rewards, h=h, dt=dt, gamma=gamma, rule=rule)
     if a.rule.code is None:
-        value, pivots = lazy.generic_single(a.rewards, uniform_pivots(a.rewards.shape[0], a.h), a.rule,
+        value, pivots = lazy.generic_single(a.rewards, uniform_pivots(len(a.rewards), a.h), a.rule,  # type: ignore[arg-type]
                                             a.dt, a.gamma)
     else:
         value, pivots = a.rule.uniform(a.rewards, a.h, a.dt, a.gamma)

@@ -36,20 +36,17 @@ The value is the sum of the leaves' values, left to right.
 
 from __future__ import annotations
 
+import types
 
 import numba
 import numpy as np
 
-import types
-
 from ..errors import InvalidArgument
+from . import lazy
 from .bisection import FULL, SIMPSON
 from .compiled import coarse, node, node_cost
 from .kernels import batch_loop, batch_outputs, heap_pop, heap_push, jit
-from . import lazy
 from .validate import finite_results, point_budget, validate
-
-
 
 START, ROOT, LOOP, FINISH, DONE = 0, 1, 2, 3, 4
 N, NL, SIZE, PHASE = 0, 1, 2, 3  # stt, the machine's counters

@@ -78,12 +78,11 @@ import numpy as np
 
 from ..errors import InvalidArgument
 from . import lazy
-from .kernels import batch_loop, batch_outputs, heap_pop, heap_push, jit
 from .bisection import FULL
 from .compiled import composite
+from .kernels import batch_loop, batch_outputs, heap_pop, heap_push, jit
 from .rules import get_rule
 from .validate import point_budget, validate
-
 
 CUBIC = -1
 """The value code of the neighbour cubics; a compiled rule's value code is its ``Rule.code``."""

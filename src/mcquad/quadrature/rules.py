@@ -41,8 +41,8 @@ values bitwise when given their pieces; it is for trying a rule, not for speed.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from ..errors import InvalidArgument
 

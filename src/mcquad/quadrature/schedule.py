@@ -15,10 +15,11 @@ import numba
 import numpy as np
 
 from ..errors import InvalidArgument
+from . import lazy
 from .compiled import composite
 from .kernels import batch_loop, batch_outputs, jit
-from . import lazy
 from .validate import finite_results, validate
+
 
 @jit
 def _clip(pivots, L, out):

@@ -48,7 +48,6 @@ benchmarks/README.md).
 
 from __future__ import annotations
 
-
 from .kernels import exact_trapezoid, jit, uniform_pivots, wr
 
 ACCEPT_MODES = ("fine", "coarse", "richardson")

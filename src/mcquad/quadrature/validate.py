@@ -11,12 +11,12 @@ from __future__ import annotations
 import functools
 import math
 import numbers
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from ..errors import InvalidArgument
-from .sources import float_array, check_lengths, is_lazy, ragged
+from .sources import check_lengths, float_array, is_lazy, ragged
 
 _UNSET = object()
 
@@ -81,7 +81,7 @@ def _h(h, name: str = "h") -> int:
     if isinstance(h, numbers.Integral):
         h = int(h)
     elif isinstance(h, numbers.Real) and math.isfinite(h) and float(h).is_integer():
-        h = int(h)  # 4.0 is accepted as 4; 4.5, nan, inf are not
+        h = int(float(h))  # 4.0 is accepted as 4; 4.5, nan, inf are not
     else:
         raise InvalidArgument(msg)
     if h < 1:
@@ -104,7 +104,7 @@ def point_budget(max_points, lo: int, what: str = "") -> int:
     beyond int64 it means no limit); InvalidArgument naming it otherwise. ``what``: e.g. `` for rule 'simpson'``."""
     if isinstance(max_points, numbers.Real) and not isinstance(max_points, numbers.Integral) \
             and math.isfinite(max_points) and float(max_points).is_integer():
-        max_points = int(max_points)
+        max_points = int(float(max_points))
     bad = isinstance(max_points, (bool, np.bool_)) or not isinstance(max_points, numbers.Integral)
     if bad or max_points < lo:
         raise InvalidArgument(f"max_points must be an integer >= {lo}{what}, got {max_points!r}")
@@ -121,13 +121,13 @@ def _many(values, check, name: str) -> list:
 
 def _dt(dt) -> float:
     if isinstance(dt, (bool, np.bool_)) or not isinstance(dt, numbers.Real) \
-            or not (math.isfinite(dt) and dt > 0):
+            or not (math.isfinite(dt) and float(dt) > 0):
         raise InvalidArgument(f"dt must be a positive finite number, got {dt!r}")
     return float(dt)
 
 
 def _gamma(gamma) -> float:
-    if isinstance(gamma, (bool, np.bool_)) or not isinstance(gamma, numbers.Real) or not (0 < gamma <= 1):
+    if isinstance(gamma, (bool, np.bool_)) or not isinstance(gamma, numbers.Real) or not (0 < float(gamma) <= 1):
         raise InvalidArgument(f"gamma must be in (0, 1], got {gamma!r}")
     return float(gamma)
 
@@ -142,7 +142,7 @@ class Checked(NamedTuple):
     tols: np.ndarray | None
     dt: float
     gamma: float
-    rule: object | None
+    rule: Any  # the registered Rule (None where no rule was asked for)
     accept: str | None
 
 
