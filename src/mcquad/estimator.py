@@ -43,11 +43,14 @@ class Trials:
     estimate : (T,) float64 value estimates V̂ (NaN where infeasible)
     n_trajectories : (T,) int64 number M of trajectories used (0 where infeasible)
     points_used : (T,) int64 total observations charged (<= budget)
+    std : (T,) float64 standard deviation (ddof 1) of the M per-trajectory estimates, NaN where
+        M < 2 (a two-level estimate gives ``sqrt(M)`` times its standard error); None if not known
     """
 
     estimate: np.ndarray
     n_trajectories: np.ndarray
     points_used: np.ndarray
+    std: np.ndarray | None = None
 
     @property
     def feasible(self) -> np.ndarray:
@@ -116,7 +119,7 @@ def budgeted_trials(values, costs, budget: int, generators) -> Trials:
     S = len(values)
     gens = list(generators)
     T = len(gens)
-    est = np.full(T, np.nan)
+    est, std = np.full(T, np.nan), np.full(T, np.nan)
     m_used = np.zeros(T, dtype=np.int64)
     pts = np.zeros(T, dtype=np.int64)
     max_draws = budget // int(costs.min()) + 1  # one draw past the budget is enough to stop
@@ -134,10 +137,12 @@ def budgeted_trials(values, costs, budget: int, generators) -> Trials:
             pts[t] = cum[m - 1]
             with np.errstate(over="ignore"):
                 est[t] = values[draws[:m]].mean()
+                if m > 1:  # beside the estimate, which stays exactly the mean it always was
+                    std[t] = values[draws[:m]].std(ddof=1)
     if not np.all(np.isfinite(est[m_used > 0])):
         raise InvalidArgument("the mean of the values overflows float64 (values near 1.8e308); "
                               "scale them down")
-    return Trials(est, m_used, pts)
+    return Trials(est, m_used, pts, std)
 
 
 def trial_generators(n_trials: int, *keys) -> list[np.random.Generator]:
@@ -149,3 +154,225 @@ def trial_generators(n_trials: int, *keys) -> list[np.random.Generator]:
 def estimate(values, costs, budget: int, n_trials: int = 1, *, seed=0, keys=()) -> Trials:
     """Convenience: :func:`budgeted_trials` with generators from ``(seed, *keys, trial)``."""
     return budgeted_trials(values, costs, budget, trial_generators(n_trials, seed, *keys))
+
+
+# -- intervals ------------------------------------------------------------------------------------
+#
+# The Student-t interval of the M per-trajectory estimates holds only the Monte-Carlo error.  Under
+# few points per trajectory the quadrature bias beta = E[g] - v dominates it, so the default interval
+# ("total") adds what a *bias probe* measures: a few start states, drawn independently of the trial,
+# observed both by the method and by a much finer *reference* level (global adaptive, trapezoid,
+# within max(257, 8 n̄) points, every point where that is the whole trajectory).  DESIGN.md
+# "Intervals" states what it assumes.
+
+PROBES = 8  # probe trajectories per trial
+REFERENCE_MIN_POINTS = 257  # the reference level observes at least this many points per trajectory ...
+REFERENCE_FACTOR = 8  # ... and at least this many times the method's mean points
+INTERVALS = ("total", "mc")
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A per-start reference level for the bias probe.
+
+    values : (S,) float64 reference returns (global adaptive, trapezoid, within ``points``).
+    residual : (S,) float64 reference minus the same at half its points (0 where the reference
+        observed the whole trajectory and so is the fine-grid return exactly).
+    costs : (S,) int64 points the reference observes per start.
+    points : the reference's point budget per trajectory.
+    """
+
+    values: np.ndarray
+    residual: np.ndarray
+    costs: np.ndarray
+    points: int
+
+
+def reference_points(mean_points: float, max_length: int) -> int:
+    """The reference level's points per trajectory: ``max(257, 8 n̄)``, at most the longest length."""
+    want = max(REFERENCE_MIN_POINTS, REFERENCE_FACTOR * int(np.ceil(float(mean_points))))
+    return int(max(2, min(want, int(max_length))))
+
+
+def reference_table(trajectories, mean_points: float, *, dt: float = 1.0, gamma: float = 1.0) -> Reference:
+    """The :class:`Reference` of S trajectories for a method observing ``mean_points`` per trajectory.
+
+    Example::
+
+        >>> import numpy as np
+        >>> ref = reference_table([np.sin(np.linspace(0, 3, 1001))] * 2, 9)
+        >>> ref.points, bool(ref.residual[0] != 0)
+        (257, True)
+    """
+    from . import quadrature as quad
+
+    lengths = np.array([len(r) for r in trajectories] if not hasattr(trajectories, "lengths")
+                       else trajectories.lengths, dtype=np.int64)
+    R = reference_points(mean_points, int(lengths.max()))
+    g, n = quad.global_adaptive_many(trajectories, max_points=R, dt=dt, gamma=gamma)
+    if R >= 3:
+        gh, _ = quad.global_adaptive_many(trajectories, max_points=(R + 1) // 2, dt=dt, gamma=gamma)
+    else:
+        gh = g
+    whole = n >= lengths  # observed whole: the fine-grid return itself, as the ground truth defines it
+    g = np.where(whole, quad.full_many(trajectories, dt=dt, gamma=gamma) if whole.any() else g, g)
+    return Reference(np.asarray(g, np.float64), np.where(whole, 0.0, g - gh), np.asarray(n, np.int64), R)
+
+
+@dataclass(frozen=True)
+class Probe:
+    """What a bias probe measured, per trial (each field (T,)).
+
+    bias : mean over the probe starts of (the method's return - the reference's): the bias estimate.
+    bias_se : its standard error (sample std / sqrt(P)).
+    residual : an upper confidence bound on the reference's own |bias| (``|mean r| + t se(r)`` of its
+        embedded differences ``r``; 0 where every probe was observed whole).
+    points : what the probe observed: the reference's points plus the method's on each probe start.
+    n : probe starts per trial (P).
+    """
+
+    bias: np.ndarray
+    bias_se: np.ndarray
+    residual: np.ndarray
+    points: np.ndarray
+    n: int
+
+
+def probe(levels, reference: Reference, generators, *, n_probes: int = PROBES,
+          confidence: float = 0.95) -> Probe:
+    """Measure the bias of each trial's method against ``reference`` on ``n_probes`` starts.
+
+    levels : one entry per trial: a sequence of ``(weight, values (S,), costs (S,))`` whose weighted
+        sum is what the trial's estimate averages in expectation (one ``(1.0, values, costs)`` for a
+        per-start method; a pilot and what follows it for a budget-aware one), or None (no probe: NaN).
+    generators : one per trial, independent of the trial's own draws.
+    """
+    n_probes = _count(n_probes, "n_probes")
+    from scipy import stats
+
+    T = len(levels)
+    bias, se, res, pts = (np.full(T, np.nan) for _ in range(4))
+    t_q = stats.t.ppf((1 + confidence) / 2, n_probes - 1) if n_probes > 1 else np.inf
+    S = len(reference.values)
+    for t, (lev, g) in enumerate(zip(levels, generators)):
+        if lev is None:
+            continue
+        idx = g.integers(0, S, size=n_probes)
+        e = sum(w * np.asarray(v, np.float64)[idx] for w, v, _ in lev) - reference.values[idx]
+        r = reference.residual[idx]
+        bias[t] = e.mean()
+        se[t] = e.std(ddof=1) / np.sqrt(n_probes) if n_probes > 1 else np.inf
+        rse = r.std(ddof=1) / np.sqrt(n_probes) if n_probes > 1 else np.inf
+        res[t] = abs(r.mean()) + (t_q * rse if rse > 0 else 0.0)
+        pts[t] = reference.costs[idx].sum() + sum(np.asarray(c)[idx].sum() for w, c in
+                                                  ((w, c) for w, _, c in lev) if w > 0)
+    return Probe(bias, se, res, pts, n_probes)
+
+
+@dataclass(frozen=True)
+class Interval:
+    """A confidence interval for the value, with its parts (each field (T,), or a float for one trial).
+
+    value : the centre: the estimate, or the bias-corrected estimate (``correct=True``).
+    low, high : the interval.
+    half_width : ``high - value``.
+    mc_half_width : the Monte-Carlo part alone, ``t_{M-1} s / sqrt(M)`` (the ``"mc"`` interval's).
+    quad_term : what the quadrature adds, ``half_width - mc_half_width`` (0 for ``"mc"``).
+    bias_estimate, bias_se : the probe's bias estimate of the estimate and its standard error (NaN
+        without a probe).
+    residual : the bound on the reference's own bias.
+    correction : what was added to the estimate to give ``value`` (``-bias_estimate`` or 0).
+    kind : ``"total"`` or ``"mc"``.
+    """
+
+    value: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    half_width: np.ndarray
+    mc_half_width: np.ndarray
+    quad_term: np.ndarray
+    bias_estimate: np.ndarray
+    bias_se: np.ndarray
+    residual: np.ndarray
+    correction: np.ndarray
+    kind: str
+
+    def covers(self, truth) -> np.ndarray:
+        """(T,) bool, whether ``truth`` lies in the interval (up to rounding of the bounds)."""
+        slack = 4 * np.spacing(np.maximum(np.abs(self.low), np.abs(self.high)))
+        return (self.low - slack <= truth) & (truth <= self.high + slack)
+
+
+def interval(estimate, std, n, *, probe: Probe | None = None, kind: str = "total",
+             confidence: float = 0.95, correct: bool = False) -> Interval:
+    """The confidence interval of budgeted estimates, every method's: the one function for it.
+
+    Parameters
+    ----------
+    estimate : (T,) or float, the value estimates V̂ (NaN where infeasible).
+    std : (T,) or float, the standard deviation of the estimate's per-trajectory terms (ddof 1),
+        so that ``std / sqrt(n)`` is its Monte-Carlo standard error; a two-level estimate passes
+        ``sqrt(n) * se``.
+    n : (T,) or int, trajectories behind each estimate (M; its Student-t degrees of freedom are
+        ``M - 1``).
+    probe : the bias probe of each trial (:func:`probe`); required for ``kind="total"``.
+    kind : ``"total"`` (the default): Monte-Carlo and quadrature error; ``"mc"``: the Student-t
+        interval ``V̂ ± t_{M-1} s/√M`` of the Monte-Carlo error alone.
+    confidence : nominal coverage c.
+    correct : centre the interval on the bias-corrected ``V̂ - b̂`` (``"total"`` only).
+
+    With ``b̂`` the probe's bias estimate, ``s_b`` its standard error and ``ρ`` the residual bound:
+    the corrected estimate ``V̂ - b̂`` has the variance ``s²/M + s_b²`` (the probe is independent of
+    the trial), so ``V̂ - b̂ ± (t_ν sqrt(s²/M + s_b²) + ρ)`` holds the value with probability about
+    c (ν by Welch-Satterthwaite); the default, centred on the estimate itself, is the smallest
+    symmetric interval around ``V̂`` that contains it: ``V̂ ± (|b̂| + t_ν sqrt(s²/M + s_b²) + ρ)``.
+    A run whose trajectories all return the same value (``s = 0``) keeps the probe's part.
+    M < 2 gives an infinite Monte-Carlo part (no variance from one trajectory).
+
+    Example::
+
+        >>> iv = interval(10.0, 2.0, 100, kind="mc")
+        >>> round(float(iv.half_width), 3)
+        0.397
+    """
+    from scipy import stats
+
+    if kind not in INTERVALS:
+        raise InvalidArgument(f"interval must be one of {', '.join(INTERVALS)}, got {kind!r}")
+    if not (isinstance(confidence, (int, float, np.floating)) and 0 < float(confidence) < 1):
+        raise InvalidArgument(f"confidence must be in (0, 1), got {confidence!r}")
+    if kind == "mc" and correct:
+        raise InvalidArgument("correct=True needs the total interval (the bias probe)")
+    if kind == "total" and probe is None:
+        raise InvalidArgument("the total interval needs a bias probe (or use interval='mc')")
+    scalar = np.ndim(estimate) == 0
+    est = np.atleast_1d(np.asarray(estimate, np.float64))
+    n = np.broadcast_to(np.atleast_1d(np.asarray(n, np.float64)), est.shape)
+    std = np.broadcast_to(np.atleast_1d(np.asarray(std, np.float64)), est.shape)
+    q = (1 + float(confidence)) / 2
+    with np.errstate(invalid="ignore", divide="ignore"):
+        se = np.where(n >= 2, std / np.sqrt(np.maximum(n, 1)), np.inf)
+        mc = np.where(n >= 2, stats.t.ppf(q, np.maximum(n - 1, 1)) * se, np.inf)
+        nan = np.full(est.shape, np.nan)
+        if kind == "mc":
+            zero = np.zeros(est.shape)
+            out = Interval(est, est - mc, est + mc, mc, mc, zero, nan, nan, nan, zero, kind)
+        else:
+            b = np.broadcast_to(np.asarray(probe.bias, np.float64), est.shape)
+            sb = np.broadcast_to(np.asarray(probe.bias_se, np.float64), est.shape)
+            rho = np.broadcast_to(np.asarray(probe.residual, np.float64), est.shape)
+            v = se * se + sb * sb
+            den = np.where(n >= 2, se ** 4 / np.maximum(n - 1, 1), 0.0) + sb ** 4 / max(probe.n - 1, 1)
+            dof = np.where(den > 0, v * v / np.where(den > 0, den, 1.0), np.maximum(n - 1, 1))
+            spread = np.where(v > 0, stats.t.ppf(q, np.maximum(dof, 1)) * np.sqrt(v), 0.0)
+            spread = np.where(np.isfinite(se), np.maximum(spread, mc), np.inf)  # never inside "mc"'s
+            centre = est - b if correct else est
+            half = spread + rho + (0.0 if correct else np.abs(b))
+            quad_term = np.where(np.isfinite(mc), half - mc, rho + (0.0 if correct else np.abs(b)))
+            out = Interval(centre, centre - half, centre + half, half, mc, quad_term, b, sb, rho,
+                           -b if correct else np.zeros(est.shape), kind)
+    if scalar:
+        out = Interval(*(float(np.asarray(x)[0]) if i < 10 else x for i, x in enumerate(
+            (out.value, out.low, out.high, out.half_width, out.mc_half_width, out.quad_term,
+             out.bias_estimate, out.bias_se, out.residual, out.correction, out.kind))))
+    return out

@@ -33,7 +33,7 @@ from .. import quadrature as quad
 from ..collect import collect, collection_spec
 from ..engines import run_jobs
 from ..errors import DataError, OutputExists
-from ..estimator import budgeted_trials, trial_generators
+from ..estimator import budgeted_trials, interval, probe, reference_table, trial_generators
 from ..outputs import (
     check_target,
     inside,
@@ -53,7 +53,11 @@ from .spec import EnvSpec, SweepSpec
 
 RESULT_COLUMNS = ["env", "env_id", "method", "method_name", "rule", "accept", "param_name", "param",
                   "budget", "budget_multiplier", "trial", "estimate", "true_value", "abs_error",
-                  "n_trajectories", "points_used", "feasible", "h_hat", "mean_points", "choice"]
+                  "n_trajectories", "points_used", "feasible", "h_hat", "mean_points", "choice",
+                  # the interval, beside the estimate (DESIGN.md "Intervals"): its parts, the default
+                  # ("total") interval's coverage of the true value and the Student-t one's ("mc")
+                  "std", "mc_half_width", "bias_estimate", "bias_se", "residual", "quad_term", "half_width",
+                  "covers", "covers_mc", "probe_points"]
 
 
 def _digest(obj) -> str:
@@ -196,21 +200,24 @@ def _job(item: dict) -> str:
         vals, costs = method.per_start(ts, value, dt=ts.dt, gamma=item["gamma"], **options)
         h_hat = quad.h_hat(ts.lengths, costs)
         mean_points = float(np.mean(costs))
-    rows = []
+    rows, refs = [], {}
     for k, budget in zip(item["multipliers"], item["budgets"]):
         gens = trial_generators(item["trials"], item["seed"], item["env"], item["method"], value, budget)
         if method.per_start is not None:
             tr = budgeted_trials(vals, costs, budget, gens)
             hh, mp, choice = h_hat, mean_points, [""] * item["trials"]
+            levels = [((1.0, vals, costs),) if ok else None for ok in tr.feasible]
         else:
             res = method.trials(ts, value, budget, gens, dt=ts.dt, gamma=item["gamma"], **options)
             tr, hh, mp = res.trials, np.nan, res.mean_points  # ĥ is a per-start notion
             choice = res.choice or [""] * item["trials"]  # what a self-tuning method picked, per trial
+            levels = res.levels or [None] * item["trials"]
+        iv = _interval(ts, tr, levels, mp, item, value, budget, refs)
         for t in range(item["trials"]):
             rows.append((k, budget, t, tr.estimate[t], tr.n_trajectories[t], tr.points_used[t], hh, mp,
-                         choice[t]))
+                         choice[t], *(col[t] for col in iv)))
     df = pd.DataFrame(rows, columns=["budget_multiplier", "budget", "trial", "estimate", "n_trajectories",
-                                     "points_used", "h_hat", "mean_points", "choice"])
+                                     "points_used", "h_hat", "mean_points", "choice", *INTERVAL_COLUMNS])
     df.insert(0, "env", item["env"])
     df.insert(1, "env_id", item["env_id"])
     df.insert(2, "method", item["method"])
@@ -224,6 +231,47 @@ def _job(item: dict) -> str:
     df["feasible"] = df["n_trajectories"] > 0
     write_atomic(part, lambda p: _write_part(df[RESULT_COLUMNS], p, item.get("data_digest")))
     return str(part)
+
+
+INTERVAL_COLUMNS = ["std", "mc_half_width", "bias_estimate", "bias_se", "residual", "quad_term", "half_width",
+                    "covers", "covers_mc", "probe_points"]
+
+
+def _interval(ts, tr, levels, mean_points, item, value, budget, refs) -> list[np.ndarray]:
+    """The interval columns of one cell's trials (:data:`INTERVAL_COLUMNS`).
+
+    The bias probe draws its starts with generators of its own (keys of the cell and ``"probe"``), so
+    the trials' draws, and so their estimates, are those of a sweep without it; its observations are
+    reported in ``probe_points``, beside the budget.  ``refs`` memoises the reference level by its
+    points.  A method that declares no levels gets the Student-t interval only (``covers`` is then
+    ``covers_mc``, the probe columns NaN).
+    """
+    T = len(tr.estimate)
+    std = tr.std if tr.std is not None else np.full(T, np.nan)
+    mc = interval(tr.estimate, std, tr.n_trajectories, kind="mc")
+    truth = float(item["true_value"])
+    lev = [lv for lv in levels if lv is not None]
+    if not lev:
+        nan = np.full(T, np.nan)
+        return [std, mc.mc_half_width, nan, nan, nan, np.zeros(T), mc.half_width, mc.covers(truth),
+                mc.covers(truth), nan]
+    points = max(float(np.sum([w * np.mean(c) for w, _, c in lv])) for lv in lev)
+    ref = reference_table_memo(ts, points if np.isfinite(points) else mean_points, refs, gamma=item["gamma"])
+    pr = probe(levels, ref, trial_generators(T, item["seed"], item["env"], item["method"], value, budget,
+                                             "probe"))
+    tot = interval(tr.estimate, std, tr.n_trajectories, probe=pr)
+    return [std, tot.mc_half_width, pr.bias, pr.bias_se, pr.residual, tot.quad_term, tot.half_width,
+            tot.covers(truth), mc.covers(truth), pr.points]
+
+
+def reference_table_memo(ts, mean_points, memo: dict, *, gamma):
+    """:func:`mcquad.estimator.reference_table` of ``ts``, memoised in ``memo`` by its points."""
+    from ..estimator import reference_points
+
+    R = reference_points(mean_points, int(ts.lengths.max()))
+    if R not in memo:
+        memo[R] = reference_table(ts, mean_points, dt=ts.dt, gamma=gamma)
+    return memo[R]
 
 
 def _write_part(df: pd.DataFrame, path: Path, digest: str | None) -> None:

@@ -68,7 +68,8 @@ from ...estimator import Trials
 from .. import schema
 from .base import Method, MethodResult
 from .mlmc import MLMC, mlmc_trials
-from .pilots import MAX_PILOT_POINTS, observe_pilots, pilot_sizes, points_per_trajectory, spend
+from .pilots import (MAX_PILOT_POINTS, level_table, observe_pilots, pilot_sizes, points_per_trajectory, pooled_std,
+                     spend)
 
 # The two-level candidate (see mlmc.mlmc_trials): Simpson global adaptive at both levels.
 MLMC_OPTIONS = {"fine_points": 49, "fine_fraction": 0.4, "rule": "simpson"}
@@ -250,6 +251,7 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: S
     T = len(generators)
     est, m_used, pts = np.full(T, np.nan), np.zeros(T, np.int64), np.zeros(T, np.int64)
     choices, points, cache, mlmc_memo = [], [], {}, {}
+    std, levels = np.full(T, np.nan), [None] * T
     for t, g in enumerate(generators):
         # A larger budget buys more pilot trajectories rather than ever finer ones: each is
         # observed within at most an eighth of its samples (the first starts' lengths tell).
@@ -268,12 +270,14 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: S
         cand, param, keep, _ = choose(sur, per, budget - cost, sigma2, dt=dt, gamma=gamma, methods=methods,
                                       uniform=uniform, global_=global_, z=z, clean=clean)
         if cand.method is MLMC:
-            tr = mlmc_trials(ts, param, budget - cost, [g], dt=dt, gamma=gamma, _memo=mlmc_memo,
-                             **MLMC_OPTIONS).trials
+            res = mlmc_trials(ts, param, budget - cost, [g], dt=dt, gamma=gamma, _memo=mlmc_memo,
+                              **MLMC_OPTIONS)
+            tr = res.trials
             if not tr.feasible[0]:
                 choices.append("infeasible")
                 continue
             est[t], m_used[t], pts[t] = tr.estimate[0], tr.n_trajectories[0], cost + tr.points_used[0]
+            std[t], levels[t] = tr.std[0], res.levels[0]
             choices.append(cand.label(param))
             points.append(float(param))
             continue
@@ -281,17 +285,21 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: S
         if key not in cache:
             cache[key] = cand.run(param, ts, dt=dt, gamma=gamma)
         vals, costs = cache[key]
-        total, m, used = spend(vals, costs, budget - cost, g)
+        total, m, used, sd = spend(vals, costs, budget - cost, g)
         k = n_pilot if keep else 0
         if k + m == 0:
             choices.append("infeasible")
             continue
         est[t] = ((pvals.sum() if keep else 0.0) + total) / (k + m)
         m_used[t], pts[t] = k + m, cost + used
+        std[t] = pooled_std([(pvals.sum(), k, float(np.std(pvals, ddof=1)) if k > 1 else np.nan),
+                             (total, m, sd)])
+        levels[t] = ((k / (k + m), *level_table(ts, per, dt=dt, gamma=gamma, _memo=mlmc_memo)),
+                     (m / (k + m), vals, costs))
         choices.append(cand.label(param))
         points.append(float(np.mean(costs)))
-    tr = Trials(est, m_used, pts)
-    return MethodResult(tr, points_per_trajectory(tr), tuple(choices),
+    tr = Trials(est, m_used, pts, std)
+    return MethodResult(tr, points_per_trajectory(tr), tuple(choices), levels=tuple(levels),
                         details={"choice_counts": dict(Counter(choices)),
                                  "chosen_points": float(np.mean(points)) if points else np.nan})
 

@@ -79,9 +79,14 @@ class MethodResult:
         over the feasible trials (NaN if none is): what the budget paid per trajectory.
     choice : (T,) what a self-tuning method chose in each trial (``"infeasible"`` where none), or None.
     details : method-specific diagnostics (e.g. ``pilot_points``), for tests and reports.
+    levels : (T,) what each trial's estimate averages in expectation, for the bias probe
+        (:func:`mcquad.estimator.probe`): a tuple of ``(weight, values (S,), costs (S,))`` per-start
+        tables whose weights sum to 1, or None for an infeasible trial; None if not declared
+        (then the sweep gives such a method only the Monte-Carlo interval).
     """
 
     trials: Trials
     mean_points: float = np.nan
     choice: tuple[str, ...] | None = None
     details: Mapping[str, Any] = field(default_factory=dict)
+    levels: tuple | None = None

@@ -10,7 +10,7 @@ from ...estimator import Trials
 from .. import schema
 from .base import Method, MethodResult
 from .per_start import RULE
-from .pilots import global_adaptive_one, points_per_trajectory, spend
+from .pilots import global_adaptive_one, level_table, points_per_trajectory, spend
 
 
 def mlmc_trials(ts, m, budget, generators, *, dt, gamma, fine_points=None, fine_fraction=0.25,
@@ -41,6 +41,8 @@ def mlmc_trials(ts, m, budget, generators, *, dt, gamma, fine_points=None, fine_
     cvals, ccosts = memo["coarse", m]
     T = len(generators)
     est, m_used, pts = np.full(T, np.nan), np.zeros(T, np.int64), np.zeros(T, np.int64)
+    std, levels = np.full(T, np.nan), [None] * T
+    fine = (1.0, *level_table(ts, F, dt=dt, gamma=gamma, rule=rule, _memo=memo)),  # what V̂ averages
     for t, g in enumerate(generators):
         diffs, cost = [], 0
         while cost < fine_fraction * budget or not diffs:
@@ -56,13 +58,17 @@ def mlmc_trials(ts, m, budget, generators, *, dt, gamma, fine_points=None, fine_
             cost += c
         if not diffs:
             continue
-        total, k, used = spend(cvals, ccosts, budget - cost, g)
+        total, k, used, sd = spend(cvals, ccosts, budget - cost, g)
         if k == 0:
             continue
         est[t] = total / k + float(np.mean(diffs))
         m_used[t], pts[t] = k + len(diffs), cost + used
-    tr = Trials(est, m_used, pts)
-    return MethodResult(tr, points_per_trajectory(tr),
+        # the two means are independent: se^2 = s_c^2 / k + s_d^2 / n_f, given as sqrt(M) se
+        if k > 1 and len(diffs) > 1:
+            std[t] = np.sqrt(m_used[t] * (sd * sd / k + float(np.var(diffs, ddof=1)) / len(diffs)))
+        levels[t] = fine
+    tr = Trials(est, m_used, pts, std)
+    return MethodResult(tr, points_per_trajectory(tr), levels=tuple(levels),
                         details={"coarse_points": float(np.mean(ccosts)), "fine_points": F})
 
 

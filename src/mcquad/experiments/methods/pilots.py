@@ -55,9 +55,35 @@ def points_per_trajectory(trials: Trials) -> float:
 
 
 def spend(values, costs, remaining: int, generator):
-    """Budgeted draws from a per-start table with what is left: ``(sum of estimates, M, points)``."""
+    """Budgeted draws from a per-start table with what is left: ``(sum of estimates, M, points, std)``,
+    ``std`` the draws' standard deviation (ddof 1; NaN when M < 2)."""
     if remaining < int(np.min(costs)):
-        return 0.0, 0, 0
+        return 0.0, 0, 0, np.nan
     tr = budgeted_trials(values, costs, int(remaining), [generator])
     m = int(tr.n_trajectories[0])
-    return (float(tr.estimate[0]) * m if m else 0.0), m, int(tr.points_used[0])
+    return (float(tr.estimate[0]) * m if m else 0.0), m, int(tr.points_used[0]), float(tr.std[0])
+
+
+def pooled_std(parts) -> float:
+    """The standard deviation (ddof 1) of the union of groups given as ``(sum, count, std)`` each
+    (a group of one or none has no std of its own; NaN when fewer than 2 values in all)."""
+    parts = [(float(s), int(n), float(sd)) for s, n, sd in parts if n > 0]
+    N = sum(n for _, n, _ in parts)
+    if N < 2:
+        return np.nan
+    mean = sum(s for s, _, _ in parts) / N
+    ss = sum((n - 1) * sd * sd if n > 1 else 0.0 for _, n, sd in parts)
+    ss += sum(n * (s / n - mean) ** 2 for s, n, _ in parts)
+    return float(np.sqrt(ss / (N - 1)))
+
+
+def level_table(ts, points: int, *, dt, gamma, rule="trapezoid", _memo=None):
+    """``(values (S,), costs (S,))`` of global adaptive within ``points`` on every start of ``ts``: what a
+    pilot observed this way averages in expectation (for the bias probe), memoised in ``_memo``."""
+    key = ("level", int(points), rule)
+    if _memo is None or key not in _memo:
+        out = quad.global_adaptive_many(ts, max_points=int(points), dt=dt, gamma=gamma, rule=rule)
+        if _memo is None:
+            return out
+        _memo[key] = out
+    return _memo[key]

@@ -10,7 +10,7 @@ from ...estimator import Trials
 from .. import schema
 from .base import Method, MethodResult
 from .per_start import RULE
-from .pilots import observe_pilots, points_per_trajectory, spend
+from .pilots import level_table, observe_pilots, points_per_trajectory, pooled_std, spend
 
 
 def schedule_from_pilots(pivot_sets, n: int) -> np.ndarray:
@@ -48,7 +48,8 @@ def shared_trials(ts, n, budget, generators, *, dt, gamma, pilot=4, pilot_points
         raise InvalidArgument(f"shared needs n >= 2, pilot >= 1, pilot_points >= 2; got {n}, {pilot}, {pp}")
     T = len(generators)
     est, m_used, pts = np.full(T, np.nan), np.zeros(T, np.int64), np.zeros(T, np.int64)
-    sched_points, pilot_cost = [], []
+    std, levels = np.full(T, np.nan), [None] * T
+    sched_points, pilot_cost, memo = [], [], {}
     for t, g in enumerate(generators):
         starts, pvals, pivs, cost = observe_pilots(ts, g.integers(0, len(ts), size=pilot), pp, dt=dt,
                                                    gamma=gamma, rule=rule)
@@ -57,12 +58,16 @@ def shared_trials(ts, n, budget, generators, *, dt, gamma, pilot=4, pilot_points
             continue
         sched = schedule_from_pilots(pivs, n)
         vals, costs = quad.fixed_many(ts, sched, dt=dt, gamma=gamma, rule=rule)
-        total, m, used = spend(vals, costs, budget - cost, g)
+        total, m, used, sd = spend(vals, costs, budget - cost, g)
         sched_points.append(float(np.mean(costs)))
         m_used[t], pts[t] = pilot + m, cost + used
         est[t] = (pvals.sum() + total) / (pilot + m)
-    tr = Trials(est, m_used, pts)
-    return MethodResult(tr, points_per_trajectory(tr), details={
+        psd = float(np.std(pvals, ddof=1)) if pilot > 1 else np.nan
+        std[t] = pooled_std([(pvals.sum(), pilot, psd), (total, m, sd)])
+        levels[t] = ((pilot / (pilot + m), *level_table(ts, pp, dt=dt, gamma=gamma, rule=rule, _memo=memo)),
+                     (m / (pilot + m), vals, costs))
+    tr = Trials(est, m_used, pts, std)
+    return MethodResult(tr, points_per_trajectory(tr), levels=tuple(levels), details={
         "pilot_points": float(np.mean(pilot_cost)),
         "schedule_points": float(np.mean(sched_points)) if sched_points else np.nan})
 
