@@ -106,7 +106,7 @@ def test_bad_arguments():
     with pytest.raises(InvalidArgument, match="correct=True"):
         interval(1.0, 1.0, 10, kind="mc", correct=True)
     one = interval(1.0, np.nan, 1, probe=Probe(np.zeros(1), np.zeros(1), np.zeros(1), np.zeros(1), 8))
-    assert one.half_width == np.inf  # no variance from one trajectory
+    assert one.half_width == np.inf and one.covers(123.0)  # no variance from one trajectory
 
 
 def test_sweep_estimates_are_unchanged_beside_the_interval(tmp_path):
@@ -150,3 +150,37 @@ def test_trials_carry_the_draws_std():
         draws = g.integers(0, 40, size=61)
         m = int(tr.n_trajectories[t])
         assert tr.std[t] == pytest.approx(np.std(values[draws[:m]], ddof=1), rel=1e-12)
+
+
+def test_auto_uses_few_points_on_constant_rewards_and_its_interval_holds():
+    """Constant rewards: every candidate is exact and every return alike; auto takes the cheapest,
+    and its interval, of width 0 from the Monte-Carlo part, still holds the value."""
+    from mcquad.experiments.methods import get_method
+
+    ts = TrajectorySet.from_list([np.full(2001, 3.0)] * 20)
+    auto = get_method("auto")
+    res = auto.trials(ts, 0.2, 5000, trial_generators(4, "const"), dt=1.0, gamma=1.0)
+    assert res.mean_points < 10, res.choice
+    ref = reference_table(ts, res.mean_points)
+    pr = probe(res.levels, ref, trial_generators(4, "const", "probe"))
+    iv = interval(res.trials.estimate, res.trials.std, res.trials.n_trajectories, probe=pr)
+    assert iv.covers(q.full(np.full(2001, 3.0))).all()
+
+
+def test_coverage_on_a_gymnasium_env_mcquad_does_not_ship():
+    """Pendulum-v1 (Gymnasium's own, through the adapter) under a PD controller, 3 points per
+    trajectory: the Student-t interval misses the fine-grid value in most trials, the total holds."""
+    from mcquad.envs import env_class
+
+    def pd_policy(obs):
+        return np.clip(-(4.0 * np.arctan2(obs[..., 1], obs[..., 0]) + obs[..., 2]), -2, 2)[..., None]
+
+    ts = TrajectorySet.from_list([np.asarray(r) for r in
+                                  env_class("Pendulum-v1").rollout_batch(np.arange(60), pd_policy, horizon=200)])
+    v = float(q.full_many(ts, dt=0.05).mean())
+    vals, costs = q.uniform_many(ts, 100, dt=0.05)
+    tr = budgeted_trials(vals, costs, 500, trial_generators(200, "pendulum"))
+    ref = reference_table(ts, float(costs.mean()), dt=0.05)
+    pr = probe([((1.0, vals, costs),)] * 200, ref, trial_generators(200, "pendulum", "probe"))
+    assert interval(tr.estimate, tr.std, tr.n_trajectories, kind="mc").covers(v).mean() < 0.5
+    assert interval(tr.estimate, tr.std, tr.n_trajectories, probe=pr).covers(v).mean() >= 0.9

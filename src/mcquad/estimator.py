@@ -165,7 +165,7 @@ def estimate(values, costs, budget: int, n_trials: int = 1, *, seed=0, keys=()) 
 # within max(257, 8 n̄) points, every point where that is the whole trajectory).  DESIGN.md
 # "Intervals" states what it assumes.
 
-PROBES = 8  # probe trajectories per trial
+PROBES = 16  # probe trajectories per trial
 REFERENCE_MIN_POINTS = 257  # the reference level observes at least this many points per trajectory ...
 REFERENCE_FACTOR = 8  # ... and at least this many times the method's mean points
 INTERVALS = ("total", "mc")
@@ -299,8 +299,10 @@ class Interval:
 
     def covers(self, truth) -> np.ndarray:
         """(T,) bool, whether ``truth`` lies in the interval (up to rounding of the bounds)."""
-        slack = 4 * np.spacing(np.maximum(np.abs(self.low), np.abs(self.high)))
-        return (self.low - slack <= truth) & (truth <= self.high + slack)
+        with np.errstate(invalid="ignore"):
+            big = np.maximum(np.abs(self.low), np.abs(self.high))
+            slack = np.where(np.isfinite(big), 4 * np.spacing(np.where(np.isfinite(big), big, 0.0)), 0.0)
+            return (self.low - slack <= truth) & (truth <= self.high + slack)
 
 
 def interval(estimate, std, n, *, probe: Probe | None = None, kind: str = "total",

@@ -111,3 +111,28 @@ def compare_figure(rows: pd.DataFrame, envs: Sequence[str], *, paper: Collection
                              legend={"fontsize": 7, "ncol": 2} if k == 0 else False)
     fig.tight_layout()
     return fig
+
+
+def coverage_figure(cov: pd.DataFrame, envs: Sequence[str]):
+    """Per env: each cell's coverage against its points per trajectory, the default (total) interval
+    filled and the Student-t one hollow, with the nominal 95% and the 90% target drawn."""
+    fig, axes = plotting.grid(len(envs), size=(5.0, 3.8))
+    for k, env in enumerate(envs):
+        ax = axes.flat[k]
+        c = cov[(cov["env"] == env) & (cov["n_feasible"] > 0)]
+        cols = plotting.budget_colours(sorted(c["budget"].unique()))
+        for b, g in c.groupby("budget"):
+            x = g["mean_points"].where(g["mean_points"] > 0)
+            ax.scatter(x, g["coverage"], s=14, color=cols[b], label=f"B = {b:,}")
+            ax.scatter(x, g["coverage_mc"], s=14, facecolors="none", edgecolors=cols[b], lw=0.8)
+        for y, ls in ((0.95, "-"), (0.9, ":")):
+            ax.axhline(y, color="grey", ls=ls, lw=0.8)
+        ax.set_xscale("log")
+        ax.set_ylim(-0.03, 1.03)
+        ax.set_xlabel("points per trajectory")
+        ax.set_ylabel("coverage (filled: total, hollow: Student t)")
+        ax.set_title(env)
+        if k == 0:
+            ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig

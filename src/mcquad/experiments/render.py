@@ -114,6 +114,8 @@ def _render(out: Path, n_boot: int) -> dict:
     kind = manifest.get("report", "sweep")
     if kind == "compare":
         return render_compare(out, df, manifest, summary)
+    if kind == "coverage":
+        return render_coverage(out, df, manifest)
     envs, name, r = list(manifest["envs"]), manifest["name"], roles(df)
     stem = name if kind == "sweep" else kind
     make = figures.figure2 if kind == "figure2" else figures.figure1
@@ -191,3 +193,56 @@ def render_compare(out: Path, df: pd.DataFrame, manifest: dict, summary: pd.Data
         md += [f"### {env}", "", tables.cell_table(summary, env), ""]
     (out / "report.md").write_text("\n".join(md))
     return {**_written(out, paths), "tables": [str(out / "compare.csv")]}
+
+
+def render_coverage(out: Path, df: pd.DataFrame, manifest: dict) -> dict:
+    """``coverage.png``/``.pdf``, ``coverage.csv`` and ``report.md`` for a coverage sweep: how often each
+    method's default interval holds the true value, and its width against the oracle width."""
+    r = roles(df)
+    cov = stats.coverage(df, tuned=r.tuned)
+    cov.to_csv(out / "coverage.csv", index=False)
+    by = stats.coverage_by_method(cov)
+    envs = list(manifest["envs"])
+    paths = plotting.save(figures.coverage_figure(cov, envs), out, "coverage")
+    c = cov[cov["n_feasible"] > 0]
+    below = c[c["coverage"] < 0.9]
+    level = manifest.get("confidence", 0.95)
+    md = [f"# {manifest.get('title') or manifest['name']}", "",
+          f"Sweep `{manifest['name']}`{' (quick)' if manifest.get('quick') else ''}: {len(df):,} trials in "
+          f"{len(c):,} cells (env, method, parameter, budget), {int((~df['feasible']).sum()):,} infeasible "
+          f"trials (counted, not averaged). mcquad {manifest['versions'].get('mcquad')}, git "
+          f"{_revisions(manifest)}, data {manifest['seconds']['data']:.1f} s, sweep "
+          f"{manifest['seconds']['sweep']:.1f} s.", "",
+          f"Coverage: the fraction of a cell's feasible trials whose interval holds the true value; nominal "
+          f"{level:.0%}. The default interval (`total`) holds the Monte-Carlo and the quadrature error "
+          "(docs/DESIGN.md, \"Intervals\"); the Student-t interval of the Monte-Carlo error alone (`mc`) is "
+          "shown for contrast.", "",
+          f"**{len(c) - len(below):,} of {len(c):,} cells** have the default interval's coverage at least 90%; "
+          f"the Student-t interval's: {int((c['coverage_mc'] >= 0.9).sum()):,}. Worst cell: "
+          + (f"{c['coverage'].min():.0%} ({_cell_name(c.loc[c['coverage'].idxmin()])})." if len(c) else "none."),
+          "", "![coverage](coverage.png)", "", "## Environments", "", tables.env_table(manifest["envs"]), ""]
+    if r.tuned:
+        md += ["## Width against the oracle width", "",
+               "Mean half-width of the default interval over the *oracle width*: the Monte-Carlo "
+               "half-width of the oracle-best cell at that budget (the method and parameter with the "
+               f"smallest mean absolute error, chosen knowing the true value; {_and(r.tuned)} excluded).",
+               "", tables.width_table(cov, r.tuned), ""]
+    md += ["## Coverage per method", "",
+           "Each cell: the worst coverage of the default interval over the method's parameters (`*`: "
+           "below 90%), in brackets the Student-t interval's worst.", ""]
+    for env in envs:
+        md += [f"### {env}", "", tables.coverage_table(by, env), ""]
+    if len(below):
+        md += ["## Cells below 90%", "", "| env | method | param | B | points/traj | coverage | Student t | "
+               "half-width / oracle |", "|---|---|---|---|---|---|---|---|"]
+        for row in below.itertuples():
+            md.append(f"| {row.env} | {row.method} | {tables.param_text(row.param)} | {row.budget:,} | "
+                      f"{tables.fmt(row.mean_points)} | {row.coverage:.0%} | {row.coverage_mc:.0%} | "
+                      f"{tables.fmt(row.width_ratio)} |")
+        md.append("")
+    (out / "report.md").write_text("\n".join(md))
+    return {**_written(out, paths), "tables": [str(out / "coverage.csv")]}
+
+
+def _cell_name(row) -> str:
+    return f"{row['env']}, {row['method']} {tables.param_text(row['param'])}, B = {row['budget']:,}"

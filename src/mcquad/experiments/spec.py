@@ -36,7 +36,7 @@ from . import schema
 from .methods import METHODS, get_method
 
 TRUTHS = ("fine-grid", "exact")
-REPORTS = ("sweep", "figure1", "figure2", "compare")
+REPORTS = ("sweep", "figure1", "figure2", "compare", "coverage")
 
 
 @dataclass(frozen=True)

@@ -143,3 +143,42 @@ def compare_rows(summary: pd.DataFrame, *, uniform: Sequence[str], adaptive: Seq
         out.append(g.assign(ratio_uniform=g["mean_abs_error"] / uni, ratio_adaptive=g["mean_abs_error"] / ada,
                             ratio_oracle=g["mean_abs_error"] / oracle))
     return pd.concat(out, ignore_index=True) if out else w
+
+
+def coverage(df: pd.DataFrame, *, tuned: Sequence[str] = ()) -> pd.DataFrame:
+    """Per cell: how often the intervals hold the true value, and how wide they are.
+
+    Over the feasible trials of each cell: ``coverage`` (the default, total interval's ``covers``),
+    ``coverage_mc`` (the Student-t interval's), ``half_width`` and ``mc_half_width`` (means),
+    ``mean_points``; and per (env, budget) the *oracle width*: the mean Monte-Carlo half-width of the
+    oracle-best cell (smallest mean absolute error among the fully feasible cells of every method but
+    the ``tuned`` ones), with ``width_ratio`` = half_width / oracle width.
+    """
+    keys = ["env", "method", "param", "budget_multiplier", "budget"]
+    ok = df[df["feasible"]]
+    g = ok.groupby(keys, sort=True)
+    out = g.agg(n_feasible=("feasible", "size"), coverage=("covers", "mean"),
+                coverage_mc=("covers_mc", "mean"), half_width=("half_width", "mean"),
+                mc_half_width=("mc_half_width", "mean"), mean_abs_error=("abs_error", "mean"),
+                mean_points=("mean_points", "first")).reset_index()
+    n_trials = df.groupby(keys, sort=True).size().rename("n_trials").reset_index()
+    out = out.merge(n_trials, on=keys, how="right")
+    out["n_feasible"] = out["n_feasible"].fillna(0).astype(int)
+    full = out[(out["n_feasible"] == out["n_trials"]) & ~out["method"].isin(list(tuned))]
+    oracle = full.loc[full.groupby(["env", "budget"])["mean_abs_error"].idxmin(),
+                      ["env", "budget", "mc_half_width", "method", "param"]]
+    oracle = oracle.rename(columns={"mc_half_width": "oracle_width", "method": "oracle_method",
+                                    "param": "oracle_param"})
+    out = out.merge(oracle, on=["env", "budget"], how="left")
+    out["width_ratio"] = out["half_width"] / out["oracle_width"]
+    return out
+
+
+def coverage_by_method(cov: pd.DataFrame, *, level: float = 0.9) -> pd.DataFrame:
+    """Per (env, method, budget): the worst coverage over the method's parameters (cells with a
+    feasible trial), the number of its cells and of those below ``level``, and the worst Student-t
+    coverage; the mean width ratio of the method's cells."""
+    c = cov[cov["n_feasible"] > 0]
+    return c.groupby(["env", "method", "budget"], sort=False).agg(
+        worst=("coverage", "min"), worst_mc=("coverage_mc", "min"), cells=("coverage", "size"),
+        below=("coverage", lambda x: int((x < level).sum())), width_ratio=("width_ratio", "min")).reset_index()

@@ -177,3 +177,36 @@ def compare_targets(rows: pd.DataFrame, env: str, *, smooth: bool, paper: Sequen
         out.append(f"- {method} within 1.5× of the oracle-best at every budget: "
                    f"{_verdict(met, worst, 1.5)} — {cells}.")
     return out
+
+
+def coverage_table(by_method: pd.DataFrame, env: str) -> str:
+    """Markdown: rows the methods, columns the budgets; each cell the worst coverage of the default
+    interval over the method's parameters (a ``*`` marks cells below the level, the Student-t
+    interval's worst in brackets)."""
+    s = by_method[by_method["env"] == env]
+    budgets = sorted(s["budget"].unique())
+    lines = ["| method | " + " | ".join(f"B = {b:,}" for b in budgets) + " |", "|" + "---|" * (1 + len(budgets))]
+    for method, g in s.groupby("method", sort=False):
+        by_b = g.set_index("budget")
+        cells = []
+        for b in budgets:
+            if b not in by_b.index:
+                cells.append("infeasible")
+                continue
+            r = by_b.loc[b]
+            cells.append(f"{r['worst']:.0%}{'*' if r['below'] else ''} ({r['worst_mc']:.0%})")
+        lines.append(f"| {method} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def width_table(cov: pd.DataFrame, methods: Sequence[str]) -> str:
+    """Markdown: rows (env, method) of ``methods`` (one cell each per budget, the self-tuned ones),
+    columns the budgets; each cell the default interval's mean half-width over the oracle width."""
+    s = cov[cov["method"].isin(list(methods))]
+    budgets = sorted(s["budget_multiplier"].unique())
+    lines = ["| env | method | " + " | ".join(f"B₀ × {k:g}" for k in budgets) + " |",
+             "|" + "---|" * (2 + len(budgets))]
+    for (env, method), g in s.groupby(["env", "method"], sort=False):
+        by_k = g.groupby("budget_multiplier")["width_ratio"].min()
+        lines.append(f"| {env} | {method} | " + " | ".join(fmt(by_k.get(k, np.nan)) for k in budgets) + " |")
+    return "\n".join(lines)

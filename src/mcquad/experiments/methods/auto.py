@@ -182,7 +182,8 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
     trajectories of a candidate unless their expected squared error, judged at half their
     points, is larger than the candidate's (noisy rewards, where global adaptive chases the
     noise, or rewards that vary between the pilot's pivots).
-    Rows are ``(candidate, param, bias, bias_se, error_var, points, M, keep_pilot, mse)``.
+    Rows are ``(candidate, param, bias, bias_se, error_var, points, M, keep_pilot, mse)``; of equal
+    MSEs the candidate with the fewest points wins (on constant rewards every one is exact).
     """
     ref = quad.full_many(surrogates if clean is None else clean, dt=dt, gamma=gamma)
     n_pilot = len(surrogates)
@@ -224,7 +225,8 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
         h_star = (max(sigma2, 1e-300) * mean_len / (2 * c_a * remaining)) ** (1 / 3)
         h_star = int(np.clip(round(h_star), 1, max(1, mean_len - 1)))
         score(uni, h_star)
-    best = min(rows, key=lambda r: r[-1])
+    # equal MSEs (constant rewards: every candidate exact, every return alike) go to the fewest points
+    best = min(rows, key=lambda r: (r[-1], r[5]))
     return best[0], best[1], best[7], rows
 
 
