@@ -184,3 +184,27 @@ def test_coverage_on_a_gymnasium_env_mcquad_does_not_ship():
     pr = probe([((1.0, vals, costs),)] * 200, ref, trial_generators(200, "pendulum", "probe"))
     assert interval(tr.estimate, tr.std, tr.n_trajectories, kind="mc").covers(v).mean() < 0.5
     assert interval(tr.estimate, tr.std, tr.n_trajectories, probe=pr).covers(v).mean() >= 0.9
+
+
+def test_corrected_method_charges_its_probe_and_its_interval_is_the_corrected_one(tmp_path):
+    """``corrected``: uniform h = 500 less the probe's bias, the probe inside the budget; unbiased
+    (up to the reference's bias) where uniform is far off, with a narrower interval that holds."""
+    from mcquad.experiments.methods import get_method
+
+    ts = _curves()
+    v = float(q.full_many(ts).mean())
+    vals, costs = q.uniform_many(ts, 500)
+    res = get_method("corrected").trials(ts, 500, 20000, trial_generators(100, "corr"), dt=1.0, gamma=1.0,
+                                         base="uniform")
+    tr, pr = res.trials, res.details["probe"]
+    assert (tr.points_used <= 20000).all() and (pr.points >= 16 * 257).all()
+    assert (tr.points_used - pr.points == tr.n_trajectories * 5).all()  # the rest on uniform, 5 points each
+    np.testing.assert_array_equal(tr.estimate, res.details["uncorrected"] - pr.bias)
+    assert abs(np.mean(tr.estimate) - v) < 3 * np.std(tr.estimate) / 10  # unbiased, over 100 trials
+    assert abs(vals.mean() - v) > 20 * np.std(tr.estimate) / 10  # where uniform is not
+    iv = interval(res.details["uncorrected"], tr.std, tr.n_trajectories, probe=pr, correct=True)
+    np.testing.assert_array_equal(iv.value, tr.estimate)
+    assert iv.covers(v).mean() >= 0.9
+    with pytest.raises(InvalidArgument, match="unknown base method"):
+        get_method("corrected").trials(ts, 500, 20000, trial_generators(1, "x"), dt=1.0, gamma=1.0,
+                                       base="shared")

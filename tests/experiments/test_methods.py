@@ -181,7 +181,7 @@ def test_registry_declares_kinds_and_properties():
     kinds = {name: m.kind for name, m in METHODS.items()}
     assert kinds == {"uniform": "per_start", "adaptive": "per_start", "global": "per_start",
                      "causal": "per_start", "neighbour": "per_start", "learner1d": "per_start",
-                     "shared": "budgeted", "mlmc": "budgeted", "auto": "budgeted"}
+                     "shared": "budgeted", "mlmc": "budgeted", "auto": "budgeted", "corrected": "budgeted"}
     assert [n for n, m in METHODS.items() if m.paper] == ["uniform", "adaptive"]
     assert [n for n, m in METHODS.items() if m.peer] == ["learner1d"]
     assert [n for n, m in METHODS.items() if m.tuned] == ["auto"]

@@ -57,7 +57,7 @@ RESULT_COLUMNS = ["env", "env_id", "method", "method_name", "rule", "accept", "p
                   # the interval, beside the estimate (DESIGN.md "Intervals"): its parts, the default
                   # ("total") interval's coverage of the true value and the Student-t one's ("mc")
                   "std", "mc_half_width", "bias_estimate", "bias_se", "residual", "quad_term", "half_width",
-                  "covers", "covers_mc", "probe_points"]
+                  "correction", "covers", "covers_mc", "probe_points"]
 
 
 def _digest(obj) -> str:
@@ -206,13 +206,14 @@ def _job(item: dict) -> str:
         if method.per_start is not None:
             tr = budgeted_trials(vals, costs, budget, gens)
             hh, mp, choice = h_hat, mean_points, [""] * item["trials"]
-            levels = [((1.0, vals, costs),) if ok else None for ok in tr.feasible]
+            levels, own = [((1.0, vals, costs),) if ok else None for ok in tr.feasible], None
         else:
             res = method.trials(ts, value, budget, gens, dt=ts.dt, gamma=item["gamma"], **options)
             tr, hh, mp = res.trials, np.nan, res.mean_points  # ĥ is a per-start notion
             choice = res.choice or [""] * item["trials"]  # what a self-tuning method picked, per trial
             levels = res.levels or [None] * item["trials"]
-        iv = _interval(ts, tr, levels, mp, item, value, budget, refs)
+            own = (res.details["probe"], res.details["uncorrected"]) if "probe" in res.details else None
+        iv = _interval(ts, tr, levels, mp, item, value, budget, refs, own)
         for t in range(item["trials"]):
             rows.append((k, budget, t, tr.estimate[t], tr.n_trajectories[t], tr.points_used[t], hh, mp,
                          choice[t], *(col[t] for col in iv)))
@@ -234,34 +235,40 @@ def _job(item: dict) -> str:
 
 
 INTERVAL_COLUMNS = ["std", "mc_half_width", "bias_estimate", "bias_se", "residual", "quad_term", "half_width",
-                    "covers", "covers_mc", "probe_points"]
+                    "correction", "covers", "covers_mc", "probe_points"]
 
 
-def _interval(ts, tr, levels, mean_points, item, value, budget, refs) -> list[np.ndarray]:
+def _interval(ts, tr, levels, mean_points, item, value, budget, refs, own=None) -> list[np.ndarray]:
     """The interval columns of one cell's trials (:data:`INTERVAL_COLUMNS`).
 
     The bias probe draws its starts with generators of its own (keys of the cell and ``"probe"``), so
     the trials' draws, and so their estimates, are those of a sweep without it; its observations are
     reported in ``probe_points``, beside the budget.  ``refs`` memoises the reference level by its
     points.  A method that declares no levels gets the Student-t interval only (``covers`` is then
-    ``covers_mc``, the probe columns NaN).
+    ``covers_mc``, the probe columns NaN).  ``own``: ``(probe, uncorrected estimates)`` of a method
+    that corrects its estimate by a probe of its own (``corrected``), whose interval is the corrected one.
     """
     T = len(tr.estimate)
     std = tr.std if tr.std is not None else np.full(T, np.nan)
     mc = interval(tr.estimate, std, tr.n_trajectories, kind="mc")
     truth = float(item["true_value"])
+    if own is not None:  # a bias-corrected method: its own probe, charged to its budget
+        pr, raw = own
+        tot = interval(raw, std, tr.n_trajectories, probe=pr, correct=True)
+        return [std, tot.mc_half_width, pr.bias, pr.bias_se, pr.residual, tot.quad_term, tot.half_width,
+                tot.correction, tot.covers(truth), mc.covers(truth), pr.points]
     lev = [lv for lv in levels if lv is not None]
     if not lev:
         nan = np.full(T, np.nan)
-        return [std, mc.mc_half_width, nan, nan, nan, np.zeros(T), mc.half_width, mc.covers(truth),
-                mc.covers(truth), nan]
+        return [std, mc.mc_half_width, nan, nan, nan, np.zeros(T), mc.half_width, np.zeros(T),
+                mc.covers(truth), mc.covers(truth), nan]
     points = max(float(np.sum([w * np.mean(c) for w, _, c in lv])) for lv in lev)
     ref = reference_table_memo(ts, points if np.isfinite(points) else mean_points, refs, gamma=item["gamma"])
     pr = probe(levels, ref, trial_generators(T, item["seed"], item["env"], item["method"], value, budget,
                                              "probe"))
     tot = interval(tr.estimate, std, tr.n_trajectories, probe=pr)
     return [std, tot.mc_half_width, pr.bias, pr.bias_se, pr.residual, tot.quad_term, tot.half_width,
-            tot.covers(truth), mc.covers(truth), pr.points]
+            tot.correction, tot.covers(truth), mc.covers(truth), pr.points]
 
 
 def reference_table_memo(ts, mean_points, memo: dict, *, gamma):

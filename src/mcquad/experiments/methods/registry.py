@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from ...errors import InvalidArgument
 from .auto import auto_method
+from .corrected import corrected_method
 from .base import Method
 from .mlmc import MLMC
 from .peers import LEARNER1D
@@ -17,7 +18,8 @@ from .per_start import ADAPTIVE, CAUSAL, GLOBAL, NEIGHBOUR, UNIFORM
 from .shared import SHARED
 
 PER_START: tuple[Method, ...] = (UNIFORM, ADAPTIVE, GLOBAL, CAUSAL, NEIGHBOUR, LEARNER1D)
-BUDGETED: tuple[Method, ...] = (SHARED, MLMC, auto_method(PER_START, uniform=UNIFORM, global_=GLOBAL))
+BUDGETED: tuple[Method, ...] = (SHARED, MLMC, auto_method(PER_START, uniform=UNIFORM, global_=GLOBAL),
+                                corrected_method(PER_START))
 
 
 def _index(methods) -> dict[str, Method]:
