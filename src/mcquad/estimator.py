@@ -238,6 +238,29 @@ class Probe:
     n: int
 
 
+def probe_of(errors, residuals, points, *, confidence: float = 0.95) -> Probe:
+    """The :class:`Probe` of one trial from what its P probe trajectories gave.
+
+    errors : (P,) the method's return minus the reference's, per probe trajectory.
+    residuals : (P,) the reference minus the same at half its points (0 where observed whole).
+    points : what the probe observed in all.
+    For a caller that observes its own probe trajectories (``evaluate``, say), then
+    :func:`interval` with ``probe=``.
+    """
+    from scipy import stats
+
+    e, r = np.asarray(errors, np.float64), np.asarray(residuals, np.float64)
+    P = len(e)
+    if P < 2 or r.shape != e.shape:
+        raise InvalidArgument(f"a probe needs errors and residuals of the same length >= 2, got {e.shape} and "
+                              f"{r.shape}")
+    t_q = stats.t.ppf((1 + confidence) / 2, P - 1)
+    rse = r.std(ddof=1) / np.sqrt(P)
+    residual = abs(r.mean()) + (t_q * rse if rse > 0 else 0.0)
+    return Probe(np.array([e.mean()]), np.array([e.std(ddof=1) / np.sqrt(P)]), np.array([residual]),
+                 np.array([float(points)]), P)
+
+
 def probe(levels, reference: Reference, generators, *, n_probes: int = PROBES,
           confidence: float = 0.95) -> Probe:
     """Measure the bias of each trial's method against ``reference`` on ``n_probes`` starts.
@@ -248,24 +271,19 @@ def probe(levels, reference: Reference, generators, *, n_probes: int = PROBES,
     generators : one per trial, independent of the trial's own draws.
     """
     n_probes = _count(n_probes, "n_probes")
-    from scipy import stats
-
+    if n_probes < 2:
+        raise InvalidArgument(f"a probe needs n_probes >= 2 (for a standard error), got {n_probes}")
     T = len(levels)
     bias, se, res, pts = (np.full(T, np.nan) for _ in range(4))
-    t_q = stats.t.ppf((1 + confidence) / 2, n_probes - 1) if n_probes > 1 else np.inf
     S = len(reference.values)
     for t, (lev, g) in enumerate(zip(levels, generators)):
         if lev is None:
             continue
         idx = g.integers(0, S, size=n_probes)
         e = sum(w * np.asarray(v, np.float64)[idx] for w, v, _ in lev) - reference.values[idx]
-        r = reference.residual[idx]
-        bias[t] = e.mean()
-        se[t] = e.std(ddof=1) / np.sqrt(n_probes) if n_probes > 1 else np.inf
-        rse = r.std(ddof=1) / np.sqrt(n_probes) if n_probes > 1 else np.inf
-        res[t] = abs(r.mean()) + (t_q * rse if rse > 0 else 0.0)
-        pts[t] = reference.costs[idx].sum() + sum(np.asarray(c)[idx].sum() for w, c in
-                                                  ((w, c) for w, _, c in lev) if w > 0)
+        points = reference.costs[idx].sum() + sum(np.asarray(c)[idx].sum() for w, _, c in lev if w > 0)
+        one = probe_of(e, reference.residual[idx], points, confidence=confidence)
+        bias[t], se[t], res[t], pts[t] = one.bias[0], one.bias_se[0], one.residual[0], one.points[0]
     return Probe(bias, se, res, pts, n_probes)
 
 
