@@ -208,3 +208,20 @@ def test_corrected_method_charges_its_probe_and_its_interval_is_the_corrected_on
     with pytest.raises(InvalidArgument, match="unknown base method"):
         get_method("corrected").trials(ts, 500, 20000, trial_generators(1, "x"), dt=1.0, gamma=1.0,
                                        base="shared")
+
+
+def test_estimate_command_prints_the_total_interval_by_default(tmp_path, capsys):
+    """`mcquad estimate` at 5 points per trajectory: the total interval holds v in most trials, the
+    Student-t one (``--interval mc``) in few."""
+    from mcquad.cli import main
+
+    _curves(S=40).save(tmp_path / "set")
+    args = ["estimate", str(tmp_path / "set"), "--method", "uniform", "--param", "500", "--budget", "3000",
+            "--trials", "40"]
+    held = {}
+    for kind in ("total", "mc"):
+        assert main(args + ["--interval", kind]) == 0
+        line = next(x for x in capsys.readouterr().out.splitlines() if x.startswith(f"interval ({kind})"))
+        held[kind] = int(line.split("holds v")[1].split()[0])
+    assert held["total"] >= 36 and held["mc"] <= 4
+    assert main(args) == 0 and "interval (total)" in capsys.readouterr().out

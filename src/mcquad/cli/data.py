@@ -61,6 +61,9 @@ def register(sub) -> None:
     p.add_argument("--accept", default=None,
                    help="adaptive only: value an accepted interval by its fine (two-halves) estimate or "
                    "its coarse one, fine or coarse (default: fine, as the paper's authors ran it)")
+    p.add_argument("--interval", choices=("total", "mc"), default="total",
+                   help="the interval printed: total (Monte-Carlo and quadrature error) or mc (Student t, "
+                   "the Monte-Carlo error alone) (default: %(default)s)")
     p.set_defaults(func=_estimate)
 
 
@@ -129,4 +132,20 @@ def _estimate(args) -> int:
         print(f"mean |error|            {err.mean():.4g}")
         print(f"trajectories per trial  {tr.n_trajectories[ok].mean():.4g}")
     print(f"infeasible trials       {int((~ok).sum())} of {args.trials}")
+    if ok.any():
+        from ..estimator import interval, probe, reference_table
+
+        pr = None
+        if args.interval == "total":  # the bias probe beside each trial, its points reported
+            ref = reference_table(ts, float(costs.mean()), dt=ts.dt, gamma=args.gamma)
+            pr = probe([((1.0, values, costs),)] * args.trials, ref,
+                       trial_generators(args.trials, args.seed, str(args.data), args.method, args.param,
+                                        args.budget, "probe"))
+        iv = interval(tr.estimate, tr.std, tr.n_trajectories, probe=pr, kind=args.interval)
+        cov = iv.covers(truth)[ok]
+        print(f"interval ({args.interval}) holds v  {int(cov.sum())} of {int(ok.sum())} trials, mean half-width "
+              f"{np.mean(iv.half_width[ok]):.4g} (Monte Carlo {np.mean(iv.mc_half_width[ok]):.4g})")
+        if pr is not None:
+            print(f"bias estimate           {np.nanmean(pr.bias[ok]):.4g} (probe {pr.n} starts, "
+                  f"{np.nanmean(pr.points[ok]):,.0f} points beside each trial's budget)")
     return 0

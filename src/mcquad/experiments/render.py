@@ -218,7 +218,9 @@ def render_coverage(out: Path, df: pd.DataFrame, manifest: dict) -> dict:
           "(docs/DESIGN.md, \"Intervals\"); the Student-t interval of the Monte-Carlo error alone (`mc`) is "
           "shown for contrast.", "",
           f"**{len(c) - len(below):,} of {len(c):,} cells** have the default interval's coverage at least 90%; "
-          f"the Student-t interval's: {int((c['coverage_mc'] >= 0.9).sum()):,}. Worst cell: "
+          f"the Student-t interval's: {int((c['coverage_mc'] >= 0.9).sum()):,}. Bias estimates within 3 "
+          f"standard errors of the measured bias: {c['bias_within_3se'].mean():.1%} of the trials (mean over "
+          "cells). Worst cell: "
           + (f"{c['coverage'].min():.0%} ({_cell_name(c.loc[c['coverage'].idxmin()])})." if len(c) else "none."),
           "", "![coverage](coverage.png)", "", "## Environments", "", tables.env_table(manifest["envs"]), ""]
     if r.tuned:
@@ -226,7 +228,11 @@ def render_coverage(out: Path, df: pd.DataFrame, manifest: dict) -> dict:
                "Mean half-width of the default interval over the *oracle width*: the Monte-Carlo "
                "half-width of the oracle-best cell at that budget (the method and parameter with the "
                f"smallest mean absolute error, chosen knowing the true value; {_and(r.tuned)} excluded).",
-               "", tables.width_table(cov, r.tuned), ""]
+               "", tables.width_table(cov, r.tuned), "",
+               f"### {_and(r.tuned)}'s bias estimate", "",
+               "The fraction of trials whose bias estimate (the probe's, `bias_estimate`) lies within 3 of "
+               "its standard errors of the bias of what the trial averages, measured on the whole pool "
+               "(`level_bias`).", "", tables.bias_table(cov, r.tuned), ""]
     md += ["## Coverage per method", "",
            "Each cell: the worst coverage of the default interval over the method's parameters (`*`: "
            "below 90%), in brackets the Student-t interval's worst.", ""]

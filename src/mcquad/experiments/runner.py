@@ -57,7 +57,7 @@ RESULT_COLUMNS = ["env", "env_id", "method", "method_name", "rule", "accept", "p
                   # the interval, beside the estimate (DESIGN.md "Intervals"): its parts, the default
                   # ("total") interval's coverage of the true value and the Student-t one's ("mc")
                   "std", "mc_half_width", "bias_estimate", "bias_se", "residual", "quad_term", "half_width",
-                  "correction", "covers", "covers_mc", "probe_points"]
+                  "correction", "covers", "covers_mc", "probe_points", "level_bias"]
 
 
 def _digest(obj) -> str:
@@ -235,7 +235,7 @@ def _job(item: dict) -> str:
 
 
 INTERVAL_COLUMNS = ["std", "mc_half_width", "bias_estimate", "bias_se", "residual", "quad_term", "half_width",
-                    "correction", "covers", "covers_mc", "probe_points"]
+                    "correction", "covers", "covers_mc", "probe_points", "level_bias"]
 
 
 def _interval(ts, tr, levels, mean_points, item, value, budget, refs, own=None) -> list[np.ndarray]:
@@ -252,23 +252,26 @@ def _interval(ts, tr, levels, mean_points, item, value, budget, refs, own=None) 
     std = tr.std if tr.std is not None else np.full(T, np.nan)
     mc = interval(tr.estimate, std, tr.n_trajectories, kind="mc")
     truth = float(item["true_value"])
+    # the bias of what each trial averages, measured on the whole pool (the probe's bias estimate's target)
+    level_bias = np.array([np.nan if lv is None else sum(w * float(np.mean(v)) for w, v, _ in lv) - truth
+                           for lv in levels])
     if own is not None:  # a bias-corrected method: its own probe, charged to its budget
         pr, raw = own
         tot = interval(raw, std, tr.n_trajectories, probe=pr, correct=True)
         return [std, tot.mc_half_width, pr.bias, pr.bias_se, pr.residual, tot.quad_term, tot.half_width,
-                tot.correction, tot.covers(truth), mc.covers(truth), pr.points]
+                tot.correction, tot.covers(truth), mc.covers(truth), pr.points, level_bias]
     lev = [lv for lv in levels if lv is not None]
     if not lev:
         nan = np.full(T, np.nan)
         return [std, mc.mc_half_width, nan, nan, nan, np.zeros(T), mc.half_width, np.zeros(T),
-                mc.covers(truth), mc.covers(truth), nan]
+                mc.covers(truth), mc.covers(truth), nan, level_bias]
     points = max(float(np.sum([w * np.mean(c) for w, _, c in lv])) for lv in lev)
     ref = reference_table_memo(ts, points if np.isfinite(points) else mean_points, refs, gamma=item["gamma"])
     pr = probe(levels, ref, trial_generators(T, item["seed"], item["env"], item["method"], value, budget,
                                              "probe"))
     tot = interval(tr.estimate, std, tr.n_trajectories, probe=pr)
     return [std, tot.mc_half_width, pr.bias, pr.bias_se, pr.residual, tot.quad_term, tot.half_width,
-            tot.correction, tot.covers(truth), mc.covers(truth), pr.points]
+            tot.correction, tot.covers(truth), mc.covers(truth), pr.points, level_bias]
 
 
 def reference_table_memo(ts, mean_points, memo: dict, *, gamma):

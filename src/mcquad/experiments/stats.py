@@ -150,17 +150,24 @@ def coverage(df: pd.DataFrame, *, tuned: Sequence[str] = ()) -> pd.DataFrame:
 
     Over the feasible trials of each cell: ``coverage`` (the default, total interval's ``covers``),
     ``coverage_mc`` (the Student-t interval's), ``half_width`` and ``mc_half_width`` (means),
-    ``mean_points``; and per (env, budget) the *oracle width*: the mean Monte-Carlo half-width of the
+    ``mean_points``, ``bias_within_3se`` (the fraction of trials whose probe's bias estimate lies within
+    3 of its standard errors of ``level_bias``, the bias measured on the whole pool); and per
+    (env, budget) the *oracle width*: the mean Monte-Carlo half-width of the
     oracle-best cell (smallest mean absolute error among the fully feasible cells of every method but
     the ``tuned`` ones), with ``width_ratio`` = half_width / oracle width.
     """
     keys = ["env", "method", "param", "budget_multiplier", "budget"]
-    ok = df[df["feasible"]]
+    ok = df[df["feasible"]].copy()
+    # the probe's bias estimate against the bias measured on the whole pool (NaN without a probe)
+    miss = (ok["bias_estimate"] - ok["level_bias"]).abs()
+    slack = 1e-9 * ok["true_value"].abs().clip(lower=1.0)
+    ok["bias_within_3se"] = (miss <= 3 * ok["bias_se"] + slack).where(ok["bias_estimate"].notna())
     g = ok.groupby(keys, sort=True)
     out = g.agg(n_feasible=("feasible", "size"), coverage=("covers", "mean"),
                 coverage_mc=("covers_mc", "mean"), half_width=("half_width", "mean"),
                 mc_half_width=("mc_half_width", "mean"), mean_abs_error=("abs_error", "mean"),
-                mean_points=("mean_points", "first")).reset_index()
+                mean_points=("mean_points", "first"),
+                bias_within_3se=("bias_within_3se", "mean")).reset_index()
     n_trials = df.groupby(keys, sort=True).size().rename("n_trials").reset_index()
     out = out.merge(n_trials, on=keys, how="right")
     out["n_feasible"] = out["n_feasible"].fillna(0).astype(int)

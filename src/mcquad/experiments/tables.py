@@ -210,3 +210,17 @@ def width_table(cov: pd.DataFrame, methods: Sequence[str]) -> str:
         by_k = g.groupby("budget_multiplier")["width_ratio"].min()
         lines.append(f"| {env} | {method} | " + " | ".join(fmt(by_k.get(k, np.nan)) for k in budgets) + " |")
     return "\n".join(lines)
+
+
+def bias_table(cov: pd.DataFrame, methods: Sequence[str]) -> str:
+    """Markdown: rows (env, method) of ``methods``, columns the budgets; each cell the fraction of the
+    trials whose bias estimate is within 3 standard errors of the bias measured on the pool."""
+    s = cov[cov["method"].isin(list(methods))]
+    budgets = sorted(s["budget_multiplier"].unique())
+    lines = ["| env | method | " + " | ".join(f"B₀ × {k:g}" for k in budgets) + " |",
+             "|" + "---|" * (2 + len(budgets))]
+    for (env, method), g in s.groupby(["env", "method"], sort=False):
+        by_k = g.groupby("budget_multiplier")["bias_within_3se"].min()
+        lines.append(f"| {env} | {method} | " + " | ".join(
+            "–" if not np.isfinite(by_k.get(k, np.nan)) else f"{by_k[k]:.0%}" for k in budgets) + " |")
+    return "\n".join(lines)

@@ -69,7 +69,8 @@ def corrected_trials(ts, value, budget, generators, *, dt, gamma, methods: Seque
         est[t] = raw[t] - pr.bias[0]
         std[t], m_used[t], pts[t] = sd, k, cost + used
     tr = Trials(est, m_used, pts, std)
-    return MethodResult(tr, points_per_trajectory(tr),
+    levels = tuple(((1.0, vals, costs),) if ok else None for ok in tr.feasible)  # what the base draws average
+    return MethodResult(tr, points_per_trajectory(tr), levels=levels,
                         details={"uncorrected": raw, "probe": Probe(*fields, probes)})
 
 
