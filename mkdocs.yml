@@ -62,6 +62,7 @@ nav:
       - A sweep on Dask or Ray: tutorials/cluster.md
   - Concepts: concepts.md
   - Methods: methods.md
+  - Intervals: intervals.md
   - Results:
       - The paper and beyond: results.md
       - Figure 2's report: figure2-report.md
