@@ -179,48 +179,44 @@ def compare_targets(rows: pd.DataFrame, env: str, *, smooth: bool, paper: Sequen
     return out
 
 
+def _budget_rows(frame: pd.DataFrame, rows: Sequence[str], column: str, head: str, cell) -> str:
+    """Markdown: one row per distinct ``rows`` of ``frame``, one column per value of ``column``
+    (titled ``head.format(value)``); ``cell(row)`` writes a cell from the frame's one row for it
+    (``infeasible`` where there is none)."""
+    cols = sorted(frame[column].unique())
+    lines = ["| " + " | ".join([*rows, *(head.format(c) for c in cols)]) + " |",
+             "|" + "---|" * (len(rows) + len(cols))]
+    for key, g in frame.groupby(list(rows), sort=False):
+        by = g.set_index(column)
+        cells = [cell(by.loc[c]) if c in by.index else "infeasible" for c in cols]
+        lines.append("| " + " | ".join([*map(str, key), *cells]) + " |")
+    return "\n".join(lines)
+
+
 def coverage_table(by_method: pd.DataFrame, env: str) -> str:
     """Markdown: rows the methods, columns the budgets; each cell the worst coverage of the default
     interval over the method's parameters (a ``*`` marks cells below the level, the Student-t
     interval's worst in brackets)."""
-    s = by_method[by_method["env"] == env]
-    budgets = sorted(s["budget"].unique())
-    lines = ["| method | " + " | ".join(f"B = {b:,}" for b in budgets) + " |", "|" + "---|" * (1 + len(budgets))]
-    for method, g in s.groupby("method", sort=False):
-        by_b = g.set_index("budget")
-        cells = []
-        for b in budgets:
-            if b not in by_b.index:
-                cells.append("infeasible")
-                continue
-            r = by_b.loc[b]
-            cells.append(f"{r['worst']:.0%}{'*' if r['below'] else ''} ({r['worst_mc']:.0%})")
-        lines.append(f"| {method} | " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    return _budget_rows(by_method[by_method["env"] == env], ["method"], "budget", "B = {:,}",
+                        lambda r: f"{r['worst']:.0%}{'*' if r['below'] else ''} ({r['worst_mc']:.0%})")
+
+
+def _worst(cov: pd.DataFrame, methods: Sequence[str], column: str) -> pd.DataFrame:
+    """The smallest ``column`` per (env, method, budget multiplier) of ``methods``' cells."""
+    s = cov[cov["method"].isin(list(methods))]
+    return s.groupby(["env", "method", "budget_multiplier"], sort=False)[column].min().reset_index()
 
 
 def width_table(cov: pd.DataFrame, methods: Sequence[str]) -> str:
-    """Markdown: rows (env, method) of ``methods`` (one cell each per budget, the self-tuned ones),
-    columns the budgets; each cell the default interval's mean half-width over the oracle width."""
-    s = cov[cov["method"].isin(list(methods))]
-    budgets = sorted(s["budget_multiplier"].unique())
-    lines = ["| env | method | " + " | ".join(f"B₀ × {k:g}" for k in budgets) + " |",
-             "|" + "---|" * (2 + len(budgets))]
-    for (env, method), g in s.groupby(["env", "method"], sort=False):
-        by_k = g.groupby("budget_multiplier")["width_ratio"].min()
-        lines.append(f"| {env} | {method} | " + " | ".join(fmt(by_k.get(k, np.nan)) for k in budgets) + " |")
-    return "\n".join(lines)
+    """Markdown: rows (env, method) of ``methods`` (the self-tuned ones), columns the budgets; each cell
+    the default interval's mean half-width over the oracle width (the smallest over parameters)."""
+    return _budget_rows(_worst(cov, methods, "width_ratio"), ["env", "method"], "budget_multiplier",
+                        "B₀ × {:g}", lambda r: fmt(r["width_ratio"]))
 
 
 def bias_table(cov: pd.DataFrame, methods: Sequence[str]) -> str:
     """Markdown: rows (env, method) of ``methods``, columns the budgets; each cell the fraction of the
     trials whose bias estimate is within 3 standard errors of the bias measured on the pool."""
-    s = cov[cov["method"].isin(list(methods))]
-    budgets = sorted(s["budget_multiplier"].unique())
-    lines = ["| env | method | " + " | ".join(f"B₀ × {k:g}" for k in budgets) + " |",
-             "|" + "---|" * (2 + len(budgets))]
-    for (env, method), g in s.groupby(["env", "method"], sort=False):
-        by_k = g.groupby("budget_multiplier")["bias_within_3se"].min()
-        lines.append(f"| {env} | {method} | " + " | ".join(
-            "–" if not np.isfinite(by_k.get(k, np.nan)) else f"{by_k[k]:.0%}" for k in budgets) + " |")
-    return "\n".join(lines)
+    return _budget_rows(_worst(cov, methods, "bias_within_3se"), ["env", "method"], "budget_multiplier",
+                        "B₀ × {:g}", lambda r: "–" if not np.isfinite(r["bias_within_3se"])
+                        else f"{r['bias_within_3se']:.0%}")
