@@ -21,7 +21,8 @@ def test_quick_coverage_report(tmp_path):
     few = cov[cov["mean_points"] <= 9]
     assert len(few) and few["coverage_mc"].mean() < 0.5
     assert (cov["coverage"] >= 0.9).mean() >= 0.8
-    assert (cov["half_width"] >= cov["mc_half_width"]).all()
+    held = cov[cov["n_feasible"] > 0]  # (a cell of infeasible trials only has no interval)
+    assert len(held) < len(cov) and (held["half_width"] >= held["mc_half_width"]).all()
     # the probe's bias estimate is within 3 standard errors of the bias measured on the pool
     assert cov["bias_within_3se"].mean() >= 0.9
     text = (out / "report.md").read_text()
