@@ -9,8 +9,15 @@ from scipy import stats
 
 from mcquad import quadrature as q
 from mcquad.errors import InvalidArgument
-from mcquad.estimator import (Probe, budgeted_trials, interval, probe, reference_points, reference_table,
-                              trial_generators)
+from mcquad.estimator import (
+    Probe,
+    budgeted_trials,
+    interval,
+    probe,
+    reference_points,
+    reference_table,
+    trial_generators,
+)
 from mcquad.trajectories import TrajectorySet
 
 

@@ -68,8 +68,7 @@ from ...estimator import Trials
 from .. import schema
 from .base import Method, MethodResult
 from .mlmc import MLMC, mlmc_trials
-from .pilots import (MAX_PILOT_POINTS, level_table, observe_pilots, pilot_sizes, points_per_trajectory, pooled_std,
-                     spend)
+from .pilots import MAX_PILOT_POINTS, level_table, observe_pilots, pilot_sizes, points_per_trajectory, pooled_std, spend
 
 # The two-level candidate (see mlmc.mlmc_trials): Simpson global adaptive at both levels.
 MLMC_OPTIONS = {"fine_points": 49, "fine_fraction": 0.4, "rule": "simpson"}

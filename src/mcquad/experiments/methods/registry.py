@@ -10,8 +10,8 @@ from __future__ import annotations
 
 from ...errors import InvalidArgument
 from .auto import auto_method
-from .corrected import corrected_method
 from .base import Method
+from .corrected import corrected_method
 from .mlmc import MLMC
 from .peers import LEARNER1D
 from .per_start import ADAPTIVE, CAUSAL, GLOBAL, NEIGHBOUR, UNIFORM
