@@ -3,10 +3,9 @@
 import gymnasium
 import numpy as np
 import pytest
-
-import mcquad
 from scipy import stats
 
+import mcquad
 from mcquad import quadrature as quad
 from mcquad.collect import collect
 from mcquad.envs import env_class

@@ -305,11 +305,15 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma, 
     Trajectories go to the sampler in batches whose most possible points fit in what is left, so
     a batch never runs out; a single trajectory that might not fit is attempted alone (capped).
     """
-    est, pts, seeds, cache = [], [], [], {}
+    est: list[float] = []
+    pts: list[int] = []
+    seeds: list[int] = []
+    cache: dict = {}
     kw = dict(dt=dt, gamma=gamma, options=options)
     bounds = [0, 0]  # sum and count of the bounds seen: how many more trajectories the rest may buy
     while remaining > 0:
-        batch, room = [], remaining
+        batch: list = []
+        room = remaining
         while True:
             if bounds[1]:  # simulate about what the budget can still buy, not more
                 stream.chunk = int(np.clip(math.ceil(room * bounds[1] / max(bounds[0], 1)), 1, 256))
@@ -359,7 +363,7 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng
 
     # Sized as experiments.methods.auto.auto_trials sizes its pilot.
     first = stream.peek(n_pilot)
-    per, n = pilot_sizes(np.mean([len(e) for _, e in first]), budget, pilot_fraction, n_pilot,
+    per, n = pilot_sizes(float(np.mean([len(e) for _, e in first])), budget, pilot_fraction, n_pilot,
                          MAX_PILOT_POINTS, max_pilots)
     seeds, eps = zip(*stream.take(n))
     spent, pvals, pivs, full = 0, [], [], []
@@ -558,10 +562,10 @@ def evaluate(
         raise InvalidArgument(f"method {method!r}: param ({pname}) must be an integer, got {param!r}")
     opts = {**opts, **(options or {})}
     env_kwargs = dict(env_kwargs or {})
-    from .version import __version__
     from .policies import load
     from .policies.loaders import wrap
     from .values import sampler_dt
+    from .version import __version__
 
     name = policy_name(policy)
     if isinstance(policy, str):

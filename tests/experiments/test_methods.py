@@ -20,7 +20,7 @@ def ts():
     """30 smooth trajectories of different lengths with a sharp fall at the end (like CartPole's)."""
     rng = np.random.default_rng(0)
     out = []
-    for s in range(30):
+    for _ in range(30):
         L = int(rng.integers(400, 460))
         t = np.arange(L)
         out.append(1 + 0.1 * np.sin(t / 60 + rng.uniform(0, 3)) - np.sqrt(np.maximum(0, t - (L - 40)) / 40))
@@ -181,7 +181,7 @@ def test_registry_declares_kinds_and_properties():
     kinds = {name: m.kind for name, m in METHODS.items()}
     assert kinds == {"uniform": "per_start", "adaptive": "per_start", "global": "per_start",
                      "causal": "per_start", "neighbour": "per_start", "learner1d": "per_start",
-                     "shared": "budgeted", "mlmc": "budgeted", "auto": "budgeted"}
+                     "shared": "budgeted", "mlmc": "budgeted", "auto": "budgeted", "corrected": "budgeted"}
     assert [n for n, m in METHODS.items() if m.paper] == ["uniform", "adaptive"]
     assert [n for n, m in METHODS.items() if m.peer] == ["learner1d"]
     assert [n for n, m in METHODS.items() if m.tuned] == ["auto"]

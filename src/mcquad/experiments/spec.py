@@ -23,20 +23,20 @@ declared options; the defaults are the dataclass defaults below, and nowhere els
 from __future__ import annotations
 
 import copy
+import dataclasses
 import math
 import tomllib
-import dataclasses
 from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 
-from ..errors import InvalidArgument
 from ..envs import env_ids
+from ..errors import InvalidArgument
 from . import schema
 from .methods import METHODS, get_method
 
 TRUTHS = ("fine-grid", "exact")
-REPORTS = ("sweep", "figure1", "figure2", "compare")
+REPORTS = ("sweep", "figure1", "figure2", "compare", "coverage")
 
 
 @dataclass(frozen=True)
