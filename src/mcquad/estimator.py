@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
@@ -378,6 +378,7 @@ def interval(estimate, std, n, *, probe: Probe | None = None, kind: str = "total
             zero = np.zeros(est.shape)
             out = Interval(est, est - mc, est + mc, mc, mc, zero, nan, nan, nan, zero, kind)
         else:
+            assert probe is not None  # checked above
             b = np.broadcast_to(np.asarray(probe.bias, np.float64), est.shape)
             sb = np.broadcast_to(np.asarray(probe.bias_se, np.float64), est.shape)
             rho = np.broadcast_to(np.asarray(probe.residual, np.float64), est.shape)
@@ -392,7 +393,6 @@ def interval(estimate, std, n, *, probe: Probe | None = None, kind: str = "total
             out = Interval(centre, centre - half, centre + half, half, mc, quad_term, b, sb, rho,
                            -b if correct else np.zeros(est.shape), kind)
     if scalar:
-        out = Interval(*(float(np.asarray(x)[0]) if i < 10 else x for i, x in enumerate(
-            (out.value, out.low, out.high, out.half_width, out.mc_half_width, out.quad_term,
-             out.bias_estimate, out.bias_se, out.residual, out.correction, out.kind))))
+        out = replace(out, **{f.name: float(np.asarray(getattr(out, f.name))[0]) for f in fields(out)
+                              if f.name != "kind"})
     return out

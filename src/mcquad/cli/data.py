@@ -126,6 +126,9 @@ def _estimate(args) -> int:
     values, costs = method.per_start(ts, param, dt=dt, gamma=args.gamma, **options)
     _check_trial_memory(args.budget, costs)
     full = quad.full_many(ts, dt=dt, gamma=args.gamma)
+    # the return is the sampler's value at dt plus both (always observed) ends: the bias of one is
+    # the bias of the other, so the probe below works on the sampler's own values
+    sampled = values
     if args.value == "return":
         values = returns_from_arrays(values, costs, ts, args.gamma)
         full = returns_from_arrays(full, ts.lengths, ts, args.gamma)
@@ -148,8 +151,8 @@ def _estimate(args) -> int:
 
         pr = None
         if args.interval == "total":  # the bias probe beside each trial, its points reported
-            ref = reference_table(ts, float(costs.mean()), dt=ts.dt, gamma=args.gamma)
-            pr = probe([((1.0, values, costs),)] * args.trials, ref,
+            ref = reference_table(ts, float(costs.mean()), dt=dt, gamma=args.gamma)
+            pr = probe([((1.0, sampled, costs),)] * args.trials, ref,
                        trial_generators(args.trials, args.seed, str(args.data), args.method, args.param,
                                         args.budget, "probe"))
         iv = interval(tr.estimate, tr.std, tr.n_trajectories, probe=pr, kind=args.interval)
