@@ -57,6 +57,7 @@ nav:
   - Home: index.md
   - Getting started: getting-started.md
   - Tutorials:
+      - Evaluate your policy (SB3, torch, ONNX): evaluate.md
       - An expensive reward model: tutorials/expensive-reward.md
       - Reproduce Figures 1 and 2: tutorials/reproduce.md
       - A sweep on Dask or Ray: tutorials/cluster.md
