@@ -208,7 +208,8 @@ def nan_reward(obs, action, next_obs):
 
 @pytest.mark.parametrize("extra, says", [
     (["--policy", "{d}/mine.py:nan_policy"], "non-finite action"),
-    (["--policy", "{d}/mine.py:raising_policy"], "raised RuntimeError: the policy exploded"),
+    (["--policy", "{d}/mine.py:raising_policy"],
+     "raised RuntimeError on observations of shape (3,) from env 'Pendulum-v1': the policy exploded"),
     (["--policy", "{d}/mine.py:zero", "--reward", "{d}/mine.py:words"], "not numbers"),
     (["--policy", "{d}/mine.py:zero", "--reward", "{d}/mine.py:raising_reward"],
      "raised ZeroDivisionError: the reward exploded"),

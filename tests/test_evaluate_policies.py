@@ -4,7 +4,7 @@ import gymnasium
 import numpy as np
 import pytest
 
-from mcquad.errors import InvalidArgument
+from mcquad.errors import InvalidArgument, UserCodeError
 from mcquad.evaluate import evaluate
 
 H = 41
@@ -132,7 +132,7 @@ class Noisy:
 def test_a_noisy_batched_policy_is_called_on_batches_and_its_rng_follows_the_seed():
     p = Noisy()
     a = evaluate("Pendulum-v1", p, budget=8 * H, seed=4, horizon=H, **EVERY)
-    assert max(p.rows) == 16  # the first chunk of 16 trajectories, stepped together
+    assert max(p.rows) == 8  # the 8 trajectories the budget buys, stepped together
     b = evaluate("Pendulum-v1", Noisy(), budget=8 * H, seed=4, horizon=H, **EVERY)
     c = evaluate("Pendulum-v1", Noisy(), budget=8 * H, seed=5, horizon=H, **EVERY)
     np.testing.assert_array_equal(a.estimates, b.estimates)  # same seed, same value
@@ -166,7 +166,7 @@ def test_a_policy_or_reward_that_raises_is_one_line():
     def reward(obs, action, next_obs):
         return 1 / 0
 
-    with pytest.raises(InvalidArgument, match=r"reward function '.*reward' raised ZeroDivisionError"):
+    with pytest.raises(UserCodeError, match=r"reward function '.*reward' raised ZeroDivisionError"):
         evaluate("Pendulum-v1", lambda obs: np.zeros((len(obs), 1)), budget=100, seed=0, horizon=H,
                  reward=reward, **EVERY)
 

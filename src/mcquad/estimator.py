@@ -18,6 +18,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 
@@ -393,6 +394,7 @@ def interval(estimate, std, n, *, probe: Probe | None = None, kind: str = "total
             out = Interval(centre, centre - half, centre + half, half, mc, quad_term, b, sb, rho,
                            -b if correct else np.zeros(est.shape), kind)
     if scalar:
-        out = replace(out, **{f.name: float(np.asarray(getattr(out, f.name))[0]) for f in fields(out)
-                              if f.name != "kind"})
+        scalars: dict[str, Any] = {f.name: float(np.asarray(getattr(out, f.name))[0]) for f in fields(out)
+                                   if f.name != "kind"}
+        out = replace(out, **scalars)
     return out

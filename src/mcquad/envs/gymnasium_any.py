@@ -185,25 +185,19 @@ class GymnasiumBatched:
         policy = resolve(policy)
         if not isinstance(policy, Policy):  # a Policy names its own failures
             policy = checked_policy(policy)  # its failures are the policy's, not the env's
-        if cls._vector is not None:
-            return cls._vector_waves(seeds, policy, horizon, dt, on_steps, record)
-        if cls._instance is not None:  # one Env: its episodes one after another
-            out = []
-            for s in seeds:
-                out += cls._lockstep([cls._instance], [int(s)], policy, horizon, dt, on_steps, record)
-            return out
-        if pool is not None:
-            while len(pool) < len(seeds):
-                pool.append(cls._env(env_kwargs))
-            return cls._lockstep(pool[: len(seeds)], [int(s) for s in seeds], policy, horizon, dt, on_steps,
-                                 record)
-        envs = [cls._env(env_kwargs) for _ in seeds]
         try:
+            if cls._vector is not None:
+                return cls._vector_waves(seeds, policy, horizon, dt, on_steps, record)
             if cls._instance is not None:  # one Env: its episodes one after another
                 out = []
                 for s in seeds:
                     out += cls._lockstep([cls._instance], [int(s)], policy, horizon, dt, on_steps, record)
                 return out
+            if pool is not None:  # envs built once by the caller and reused
+                while len(pool) < len(seeds):
+                    pool.append(cls._env(env_kwargs))
+                return cls._lockstep(pool[: len(seeds)], [int(s) for s in seeds], policy, horizon, dt,
+                                     on_steps, record)
             envs = []
             try:
                 envs += [cls._env(env_kwargs) for _ in seeds]
@@ -246,6 +240,9 @@ class GymnasiumBatched:
             batch = np.stack([obs[j] for j in alive])
             actions = np.asarray(batched(batch, np.full(len(alive), k * dt)))
             actions = _shape_actions(actions, len(alive), act_space, cls.env_id)
+            if actions.dtype.kind in "fc" and not np.isfinite(actions).all():  # checked or not, never stepped
+                raise UserCodeError(f"policy {getattr(policy, 'name', policy)!r} returned a non-finite action; "
+                                    "actions must be finite numbers")
             still = []
             for row, j in enumerate(alive):
                 a = actions[row]
