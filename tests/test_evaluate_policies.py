@@ -80,8 +80,7 @@ def torch_module():
 
 
 def test_torch_module_is_numpy_in_numpy_out():
-    import torch
-
+    torch = pytest.importorskip("torch", reason="the torch extra (train) is not installed")
     m = torch_module()
     res = evaluate("Pendulum-v1", m, budget=4 * H, seed=1, horizon=H, **EVERY)
 
@@ -96,8 +95,7 @@ def test_torch_module_is_numpy_in_numpy_out():
 
 @pytest.mark.parametrize("fixed", [True, False])
 def test_onnx_with_a_fixed_or_dynamic_batch(tmp_path, fixed):
-    import torch
-
+    torch = pytest.importorskip("torch", reason="exporting the ONNX file needs torch (the train extra)")
     ort = pytest.importorskip("onnxruntime")
     pytest.importorskip("onnx")
     m = torch_module()
