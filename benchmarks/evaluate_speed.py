@@ -20,6 +20,7 @@ import gymnasium
 import numpy as np
 
 import mcquad
+from mcquad.testing.reference import plain_returns
 
 # Linear state feedback: stabilises the pole of InvertedPendulum-v5, swings Pendulum-v1.
 GAINS = {"InvertedPendulum-v5": np.array([[1.0, 8.0, 0.8, 1.2]]), "Pendulum-v1": np.array([[0.0, -8.0, -2.0]])}
@@ -36,18 +37,10 @@ def make_policy(env_id):
 
 def plain_loop(env_id, policy, seeds):
     env = gymnasium.make(env_id)
-    returns, steps = [], 0
-    for s in seeds:
-        obs, _ = env.reset(seed=int(s))
-        total, done = 0.0, False
-        while not done:
-            obs, r, term, trunc, _ = env.step(policy(obs[None])[0])
-            total += float(r)
-            steps += 1
-            done = term or trunc
-        returns.append(total)
-    env.close()
-    return np.array(returns), steps
+    try:
+        return plain_returns(env, lambda o: policy(o[None])[0], seeds)
+    finally:
+        env.close()
 
 
 def main() -> None:

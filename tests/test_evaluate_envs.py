@@ -6,6 +6,7 @@ import pytest
 
 from mcquad.errors import InvalidArgument
 from mcquad.evaluate import evaluate
+from mcquad.testing.reference import plain_returns
 
 EVERY = dict(method="uniform", param=1)
 
@@ -15,17 +16,7 @@ def pd(obs, t=None):
 
 
 def loop_returns(make, seeds):
-    env = make()
-    out = []
-    for s in seeds:
-        obs, _ = env.reset(seed=int(s))
-        total, done = 0.0, False
-        while not done:
-            obs, r, term, trunc, _ = env.step(pd(obs[None])[0])
-            total += float(r)
-            done = term or trunc
-        out.append(total)
-    return np.array(out)
+    return plain_returns(make(), lambda o: pd(o[None])[0], seeds)[0]
 
 
 @pytest.mark.parametrize("kind", ["sync", "async"])

@@ -6,6 +6,7 @@ import pytest
 
 from mcquad.errors import InvalidArgument, UserCodeError
 from mcquad.evaluate import evaluate
+from mcquad.testing.reference import plain_returns
 
 H = 41
 EVERY = dict(method="uniform", param=1)  # every step observed: the estimate is each episode's return
@@ -13,17 +14,7 @@ EVERY = dict(method="uniform", param=1)  # every step observed: the estimate is 
 
 def loop_returns(env_id, policy, seeds, **kw):
     """A plain Gymnasium loop: the undiscounted return of each seed's episode."""
-    env = gymnasium.make(env_id, **kw)
-    out = []
-    for s in seeds:
-        obs, _ = env.reset(seed=int(s))
-        total, done = 0.0, False
-        while not done:
-            obs, r, term, trunc, _ = env.step(policy(obs))
-            total += float(r)
-            done = term or trunc
-        out.append(total)
-    return np.array(out)
+    return plain_returns(gymnasium.make(env_id, **kw), policy, seeds)[0]
 
 
 @pytest.fixture(scope="module")

@@ -8,6 +8,7 @@ import pytest
 
 from mcquad import quadrature as quad
 from mcquad.evaluate import evaluate
+from mcquad.testing.reference import plain_returns
 from mcquad.values import returns_from_arrays
 
 H = 41
@@ -19,18 +20,7 @@ def pd_policy(obs, t=None):
 
 def loop_returns(seeds, gamma, env_id="Pendulum-v1", policy=pd_policy, **kw):
     """What a user writes: reset(seed), step until done, total += gamma**k * reward."""
-    out = []
-    env = gymnasium.make(env_id, **kw)
-    for seed in seeds:
-        obs, _ = env.reset(seed=int(seed))
-        total, w, done = 0.0, 1.0, False
-        while not done:
-            obs, r, term, trunc, _ = env.step(np.asarray(policy(obs[None]))[0])
-            total += w * float(r)
-            w *= gamma
-            done = term or trunc
-        out.append(total)
-    return np.array(out)
+    return plain_returns(gymnasium.make(env_id, **kw), lambda o: np.asarray(policy(o[None]))[0], seeds, gamma)[0]
 
 
 def step_cost(obs, action, next_obs):

@@ -336,3 +336,24 @@ def smooth_rewards(rng, S, L):
         wave = amp[:, m:m + 1] * np.sin(2 * np.pi * freq[:, m:m + 1] * t + phase[:, m:m + 1])
         out += wave.astype(np.float32)
     return out
+
+
+def plain_returns(env, policy, seeds, gamma: float = 1.0):
+    """What a user writes: ``reset(seed=s)``, step until terminated or truncated, ``total += gamma**k * r``.
+
+    ``env`` a Gymnasium ``Env``; ``policy(obs) -> action`` for one observation. Returns
+    ``(returns (len(seeds),), steps)``, ``steps`` the env steps taken in all. The reference that
+    ``mcquad.evaluate``'s returns are checked and timed against.
+    """
+    out, steps = [], 0
+    for s in seeds:
+        obs, _ = env.reset(seed=int(s))
+        total, w, done = 0.0, 1.0, False
+        while not done:
+            obs, r, term, trunc, _ = env.step(policy(obs))
+            total += w * float(r)
+            w *= gamma
+            steps += 1
+            done = term or trunc
+        out.append(total)
+    return np.array(out), steps
