@@ -12,8 +12,8 @@ from mcquad.errors import DataError, InvalidArgument
 from mcquad.policies.mlp import FORWARDS, MLPPolicy
 
 
-def random_mlp(act_dim=8, width=128, forward="compiled"):
-    return MLPPolicy.random(27, act_dim, width=width, seed=0, forward=forward)
+def random_mlp(act_dim=8, width=128, forward="compiled", layer_norm=True):
+    return MLPPolicy.random(27, act_dim, width=width, seed=0, forward=forward, layer_norm=layer_norm)
 
 
 def observations(n, dim, seed=1):
@@ -21,10 +21,11 @@ def observations(n, dim, seed=1):
 
 
 @pytest.mark.parametrize("forward", ["compiled", "rows"])
-@pytest.mark.parametrize("act_dim, width", [(1, 128), (8, 128), (8, 256), (3, 13), (2, 37)])
-def test_rows_are_batch_invariant(forward, act_dim, width):
+@pytest.mark.parametrize("act_dim, width, layer_norm", [(1, 128, True), (8, 128, True), (8, 256, True),
+                                                        (3, 13, True), (2, 37, True), (7, 37, False)])
+def test_rows_are_batch_invariant(forward, act_dim, width, layer_norm):
     # 1 output: matrix-vector products; widths 13 and 37: remainders of every unrolled loop
-    mlp = random_mlp(act_dim, width, forward)
+    mlp = random_mlp(act_dim, width, forward, layer_norm)
     obs = observations(3 * 64 + 5, mlp.obs_dim)
     alone = np.concatenate([mlp(obs[i:i + 1]) for i in range(len(obs))])
     for n in (2, 3, 4, 5, 15, 16, 17, 63, 64, 65, len(obs)):  # a row at every position of a block or tile
@@ -49,20 +50,23 @@ def test_non_finite_rows_stay_in_their_row():
 
 def reference64(mlp, obs):
     x = np.clip((obs - mlp.mean) / mlp.std, -mlp.clip, mlp.clip)
-    for w, b in mlp.layers:
+    for i, (w, b) in enumerate(mlp.layers):
         w, b = w.astype(np.float64), b.astype(np.float64)
         if w.ndim == 2:
             x = x @ w + b
+            if not mlp.layer_norm and i < len(mlp.layers) - 1:  # SAC's actors: ReLU alone
+                x = np.maximum(x, 0)
         else:
             x = (x - x.mean(1, keepdims=True)) / np.sqrt(x.var(1, keepdims=True) + 1e-5)
             x = np.maximum(x * w + b, 0)
     return mlp.low + (np.tanh(x) + 1) * 0.5 * (mlp.high - mlp.low)
 
 
+@pytest.mark.parametrize("layer_norm", [True, False])
 @pytest.mark.parametrize("forward", FORWARDS)
-def test_forward_is_the_formulas(forward):
+def test_forward_is_the_formulas(forward, layer_norm):
     # against a float64 reference of the same network: float32 rounding only
-    mlp = random_mlp(forward=forward)
+    mlp = random_mlp(forward=forward, layer_norm=layer_norm)
     obs = observations(40, mlp.obs_dim, seed=3)
     np.testing.assert_allclose(mlp(obs), reference64(mlp, obs), rtol=0, atol=2e-6)
 
@@ -87,12 +91,14 @@ def in_order_float32(mlp, obs):
     """The documented operations one NumPy float32 operation at a time (NumPy never fuses a
     multiply and an add), each sum in the kernel's order."""
     x = np.clip((obs - mlp.mean) / mlp.std, -mlp.clip, mlp.clip).astype(np.float32)
-    for w, b in mlp.layers:
+    for i, (w, b) in enumerate(mlp.layers):
         if w.ndim == 2:
             acc = np.zeros((len(x), w.shape[1]), np.float32)
             for k in range(w.shape[0]):
                 acc = acc + x[:, k:k + 1] * w[k]
             x = acc + b
+            if not mlp.layer_norm and i < len(mlp.layers) - 1:
+                x = np.maximum(x, np.float32(0))
         else:
             count = np.float32(x.shape[1])
             x = x - (_lane_sum(x) / count)[:, None]
@@ -102,10 +108,11 @@ def in_order_float32(mlp, obs):
     return mlp.low + (u + 1.0) * 0.5 * (mlp.high - mlp.low)
 
 
-@pytest.mark.parametrize("act_dim, width", [(8, 128), (1, 13), (6, 37)])
-def test_compiled_forward_is_its_float32_operations_bit_for_bit(act_dim, width):
+@pytest.mark.parametrize("act_dim, width, layer_norm", [(8, 128, True), (1, 13, True), (6, 37, True),
+                                                        (7, 256, False), (2, 13, False)])
+def test_compiled_forward_is_its_float32_operations_bit_for_bit(act_dim, width, layer_norm):
     # the compiler neither fused, reordered nor widened anything
-    mlp = random_mlp(act_dim, width)
+    mlp = random_mlp(act_dim, width, layer_norm=layer_norm)
     obs = observations(23, mlp.obs_dim, seed=4)
     np.testing.assert_array_equal(mlp(obs), in_order_float32(mlp, obs))
 

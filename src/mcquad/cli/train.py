@@ -27,18 +27,38 @@ def register(subparsers) -> None:
                    help="RMSprop learning rate per second, used as lr*dt (default: the task's)")
     p.add_argument("--hidden", type=int, default=None, help="hidden units per layer (default: the task's)")
     p.add_argument("--warmup", type=int, default=None,
-                   help="transitions of uniform random actions before learning (default: 10000)")
+                   help="transitions of uniform random actions before learning (default: 10000); with "
+                   "--resume from a checkpoint without its replay buffer, the transitions the policy "
+                   "collects before updating again")
     p.add_argument("--out", required=True, type=Path,
                    help="run directory: log.csv, curves.png, last.pt, replay.pt, best.pt, snapshots/")
     p.add_argument("--resume", action="store_true",
                    help="continue from OUT/last.pt (with replay.pt), else OUT/best.pt "
-                   "(refilling the replay buffer), with the run's own settings but --steps and "
-                   "--gamma")
+                   "(refilling the replay buffer, --warmup transitions), with the run's own settings "
+                   "but --steps, --gamma and --warmup")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=_train)
 
-    e = subparsers.add_parser("export-policy", help="export a DAU checkpoint as a NumPy .npz")
-    e.add_argument("checkpoint", type=Path, help="a train-dau checkpoint, e.g. DIR/best.pt")
+    s = subparsers.add_parser("train-sac", help="train a policy by Stable-Baselines3's SAC on a MuJoCo task",
+                              description="Soft actor-critic (Stable-Baselines3) on the fine-step env of "
+                              "ENV, for a task DAU does not learn (Pusher). Writes log.csv, last.zip/replay.pkl "
+                              "(resume), best.zip and snapshots/ into --out.")
+    s.add_argument("env", help=f"the task: {one_of(_tasks())} (or its Gymnasium -v5 id)")
+    s.add_argument("--dt", type=float, default=None, help="control step in seconds (default: the task's)")
+    s.add_argument("--steps", type=int, default=1_000_000,
+                   help="transitions to collect in total (default: %(default)s)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the run (default: %(default)s)")
+    s.add_argument("--gamma", type=float, default=0.99 ** 20,
+                   help="discount per second (default: %(default).4g, Gymnasium's usual 0.99 per 0.05 s step)")
+    s.add_argument("--out", required=True, type=Path,
+                   help="run directory: log.csv, last.zip, replay.pkl, best.zip, snapshots/")
+    s.add_argument("--resume", action="store_true", help="continue from OUT/last.zip and OUT/replay.pkl")
+    s.add_argument("--quiet", action="store_true", help="no line per evaluation")
+    s.set_defaults(func=_train_sac)
+
+    e = subparsers.add_parser("export-policy", help="export a DAU or SAC checkpoint as a NumPy .npz")
+    e.add_argument("checkpoint", type=Path,
+                   help="a train-dau checkpoint (DIR/best.pt) or a train-sac one (DIR/best.zip)")
     e.add_argument("--name", required=True, help="policy name, e.g. dau/Hopper")
     e.add_argument("--out", type=Path, default=None,
                    help="output .npz (default: the package's weights/NAME.npz)")
@@ -68,9 +88,24 @@ def _train(args) -> int:
     kw = {k: getattr(args, k) for k in ("utd", "batch", "warmup") if getattr(args, k) is not None}
     cfg = T.Config(env=args.env, dt=args.dt, steps=args.steps, seed=args.seed, n_envs=args.n_envs,
                    gamma=args.gamma, lr=args.lr, hidden=args.hidden, **kw)
-    tr = T.train(cfg, args.out, resume=args.resume, quiet=args.quiet)
+    refill = args.warmup if args.resume else None
+    tr = T.train(cfg, args.out, resume=args.resume, quiet=args.quiet, refill=refill)
     print(f"trained {tr.t} transitions, {tr.updates} updates; best eval return rate {tr.best:.4g}; "
           f"checkpoints in {args.out}")
+    return 0
+
+
+def _train_sac(args) -> int:
+    _trainer()  # torch, or one line saying how to install it
+    try:
+        import stable_baselines3  # noqa: F401
+
+        from ..dau import sac
+    except ImportError:
+        raise InvalidArgument("needs Stable-Baselines3 (the sb3 extra): pip install 'mcquad[train,sb3]'") from None
+    sac.train(args.env, args.out, steps=args.steps, seed=args.seed, gamma=args.gamma, dt=args.dt,
+              resume=args.resume, quiet=args.quiet)
+    print(f"checkpoints in {args.out}")
     return 0
 
 
@@ -83,5 +118,10 @@ def _export(args) -> int:
     if not args.checkpoint.is_file():
         raise InvalidArgument(f"checkpoint {args.checkpoint} does not exist")
     out = args.out or WEIGHTS_DIR / f"{args.name[4:]}.npz"
-    print(T.export_npz(args.checkpoint, args.name, out))
+    if args.checkpoint.suffix == ".zip":
+        from ..dau import sac
+
+        print(sac.export_npz(args.checkpoint, args.name, out))
+    else:
+        print(T.export_npz(args.checkpoint, args.name, out))
     return 0

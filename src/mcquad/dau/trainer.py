@@ -246,7 +246,7 @@ class Trainer:
     ``best.pt`` (best training evaluation so far), ``snapshots/<step>.pt`` (the weights at
     every evaluation, to rank afterwards by the 1 ms evaluation) and ``curves.png``."""
 
-    def __init__(self, cfg: Config, out, *, resume=False, quiet=False):
+    def __init__(self, cfg: Config, out, *, resume=False, quiet=False, refill=None):
         torch.set_num_threads(1)
         self.out = Path(out)
         self.quiet = quiet
@@ -284,7 +284,7 @@ class Trainer:
         self.last_eval = (math.nan, math.nan)
         self.fill = cfg.batch  # transitions in the buffer before updates start (after warm-up)
         if resume:
-            self._load(ckpt, with_replay)
+            self._load(ckpt, with_replay, refill)
 
     # -- acting ----------------------------------------------------------------
     def act(self, obs):
@@ -473,7 +473,7 @@ class Trainer:
         """What ``best`` ranks: the return rate over the evaluation horizon (see :meth:`evaluate`)."""
         return f"horizon_rate/{task(self.cfg.env).eval_horizon:g}s"
 
-    def _load(self, path, with_replay):
+    def _load(self, path, with_replay, refill=None):
         ck = torch.load(path, weights_only=True)
         self.agent.load_state_dict(ck["agent"])
         self.opt_actor.load_state_dict(ck["opt_actor"])
@@ -498,7 +498,7 @@ class Trainer:
         if with_replay:
             self.buffer.load(torch.load(self.out / "replay.pt", weights_only=True))
         else:  # refill with the policy's own exploring transitions before updating
-            self.fill = max(self.cfg.batch, self.cfg.warmup)
+            self.fill = max(self.cfg.batch, self.cfg.warmup if refill is None else refill)
         log = self.out / "log.csv"
         if log.exists():  # drop rows written after the checkpoint (killed run)
             with open(log) as f:
@@ -536,9 +536,14 @@ def _unjson(x):
     return x
 
 
-def train(cfg: Config, out, *, resume=False, quiet=False) -> Trainer:
-    """Run (or continue) DAU training; returns the finished :class:`Trainer`."""
-    return Trainer(cfg, out, resume=resume, quiet=quiet).run()
+def train(cfg: Config, out, *, resume=False, quiet=False, refill=None) -> Trainer:
+    """Run (or continue) DAU training; returns the finished :class:`Trainer`.
+
+    ``refill``: with ``resume`` from a checkpoint without its replay buffer, the transitions the
+    policy collects (exploring) before updates start again (default: the run's warm-up length).
+    A buffer of a few thousand transitions of one policy lets the critic overfit it: an Ant run
+    resumed with 10,000 fell from a training evaluation of 1.24 to -0.24 within 75,000 transitions."""
+    return Trainer(cfg, out, resume=resume, quiet=quiet, refill=refill).run()
 
 
 def export_npz(checkpoint, name: str, out) -> Path:

@@ -106,13 +106,13 @@ def _layer_norm_relu(h, n, gain, shift, sq, part):
 
 
 @_jit
-def _forward(obs, mean, std, clip, params, shapes, out):
+def _forward(obs, mean, std, clip, params, shapes, norm, out):
     """The network's output before tanh, ``out`` (n, act_dim) float32, for ``obs`` (n, obs_dim) float64.
 
     params : float32, every layer's arrays one after the other: per Linear its weight
         (n_in, n_out) stored row-major then its bias, per LayerNorm its gain then shift;
-    shapes : (layers, 2) int64, each Linear's (n_in, n_out); a LayerNorm follows every
-        Linear but the last.
+    shapes : (layers, 2) int64, each Linear's (n_in, n_out); a ReLU follows every Linear but
+        the last, preceded by a LayerNorm if ``norm``.
 
     Rows go through in blocks of ``_BLOCK`` (the last one padded with zero rows); within a block
     every row takes the same operations in the same order, and nothing mixes rows, so a row's
@@ -145,11 +145,16 @@ def _forward(obs, mean, std, clip, params, shapes, out):
             _affine_block(a, n_in, w, params[at:at + n_out], b)
             at += n_out
             a, b = b, a
-            if layer < last:
+            if layer < last and norm:
                 gain, shift = params[at:at + n_out], params[at + n_out:at + 2 * n_out]
                 at += 2 * n_out
                 for i in range(_BLOCK):
                     _layer_norm_relu(a[i], n_out, gain, shift, sq, part)
+            elif layer < last:
+                for i in range(_BLOCK):
+                    for j in range(n_out):
+                        if a[i, j] < 0.0:
+                            a[i, j] = 0.0
         n_out = shapes[last, 1]
         for i in range(min(_BLOCK, n - r0)):
             for j in range(n_out):
@@ -166,7 +171,8 @@ class MLPPolicy:
     ``forward`` (one of :data:`FORWARDS`).
 
     The network: ``x = clip((obs - obs_mean) / obs_std, -obs_clip, obs_clip)`` in
-    float64, then in float32 Linear, (LayerNorm, ReLU, Linear)*, then
+    float64, then in float32 Linear, (LayerNorm, ReLU, Linear)* (DAU's actors) or
+    Linear, (ReLU, Linear)* (``meta["layer_norm"]`` false: SAC's), then
     ``u = tanh(x)`` in float64 and ``act_low + (u + 1) / 2 * (act_high - act_low)``.
 
     **Batch invariance.**  A row's action depends on that row alone, bit for
@@ -218,9 +224,11 @@ class MLPPolicy:
             w = np.asarray(arrays[f"layer{i:02d}_weight"], np.float32)
             self.layers.append((np.ascontiguousarray(w.T) if w.ndim == 2 else w,
                                 np.asarray(arrays[f"layer{i:02d}_bias"], np.float32)))
+        self.layer_norm = bool(self.meta.get("layer_norm", True))
         kinds = "".join("L" if w.ndim == 2 else "N" for w, _ in self.layers)
-        if not kinds.startswith("L") or kinds.replace("NL", "") != "L":
-            raise DataError(f"policy {self.name!r}: expected the layers Linear, (LayerNorm, Linear)*, "
+        if kinds != "L" + ("NL" if self.layer_norm else "L") * (kinds.count("L") - 1):
+            want = "Linear, (LayerNorm, Linear)*" if self.layer_norm else "Linear+"
+            raise DataError(f"policy {self.name!r}: expected the layers {want}, "
                             f"got {kinds} (L = Linear, N = LayerNorm)")
         width = self.obs_dim  # the compiled kernel reads what these shapes say, unchecked
         for i, (w, b) in enumerate(self.layers):
@@ -236,7 +244,7 @@ class MLPPolicy:
                             f"match the layers or the normalisation and action-range arrays")
         # the compiled kernel's arguments: every layer's arrays in one buffer, the Linear shapes
         self._params = np.concatenate([a.ravel() for layer in self.layers for a in layer])
-        self._shapes = np.array([w.shape for w, _ in self.layers[::2]], np.int64)
+        self._shapes = np.array([w.shape for w, _ in self.layers if w.ndim == 2], np.int64)
         self.forward = forward
 
     def __call__(self, obs, t=None):
@@ -245,7 +253,7 @@ class MLPPolicy:
             raise InvalidArgument(f"obs must have shape (batch, {self.obs_dim}), got {x.shape}")
         if self.forward == "compiled":
             y = _forward(np.ascontiguousarray(x), self.mean, self.std, self.clip, self._params, self._shapes,
-                         np.empty((len(x), self.act_dim), np.float32))
+                         self.layer_norm, np.empty((len(x), self.act_dim), np.float32))
         else:
             y = self._blas(x)
         u = np.tanh(y.astype(np.float64))
@@ -262,11 +270,13 @@ class MLPPolicy:
         flat[:n] = np.clip((x - self.mean) / self.std, -self.clip, self.clip)
         x = blocks
         # In place, in the order of the formulas: (x - mu) / sqrt(var + eps) * w + b, then ReLU.
-        for w, b in self.layers:
+        for k, (w, b) in enumerate(self.layers):
             w, b = w.astype(dtype, copy=False), b.astype(dtype, copy=False)
             if w.ndim == 2:  # stored transposed: (in, out); one (rows, in) @ (in, out) product per block
                 x = x @ w
                 x += b
+                if not self.layer_norm and k < len(self.layers) - 1:
+                    np.maximum(x, 0.0, out=x)
             else:  # LayerNorm then ReLU
                 x -= x.mean(-1, keepdims=True)
                 var = np.square(x).mean(-1, keepdims=True)
@@ -283,14 +293,15 @@ class MLPPolicy:
 
     @classmethod
     def random(cls, obs_dim: int, act_dim: int, width: int = 128, seed: int = 0, env_id: str = "",
-               forward: str = FORWARDS[0]) -> MLPPolicy:
-        """A random actor of the exported layout: 2 x (Linear, LayerNorm, ReLU) of ``width``, Linear, tanh.
+               forward: str = FORWARDS[0], layer_norm: bool = True) -> MLPPolicy:
+        """A random actor of the exported layout: 2 x (Linear, LayerNorm, ReLU) of ``width``, Linear, tanh
+        (without the LayerNorms if not ``layer_norm``).
 
         Actions in [-1, 1]; for tests and benchmarks.
         """
         rng = np.random.default_rng(seed)
         meta = {"name": f"random-2x{width}", "env_id": env_id, "env_kwargs": {}, "obs_dim": obs_dim,
-                "act_dim": act_dim, "obs_clip": 10.0}
+                "act_dim": act_dim, "obs_clip": 10.0, "layer_norm": layer_norm}
         arrays = {"meta": json.dumps(meta), "obs_mean": rng.normal(size=obs_dim) * 0.1,
                   "obs_std": rng.uniform(0.5, 2.0, obs_dim), "act_low": -np.ones(act_dim),
                   "act_high": np.ones(act_dim)}
@@ -298,7 +309,7 @@ class MLPPolicy:
         for k, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
             arrays[f"layer{i:02d}_weight"] = (rng.normal(size=(b, a)) / np.sqrt(a)).astype(np.float32)
             arrays[f"layer{i:02d}_bias"] = (rng.normal(size=b) * 0.1).astype(np.float32)
-            if k < len(sizes) - 2:  # LayerNorm at i + 1, ReLU (no parameters) at i + 2
+            if k < len(sizes) - 2 and layer_norm:  # LayerNorm at i + 1, ReLU (no parameters) at i + 2
                 arrays[f"layer{i + 1:02d}_weight"] = rng.uniform(0.5, 1.5, b).astype(np.float32)
                 arrays[f"layer{i + 1:02d}_bias"] = (rng.normal(size=b) * 0.1).astype(np.float32)
             i += 3
