@@ -11,6 +11,9 @@ and its mean half-width:
 - ``probe`` (mcquad's default, ``interval="total"``): 16 probe starts against the reference level,
   observed beside the budget (their points reported);
 - ``corrected``: the same probe charged to the budget, the estimate corrected by it;
+- ``bq``: Bayesian quadrature per trajectory (emukit, :mod:`mcquad.peers.bq`) at the method's mean
+  points per trajectory, ``V̂ ± (t_{M-1} s/√M + z mean(std))``: its posterior standard deviations
+  taken as the bound of a bias shared by every trajectory (needs the ``bq`` extra);
 - ``rhee-glynn``: the randomized single-term estimator over global adaptive levels of 2^k + 1 points
   (k = 1 .. up to the whole trajectory), ``Z = ĝ_0 + (ĝ_N - ĝ_{N-1}) / p_N`` with
   ``p_k ∝ 2^{-1.5 k}``: unbiased for the fine-grid value, Student t over its draws, charged ``m_N``.
@@ -80,6 +83,16 @@ def run_rhee_glynn(ts, budget, T, key, *, base_points=3, rate=1.5):
     return est, half, float(np.mean(pts)) if pts else np.nan
 
 
+def run_bq(ts, n_points, budget, T, key):
+    """Bayesian-quadrature trials: ``(estimates, half-widths, bias of the pool's BQ values)``."""
+    from mcquad.peers.bq import bq_many
+
+    res = bq_many(ts, n_points, dt=ts.dt)
+    tr = budgeted_trials(res.values, res.n_points, budget, trial_generators(T, *key, budget, "bq"))
+    mc = interval(tr.estimate, tr.std, tr.n_trajectories, kind="mc")
+    return tr.estimate, mc.half_width + stats.norm.ppf(0.975) * res.std.mean(), res.values
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=300)
@@ -96,8 +109,14 @@ def main():
     print(f"smooth CartPole, {len(ts)} starts, refine {args.refine}, v = {v:.4f}, {T} trials per cell")
     cells = [("uniform", 1024, 2048, 5000), ("uniform", 256, 512, 20000), ("global", 5, 3, 5000),
              ("global", 9, 5, 20000), ("global", 17, 9, 40000)]
-    print("| method | B | bias | mc | embedded | probe (+points/trial) | corrected | rhee-glynn (points/draw) |")
-    print("|---|---|---|---|---|---|---|---|")
+    try:
+        import emukit  # noqa: F401  (the bq extra)
+        with_bq = True
+    except ImportError:
+        with_bq = False
+    print("| method | B | bias | mc | embedded | probe (+points/trial) | corrected | rhee-glynn (points/draw) |"
+          + (" bq (bias) |" if with_bq else ""))
+    print("|---|---|---|---|---|---|---|---|" + ("---|" if with_bq else ""))
     for name, param, coarse_param, budget in cells:
         run = (lambda p: quad.uniform_many(ts, p)) if name == "uniform" else \
             (lambda p: quad.global_adaptive_many(ts, max_points=p))
@@ -127,8 +146,18 @@ def main():
         print(f"| {name} {param} | {budget:,} | {vals.mean() - v:+.3g} | {mc.covers(v).mean():.0%} ± "
               f"{np.mean(mc.half_width):.3g} | {np.mean(np.abs(e_est[e_ok] - v) <= e_half[e_ok]):.0%} ± "
               f"{np.mean(e_half[e_ok]):.3g} | {tot.covers(v).mean():.0%} ± {np.mean(tot.half_width):.3g} "
-              f"(+{np.mean(pr.points):,.0f}) | {corr} | {rg} |")
+              f"(+{np.mean(pr.points):,.0f}) | {corr} | {rg} |" + (_bq_cell(ts, costs, budget, T, key, v)
+                                                                  if with_bq else ""))
     print(f"cells: coverage ± mean half-width; {time.perf_counter() - t0:.0f} s")
+
+
+def _bq_cell(ts, costs, budget, T, key, v):
+    est, half, vals = run_bq(ts, int(round(float(costs.mean()))), budget, T, key)
+    ok = np.isfinite(est)
+    if not ok.any():
+        return " infeasible |"
+    return (f" {np.mean(np.abs(est[ok] - v) <= half[ok]):.0%} ± {np.mean(half[ok]):.3g} "
+            f"({vals.mean() - v:+.3g}) |")
 
 
 def _take(pr, ok):
