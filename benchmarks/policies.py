@@ -12,6 +12,7 @@ collection's own episodes (``mcquad.dau.evaluate`` on ``mcquad.envs.mujoco``).
     python benchmarks/policies.py dau/Hopper --seeds 5  # quick check
     python benchmarks/policies.py --npz path.npz        # an exported file not shipped yet
     python benchmarks/policies.py --pt runs/Ant/snapshots/*.pt --seeds 20  # rank a run's checkpoints (torch)
+    python benchmarks/policies.py --pt runs/Pusher-sac/snapshots/*.zip --seeds 20  # a train-sac run's
 """
 
 from __future__ import annotations
@@ -36,7 +37,8 @@ def main(argv=None):
     p.add_argument("names", nargs="*", help="policy names (default: every dau/* policy)")
     p.add_argument("--npz", nargs="*", default=[], help="exported .npz files to evaluate too")
     p.add_argument("--pt", nargs="*", default=[],
-                   help="DAU checkpoints (.pt, e.g. a run's snapshots/) to export and evaluate; needs torch")
+                   help="DAU (.pt) or SAC (.zip) checkpoints, e.g. a run's snapshots/, to export and evaluate; "
+                   "needs torch (and stable-baselines3 for .zip)")
     p.add_argument("--seeds", type=int, default=100)
     p.add_argument("--horizon", type=float, default=None, help="seconds (default 50; Swimmer 40)")
     p.add_argument("--json", default=None, help="also write the rows to this JSON file")
@@ -65,10 +67,13 @@ def main(argv=None):
 
 
 def _from_pt(path):
-    """The actor of a DAU checkpoint, exported to a temporary .npz and loaded as collection loads it."""
+    """The actor of a DAU or SAC checkpoint, exported to a temporary .npz and loaded as collection loads it."""
     import tempfile
 
-    from mcquad.dau.trainer import export_npz
+    if str(path).endswith(".zip"):
+        from mcquad.dau.sac import export_npz
+    else:
+        from mcquad.dau.trainer import export_npz
 
     with tempfile.TemporaryDirectory() as d:
         return load_npz(export_npz(path, "dau/checkpoint", f"{d}/policy.npz"), name=str(path))
