@@ -232,13 +232,13 @@ def test_user_code_and_bad_values_in_evaluate_are_one_line(tmp_path, capsys, ext
 
 
 def test_a_budget_beyond_memory_is_refused_before_allocating(data, capsys, monkeypatch):
-    from mcquad import engines
+    from mcquad import memory
 
     argv = ["estimate", str(data / "good"), "--method", "uniform", "--param", "1", "--trials", "2"]
     assert main(argv + ["--budget", str(2**40)]) == 2  # the largest accepted budget: terabytes per trial
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and "of memory" in err and "--budget" in err
-    monkeypatch.setattr(engines, "available_memory", lambda: 10**6)  # a machine with 1 MB to spare
+    assert err.count("\n") == 1 and "of memory" in err and "budget 1,099,511,627,776" in err
+    monkeypatch.setattr(memory, "available_memory", lambda: 10**6)  # a machine with 1 MB to spare
     assert main(argv + ["--budget", str(10**8)]) == 2  # 40 MB of draws
     assert "1 MB is available" in capsys.readouterr().err
     monkeypatch.undo()

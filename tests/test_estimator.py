@@ -115,3 +115,33 @@ def test_non_integer_n_trials_is_an_invalid_argument(n):
 def test_an_overflowing_mean_is_an_error_not_inf():
     with pytest.raises(InvalidArgument, match="overflows float64"):
         estimate([1e308, 1.5e308], [1, 1], 10)
+
+
+def test_trial_generators_are_made_on_demand_and_equal_the_listed_ones():
+    """Ten million trials hold no ten million generators (about 1 kB each); each is the one its keys give."""
+    gens = trial_generators(10**7, 3, "env", "uniform", 2.0, 500)
+    assert len(gens) == 10**7
+    for t in (0, 17, 10**7 - 1):
+        want = np.random.default_rng(cell_seed(3, "env", "uniform", 2.0, 500, t)).integers(0, 2**62, 4)
+        assert np.array_equal(gens[t].integers(0, 2**62, 4), want)
+    assert np.array_equal(gens[-1].integers(0, 9, 3), gens[10**7 - 1].integers(0, 9, 3))
+    small = trial_generators(3, 1)
+    listed = [g.integers(0, 9, 5) for g in small]
+    assert all(np.array_equal(a, b.integers(0, 9, 5)) for a, b in zip(listed, small[:]))
+    r_lazy = estimate(np.arange(4.0), np.array([2, 3, 4, 5]), 20, 6, seed=1)
+    r_list = budgeted_trials(np.arange(4.0), np.array([2, 3, 4, 5]), 20, list(trial_generators(6, 1)))
+    assert np.array_equal(r_lazy.estimate, r_list.estimate, equal_nan=True)
+    with pytest.raises(InvalidArgument, match="at most 10,000,000"):
+        trial_generators(10**7 + 1)
+
+
+def test_trials_beyond_memory_are_refused_before_drawing(monkeypatch):
+    from mcquad import memory
+
+    monkeypatch.setattr(memory, "available_memory", lambda: 10**8)  # 100 MB to spare
+    values, costs = np.ones(4), np.full(4, 2)
+    with pytest.raises(InvalidArgument, match=r"10,000,000 trials .* of memory; 95 MB is available"):
+        budgeted_trials(values, costs, 10, trial_generators(10**7))  # 2.4 GB of results
+    with pytest.raises(InvalidArgument, match=r"trajectories drawn per trial\) needs about"):
+        budgeted_trials(values, costs, 10**9, trial_generators(2))  # 40 GB of draws per trial
+    assert budgeted_trials(values, costs, 10, trial_generators(2)).feasible.all()

@@ -26,7 +26,7 @@ SRC = Path(mcquad.__file__).parent
 
 # Lowest first.  Each entry: the module prefixes of one layer.
 LAYERS: list[tuple[str, ...]] = [
-    ("mcquad.errors", "mcquad.testing", "mcquad.version"),
+    ("mcquad.errors", "mcquad.memory", "mcquad.testing", "mcquad.version"),
     ("mcquad.quadrature",),
     ("mcquad.estimator", "mcquad.values"),  # values: the return and the integral conventions
     # running jobs and writing outputs: used by trajectories, envs and collection alike

@@ -27,44 +27,6 @@ def default_jobs() -> int:
         return max(1, os.cpu_count() or 1)
 
 
-def available_memory() -> int | None:
-    """Bytes this process may still allocate: the kernel's ``MemAvailable``, capped by ``RLIMIT_AS``
-    headroom when one is set; None where neither can be read."""
-    avail = None
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    avail = int(line.split()[1]) * 1024
-                    break
-    except (OSError, ValueError):
-        pass
-    try:
-        import resource
-
-        soft = resource.getrlimit(resource.RLIMIT_AS)[0]
-        if soft not in (resource.RLIM_INFINITY, -1):
-            with open("/proc/self/statm") as f:
-                used = int(f.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
-            avail = min(avail, soft - used) if avail is not None else soft - used
-    except (OSError, ValueError, ImportError):
-        pass
-    return avail
-
-
-def check_memory(nbytes: float, what: str, advice: str) -> None:
-    """Raise InvalidArgument, before anything is allocated, if ``what`` needs more than the memory
-    available (:func:`available_memory`); ``advice`` says what to ask for instead."""
-    avail = available_memory()
-    if avail is not None and nbytes > avail:
-        raise InvalidArgument(f"{what} needs about {_gb(nbytes)} of memory; {_gb(max(avail, 0))} is available "
-                              f"({advice})")
-
-
-def _gb(n: float) -> str:
-    return f"{n / 2**30:,.1f} GB" if n >= 2**30 else f"{n / 2**20:,.0f} MB"
-
-
 _GUARDED: set[int] = set()  # the dispatcher pids this worker process already dies with
 
 

@@ -17,12 +17,17 @@ from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from typing import Any
 
 import numpy as np
 
 from .errors import InvalidArgument
+from .memory import check_memory
+
+MAX_BUDGET = 2**40  # observations per trial: beyond this the draws no longer fit in memory
+MAX_TRIALS = 10**7  # trials of one cell
 
 
 def cell_seed(*keys) -> np.random.SeedSequence:
@@ -109,7 +114,8 @@ def budgeted_trials(values, costs, budget: int, generators) -> Trials:
 
     Draws are made in blocks sized from the expected number of affordable
     trajectories, extended until every trial has exceeded its budget, so the
-    draws of a trial depend only on its own generator.
+    draws of a trial depend only on its own generator.  The memory they need (a block's draws
+    and the T results) is checked before any is allocated (:func:`mcquad.memory.check_memory`).
     """
     values, costs = _check_table(values, costs)
     if isinstance(budget, (bool, np.bool_)) or not isinstance(budget, (int, np.integer)) or budget <= 0:
@@ -118,13 +124,14 @@ def budgeted_trials(values, costs, budget: int, generators) -> Trials:
         raise InvalidArgument(f"budget must be below 2**62, got {budget!r}")
     budget = int(budget)
     S = len(values)
-    gens = list(generators)
+    gens = generators if isinstance(generators, Sequence) else list(generators)
     T = len(gens)
+    max_draws = budget // int(costs.min()) + 1  # one draw past the budget is enough to stop
+    block = int(min(max_draws, 1.25 * budget / costs.mean() + 32))
+    check_trial_memory(budget, block, T)
     est, std = np.full(T, np.nan), np.full(T, np.nan)
     m_used = np.zeros(T, dtype=np.int64)
     pts = np.zeros(T, dtype=np.int64)
-    max_draws = budget // int(costs.min()) + 1  # one draw past the budget is enough to stop
-    block = int(min(max_draws, 1.25 * budget / costs.mean() + 32))
     for t, g in enumerate(gens):
         draws = g.integers(0, S, size=block)
         cum = np.cumsum(costs[draws])
@@ -146,10 +153,42 @@ def budgeted_trials(values, costs, budget: int, generators) -> Trials:
     return Trials(est, m_used, pts, std)
 
 
-def trial_generators(n_trials: int, *keys) -> list[np.random.Generator]:
-    """One independent generator per trial for the cell named by ``keys``."""
+def check_trial_memory(budget: int, draws: int, n_trials: int) -> None:
+    """Refuse, before drawing, trials whose draws or results would not fit in memory.
+
+    A trial holds, per draw, its index, its cost, the running total and the value (4 x 8
+    bytes), twice over while a block of ``draws`` grows: 64 bytes a draw.  The results of
+    ``n_trials`` trials and their intervals take about 30 float64 columns: 240 bytes a trial.
+    """
+    check_memory(64 * draws + 240 * n_trials,
+                 f"{n_trials:,} trials of budget {budget:,} ({draws:,} trajectories drawn per trial)",
+                 "ask for a smaller budget or fewer trials")
+
+
+class TrialGenerators(Sequence):
+    """The ``n`` trial generators of one cell, each made when asked for (``gens[t]``, iteration),
+    so that many trials never hold as many generators at once (about 1 kB each)."""
+
+    def __init__(self, n: int, keys: tuple):
+        self.n, self.keys = n, keys
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __getitem__(self, t):
+        if isinstance(t, slice):
+            return [self[i] for i in range(*t.indices(self.n))]
+        if not -self.n <= t < self.n:
+            raise IndexError(t)
+        return np.random.default_rng(cell_seed(*self.keys, t % self.n))
+
+
+def trial_generators(n_trials: int, *keys) -> TrialGenerators:
+    """One independent generator per trial for the cell named by ``keys`` (a lazy sequence)."""
     n_trials = _count(n_trials, "n_trials")
-    return [np.random.default_rng(cell_seed(*keys, t)) for t in range(n_trials)]
+    if n_trials > MAX_TRIALS:
+        raise InvalidArgument(f"n_trials must be at most {MAX_TRIALS:,}, got {n_trials:,}")
+    return TrialGenerators(n_trials, keys)
 
 
 def estimate(values, costs, budget: int, n_trials: int = 1, *, seed=0, keys=()) -> Trials:

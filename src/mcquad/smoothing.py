@@ -33,6 +33,9 @@ def warped_time(length: int, *, scale: float = 10000.0, base: float = 1.3) -> np
     return -np.expm1(-t * (np.log(base) / scale))
 
 
+MAX_DEGREE = 32  # the basis is (L, degree + 1): a higher degree only adds memory and rounding
+
+
 def _check(rewards, offsets, degree, scale, base):
     rewards = np.asarray(rewards)
     offsets = np.asarray(offsets)
@@ -41,8 +44,9 @@ def _check(rewards, offsets, degree, scale, base):
     if (offsets.ndim != 1 or offsets.dtype.kind not in "iu" or len(offsets) < 1 or offsets[0] != 0
             or offsets[-1] != len(rewards) or np.any(np.diff(offsets) < 1)):
         raise InvalidArgument("offsets must be increasing integers from 0 to len(rewards)")
-    if isinstance(degree, bool) or not isinstance(degree, (int, np.integer)) or degree < 0:
-        raise InvalidArgument(f"degree must be a non-negative integer, got {degree!r}")
+    if (isinstance(degree, bool) or not isinstance(degree, (int, np.integer))
+            or not 0 <= degree <= MAX_DEGREE):
+        raise InvalidArgument(f"degree must be an integer in [0, {MAX_DEGREE}], got {degree!r}")
     if not (np.isfinite(scale) and scale > 0):
         raise InvalidArgument(f"scale must be a positive number of fine steps, got {scale!r}")
     if not (np.isfinite(base) and base > 1):

@@ -122,6 +122,27 @@ def test_bad_spec_fails_before_anything_is_written(tmp_path, capsys):
     assert not out.exists()
 
 
+@pytest.mark.parametrize("old, new, message", [
+    ("n_starts = 4", "n_starts = 100000000000", "env[0].n_starts: must be <= 100,000,000"),
+    ("n_starts = 4", "n_starts = 4\nhorizon = 1000000000000", "env[0].horizon: must be <= 1,000,000,000"),
+    ("n_starts = 4", "n_starts = 4\nseed0 = 9223372036854775807", "env[0].seed0: must be <= "),
+    ("trials = 3", "trials = 100000000000", "trials: must be <= 10,000,000"),
+    ("budget_base = 300", "budget_base = 100000000000000", "env[0].budget_base: must be <= "),
+    ("[1, 2]", "[1, 100000000000000]", "a budget must be at most 1,099,511,627,776"),
+    ("n_starts = 4", "n_starts = 4\nsmoothing_degree = 1000000000", "env[0].smoothing_degree: must be <= 32"),
+])
+def test_a_spec_beyond_the_commands_bounds_fails_before_anything_is_written(tmp_path, capsys, old, new, message):
+    """The bounds collect and estimate keep hold for a spec too, when it is loaded: one line, no output (not a
+    marked output holding a run.json, an hour of trials, or a budget's draws filling the memory)."""
+    path = tmp_path / "big.toml"
+    path.write_text(_edit(old, new))
+    out = tmp_path / "out"
+    assert main(["sweep", str(path), "--out", str(out), "--quiet", "--engine", "serial"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and message in err, err
+    assert not out.exists()
+
+
 def test_the_good_spec_and_its_defaults(tmp_path):
     path = tmp_path / "good.toml"
     path.write_text(BASE.replace("trials = 3\n", "").replace("budget_multipliers = [1, 2]\n", ""))

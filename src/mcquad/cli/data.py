@@ -8,11 +8,10 @@ import numpy as np
 
 from ..collect import MAX_HORIZON, MAX_STARTS
 from ..errors import InvalidArgument
+from ..estimator import MAX_BUDGET, MAX_TRIALS
 from .common import INT64_MAX, add_engine_args, add_output_args, check_engine_args, integer, parse_kwargs
 from .helptext import method_names, method_parameters, one_of, rule_names
 
-MAX_BUDGET = 2**40  # observations per trial: beyond this the draws no longer fit in memory
-MAX_TRIALS = 10**7
 
 
 def register(sub) -> None:
@@ -90,20 +89,6 @@ def _collect(args) -> int:
     return 0
 
 
-def _check_trial_memory(budget: int, costs) -> None:
-    """Refuse a budget whose trials would not fit in memory, before drawing any.
-
-    A trial draws about ``1.25 * budget / mean cost`` trajectories and holds, per draw, its
-    index, its cost, the running total and the value (4 x 8 bytes), twice over while the
-    block grows: 64 bytes a draw.
-    """
-    from ..engines import check_memory
-
-    draws = 1.25 * budget / max(float(np.mean(costs)), 1.0) + 32
-    check_memory(64 * draws, f"--budget {budget:,} ({draws:,.0f} trajectories drawn per trial)",
-                 "ask for a smaller --budget")
-
-
 def _estimate(args) -> int:
     from .. import quadrature as quad
     from ..estimator import budgeted_trials, trial_generators
@@ -124,7 +109,6 @@ def _estimate(args) -> int:
     ts = TrajectorySet.load(args.data)
     dt = sampler_dt(args.value, ts.dt)
     values, costs = method.per_start(ts, param, dt=dt, gamma=args.gamma, **options)
-    _check_trial_memory(args.budget, costs)
     full = quad.full_many(ts, dt=dt, gamma=args.gamma)
     # the return is the sampler's value at dt plus both (always observed) ends: the bias of one is
     # the bias of the other, so the probe below works on the sampler's own values

@@ -6,8 +6,8 @@ import json
 import sys
 
 from ..collect import MAX_HORIZON
+from ..estimator import MAX_BUDGET
 from .common import INT64_MAX, integer, parse_kwargs
-from .data import MAX_BUDGET
 
 
 def register(sub) -> None:

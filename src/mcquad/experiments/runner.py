@@ -200,7 +200,7 @@ def _job(item: dict) -> str:
         vals, costs = method.per_start(ts, value, dt=ts.dt, gamma=item["gamma"], **options)
         h_hat = quad.h_hat(ts.lengths, costs)
         mean_points = float(np.mean(costs))
-    rows, refs = [], {}
+    frames, refs = [], {}
     for k, budget in zip(item["multipliers"], item["budgets"]):
         gens = trial_generators(item["trials"], item["seed"], item["env"], item["method"], value, budget)
         if method.per_start is not None:
@@ -214,11 +214,13 @@ def _job(item: dict) -> str:
             levels = res.levels or [None] * item["trials"]
             own = (res.details["probe"], res.details["uncorrected"]) if "probe" in res.details else None
         iv = _interval(ts, tr, levels, mp, item, value, budget, refs, own)
-        for t in range(item["trials"]):
-            rows.append((k, budget, t, tr.estimate[t], tr.n_trajectories[t], tr.points_used[t], hh, mp,
-                         choice[t], *(col[t] for col in iv)))
-    df = pd.DataFrame(rows, columns=["budget_multiplier", "budget", "trial", "estimate", "n_trajectories",
-                                     "points_used", "h_hat", "mean_points", "choice", *INTERVAL_COLUMNS])
+        T = item["trials"]  # columns of arrays: no Python object per trial and column
+        frames.append(pd.DataFrame({
+            "budget_multiplier": np.full(T, k), "budget": np.full(T, budget), "trial": np.arange(T),
+            "estimate": tr.estimate, "n_trajectories": tr.n_trajectories, "points_used": tr.points_used,
+            "h_hat": np.full(T, hh, dtype=np.float64), "mean_points": np.full(T, mp, dtype=np.float64),
+            "choice": list(choice), **dict(zip(INTERVAL_COLUMNS, iv))}))
+    df = pd.concat(frames, ignore_index=True)
     df.insert(0, "env", item["env"])
     df.insert(1, "env_id", item["env_id"])
     df.insert(2, "method", item["method"])

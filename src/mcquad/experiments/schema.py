@@ -27,8 +27,8 @@ def _is_number(v) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool)
 
 
-def integer(*, min: int | None = None, integral_float: bool = False) -> Check:
-    """An int (not a bool) ``>= min``; ``integral_float`` also accepts floats like 4.0, kept as given."""
+def integer(*, min: int | None = None, max: int | None = None, integral_float: bool = False) -> Check:
+    """An int (not a bool) in ``[min, max]``; ``integral_float`` also accepts floats like 4.0, kept as given."""
     def check(v, where):
         ok = isinstance(v, int) and not isinstance(v, bool)
         if integral_float and isinstance(v, float) and math.isfinite(v) and v.is_integer():
@@ -37,6 +37,8 @@ def integer(*, min: int | None = None, integral_float: bool = False) -> Check:
             _fail(where, "must be an integer", v)
         if min is not None and v < min:
             _fail(where, f"must be >= {min}", v)
+        if max is not None and v > max:
+            _fail(where, f"must be <= {max:,}", v)
         return v
     return check
 

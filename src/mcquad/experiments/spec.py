@@ -30,8 +30,11 @@ from dataclasses import dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 
+from ..collect import MAX_HORIZON, MAX_STARTS
 from ..envs import env_ids
 from ..errors import InvalidArgument
+from ..estimator import MAX_BUDGET, MAX_TRIALS
+from ..smoothing import MAX_DEGREE
 from . import schema
 from .methods import METHODS, get_method
 
@@ -104,7 +107,7 @@ class SweepSpec:
 
     def with_n_starts(self, n_starts: int) -> SweepSpec:
         """This spec with ``n_starts`` start states for every env, noted in ``raw["n_starts_override"]``."""
-        schema.integer(min=1)(n_starts, "n_starts")
+        _N_STARTS(n_starts, "n_starts")
         envs = tuple(dataclasses.replace(e, n_starts=n_starts) for e in self.envs)
         return dataclasses.replace(self, envs=envs, raw={**self.raw, "n_starts_override": n_starts})
 
@@ -131,12 +134,15 @@ class SweepSpec:
 
 _NAME = schema.path_component()
 _POSITIVE = schema.integer(min=1)
+_N_STARTS = schema.integer(min=1, max=MAX_STARTS)  # the bounds collect and estimate keep, so that a
+_SEED0 = schema.integer(min=0, max=2**62)  # spec past them fails when loaded, before anything is written
 
 ENV_KEYS = {
     "id": schema.choice(env_ids),
-    "label": _NAME, "policy": schema.string(), "n_starts": _POSITIVE, "budget_base": _POSITIVE,
-    "env_kwargs": schema.table(), "seed0": schema.integer(min=0), "horizon": _POSITIVE,
-    "smoothing_degree": _POSITIVE, "reward_noise": schema.number(min=0.0), "truth": schema.choice(TRUTHS),
+    "label": _NAME, "policy": schema.string(), "n_starts": _N_STARTS,
+    "budget_base": schema.integer(min=1, max=MAX_BUDGET), "env_kwargs": schema.table(), "seed0": _SEED0,
+    "horizon": schema.integer(min=1, max=MAX_HORIZON),
+    "smoothing_degree": schema.integer(min=1, max=MAX_DEGREE), "reward_noise": schema.number(min=0.0), "truth": schema.choice(TRUTHS),
     "smooth_rewards": schema.boolean(),
     "paper_h_hat": schema.list_of(schema.number(min=0.0, to_float=False)),
     "paper_true_value": schema.number(to_float=False),
@@ -145,8 +151,8 @@ ENV_KEYS = {
 _ENV_REQUIRED = ("id", "policy", "n_starts", "budget_base")
 
 TOP_KEYS = {
-    "name": _NAME, "title": schema.string(), "seed": schema.integer(min=0), "trials": _POSITIVE,
-    "budget_multipliers": schema.list_of(_POSITIVE), "gamma": schema.number(min=0.0, max=1.0, min_open=True),
+    "name": _NAME, "title": schema.string(), "seed": schema.integer(min=0),
+    "trials": schema.integer(min=1, max=MAX_TRIALS), "budget_multipliers": schema.list_of(_POSITIVE), "gamma": schema.number(min=0.0, max=1.0, min_open=True),
     "report": schema.choice(REPORTS), "skip_missing_policies": schema.boolean(),
     "paper_tolerances": schema.list_of(schema.number(min=0.0, to_float=False)),
     "env": schema.list_of(schema.table()), "method": schema.list_of(schema.table()), "quick": schema.table(),
@@ -261,6 +267,11 @@ def _build(data: dict, *, quick: bool, name: str, where: str) -> SweepSpec:
     methods = [_method(m, where, f"method[{i}]") for i, m in enumerate(top["method"])]
     _unique([e.label for e in envs], "envs", where)
     _unique([m.label for m in methods], "methods", where)
+    for i, e in enumerate(envs):
+        top_budget = e.budget_base * max(top.get("budget_multipliers", (1,)))
+        if top_budget > MAX_BUDGET:
+            raise InvalidArgument(f"{where}: env[{i}].budget_base times the largest budget_multipliers entry is "
+                                  f"{top_budget:,}; a budget must be at most {MAX_BUDGET:,} (2**40)")
     tols = top.get("paper_tolerances")
     for i, e in enumerate(envs):
         if e.paper_h_hat is not None and (tols is None or len(e.paper_h_hat) != len(tols)):
