@@ -114,7 +114,7 @@ def test_pickled_array_is_refused_not_unpickled(saved):
         TrajectorySet.load(saved)
 
 
-def test_corrupt_partial_chunk_is_a_data_error(tmp_path):
+def test_corrupt_partial_chunk_is_discarded_and_recollected(tmp_path, capsys):
     out = tmp_path / "set"
     partial = tmp_path / "set.partial"
     partial.mkdir()
@@ -124,8 +124,9 @@ def test_corrupt_partial_chunk_is_a_data_error(tmp_path):
     (partial / "spec.json").write_text(json.dumps(spec))
     mark(partial, "partial")
     (partial / "chunk-00000-2.npz").write_bytes(b"PK\x03\x04 not really a zip")
-    with pytest.raises(DataError, match="chunk-00000-2.npz"):
-        collect(**SMALL, out=out)
+    ts = collect(**SMALL, out=out)
+    assert "discarded the damaged chunk 'chunk-00000-2.npz'" in capsys.readouterr().err
+    assert ts.rewards.tobytes() == collect(**SMALL).rewards.tobytes() and not partial.exists()
 
 
 # -- a different run is never overwritten without force ------------------------------------------

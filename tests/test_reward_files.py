@@ -106,3 +106,24 @@ def test_an_empty_file_writes_nothing_and_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "no trajectories" in err
     assert not (tmp_path / "set").exists()
+
+
+def test_a_file_declaring_more_than_memory_holds_is_refused_before_reading(tmp_path, capsys, monkeypatch):
+    """A small compressed file can declare terabytes: its declared size is checked before any is read."""
+    from mcquad import memory
+
+    n = 2_000_000  # 16 MB of float64 zeros, a few kB compressed
+    np.savez_compressed(tmp_path / "z.npz", rewards=np.zeros(n), lengths=np.array([n]))
+    pd.DataFrame({"episode": np.zeros(n, np.int64), "step": np.arange(n), "reward": np.zeros(n)}).to_parquet(
+        tmp_path / "z.parquet")
+    assert (tmp_path / "z.npz").stat().st_size < 10**6
+    monkeypatch.setattr(memory, "available_memory", lambda: 20 * 2**20)  # 20 MB to spare
+    read = []
+    monkeypatch.setattr(np, "load", lambda *a, **k: read.append(a) or pytest.fail("read before the check"))
+    for name, says in (("z.npz", "16,000,"), ("z.parquet", "2,000,000 rows")):
+        assert main(["import-rewards", str(tmp_path / name), "--out", str(tmp_path / "set")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and says in err and "of memory; 20 MB is available" in err, err
+        assert not (tmp_path / "set").exists()
+    monkeypatch.undo()
+    assert main(["import-rewards", str(tmp_path / "z.npz"), "--out", str(tmp_path / "set"), "--quiet"]) == 0

@@ -19,9 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .engines import run_jobs
+from .engines import default_jobs, run_jobs
 from .envs import env_class
 from .errors import DataError, InvalidArgument, OutputExists, checked_policy
+from .memory import available_memory, check_memory
 from .outputs import check_no_foreign, check_owned, check_target, is_empty_dir, lock, made_dirs, mark, remove_own
 from .policies import fingerprint, resolve
 from .progress import progress_bar
@@ -30,6 +31,7 @@ from .trajectories import TrajectorySet, write_set
 
 MAX_STARTS = 10**8  # start states per collection
 MAX_HORIZON = 10**9  # fine steps per trajectory
+STEP_BYTES = 24  # what a rollout holds per (start, fine step): its reward buffer, the trajectory's copy, slack
 
 
 def _check_int(name: str, value, lo: int, hi: int) -> None:
@@ -101,7 +103,57 @@ def _chunk_part(res, key: str) -> np.ndarray:
         with np.load(res, allow_pickle=False) as z:
             return z[key]
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
-        raise DataError(f"partial chunk {res!r} is corrupt ({e}); delete it to recollect it") from None
+        raise DataError(f"partial chunk {res!r} is corrupt ({e}); run the collection again to recollect it"
+                        ) from None
+
+
+def _chunk_damage(path: Path, n_seeds: int) -> str | None:
+    """Why the finished chunk file ``path`` of ``n_seeds`` starts cannot be used, or None if it can.
+
+    Read whole (the zip's CRCs catch a flipped byte), its lengths must count ``n_seeds`` positive
+    lengths adding up to its rewards, every one finite.
+    """
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            lengths, rewards = z["lengths"], z["rewards"]
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile) as e:
+        return f"unreadable: {e}"
+    if (lengths.ndim != 1 or lengths.dtype.kind not in "iu" or len(lengths) != n_seeds or rewards.ndim != 1
+            or np.any(lengths < 1) or int(lengths.sum()) != len(rewards)):
+        return f"its lengths {lengths.shape} do not split its {rewards.shape} rewards into {n_seeds} trajectories"
+    if rewards.dtype.kind not in "iuf" or not np.isfinite(rewards).all():
+        return "it holds rewards that are not finite numbers"
+    return None
+
+
+def _drop_damaged_chunks(jobs, partial: Path) -> None:
+    """Delete the finished chunks of ``partial`` that are damaged (a disk error, an edit), each with a notice
+    on stderr, so that they are collected again.  Only files of mcquad's chunk names, inside a directory
+    marked as mcquad's partial collection, are ever deleted."""
+    for job in jobs:
+        path = Path(job[-1])
+        if not path.is_file():
+            continue
+        why = _chunk_damage(path, len(job[2]))
+        if why is not None:
+            path.unlink()
+            print(f"mcquad: discarded the damaged chunk {path.name!r} of {str(partial)!r} ({why}); "
+                  "collecting its starts again", file=sys.stderr)
+
+
+def _chunk_size(chunk_size: int, steps: int | None, workers: int) -> int:
+    """The starts per chunk: ``chunk_size``, fewer if ``workers`` rollouts of that many would not fit in memory.
+
+    A rollout reserves ``STEP_BYTES`` per (start, fine step) of its chunk.  Chunks are streamed to disk and a
+    start's rewards do not depend on the chunk it is in (batch invariance), so a smaller chunk changes
+    nothing but the speed.  Raises InvalidArgument when not even one start per worker fits.
+    """
+    per_start = STEP_BYTES * max(steps or 1, 1)
+    check_memory(per_start * workers, f"a trajectory of {steps or 1:,} fine steps on each of {workers} workers",
+                 "ask for a shorter horizon, or fewer --jobs")
+    avail = available_memory()
+    fit = chunk_size if avail is None else max(1, avail // (2 * per_start * workers))  # half: room to spare
+    return int(min(chunk_size, fit))
 
 
 def _cached(out: Path, spec: dict, force: bool) -> TrajectorySet | None:
@@ -212,7 +264,8 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
     steps = cls.trajectory_steps(horizon, **env_kwargs)  # ... and on a bad horizon
     spec = collection_spec(env_id, policy, n_starts, seed0=seed0, horizon=horizon, env_kwargs=env_kwargs)
     engine = engine or cls.default_engine
-    chunk_size = chunk_size or cls.default_chunk_size
+    workers = 1 if engine == "serial" else (n_jobs or default_jobs())
+    chunk_size = _chunk_size(chunk_size or cls.default_chunk_size, steps, workers)
     seeds = np.arange(seed0, seed0 + n_starts, dtype=np.int64)
     chunks = [seeds[i:i + chunk_size] for i in range(0, n_starts, chunk_size)]
     partial = None
@@ -225,6 +278,8 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
     jobs = [(env_id, policy, c.tolist(), horizon, env_kwargs,
              None if partial is None else str(partial / f"chunk-{k:05d}-{chunk_size}.npz"))
             for k, c in enumerate(chunks)]
+    if partial is not None:
+        _drop_damaged_chunks(jobs, partial)
     try:
         if engine == "serial":
             results = _serial_with_steps(jobs, steps, f"collect {env_id}", progress)
@@ -247,6 +302,8 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
                   dtype=dtype, overwrite=True)
         remove_own(partial, "partial", keep_foreign=True)
         return TrajectorySet.load(out)
+    check_memory(int(offsets[-1]) * np.dtype(dtype).itemsize, f"the {int(offsets[-1]):,} rewards collected",
+                 "collect into a directory (out=...), which streams them to disk")
     rewards = np.empty(int(offsets[-1]), dtype=dtype)  # filled chunk by chunk, each freed once copied
     for k, res in enumerate(results):
         lo, hi = offsets[k * chunk_size], offsets[min((k + 1) * chunk_size, n_starts)]

@@ -18,12 +18,21 @@ carry no reset seeds); ``meta["source"]`` names the file.
 
 from __future__ import annotations
 
+import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from .errors import DataError, InvalidArgument
+from .memory import check_memory
 from .trajectories import TrajectorySet
+
+
+def _check_declared(path: Path, nbytes: float, what: str) -> None:
+    """Refuse a file whose declared contents (``nbytes`` as read) would not fit in memory three times over
+    (the arrays, their float64 copy, the set), before reading it: a small compressed file can declare
+    terabytes."""
+    check_memory(3 * nbytes, f"{str(path)!r} ({what})", "split the file into smaller ones")
 
 
 def _finite(rewards: np.ndarray, where: str) -> None:
@@ -59,6 +68,12 @@ def _from_npy(path: Path) -> tuple[list[np.ndarray], float | None]:
 
 def _from_npz(path: Path) -> tuple[list[np.ndarray], float | None]:
     try:
+        with zipfile.ZipFile(path) as zf:
+            size = sum(i.file_size for i in zf.infolist())
+    except (OSError, zipfile.BadZipFile) as e:
+        raise DataError(f"cannot read {str(path)!r}: {e}") from None
+    _check_declared(path, size, f"{size:,} bytes of arrays once decompressed")
+    try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
     except Exception as e:
@@ -93,6 +108,14 @@ def _from_npz(path: Path) -> tuple[list[np.ndarray], float | None]:
 def _from_long(path: Path) -> tuple[list[np.ndarray], float | None]:
     import pandas as pd
 
+    if path.suffix == ".parquet":
+        import pyarrow.parquet as pq
+
+        try:
+            md = pq.ParquetFile(path).metadata
+        except Exception as e:
+            raise DataError(f"cannot read {str(path)!r}: {e}") from None
+        _check_declared(path, 16 * md.num_rows * max(md.num_columns, 1), f"{md.num_rows:,} rows")
     try:
         df = pd.read_parquet(path) if path.suffix == ".parquet" else pd.read_csv(path)
     except Exception as e:

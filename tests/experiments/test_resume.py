@@ -236,3 +236,77 @@ def test_a_part_is_reused_only_on_the_data_it_was_computed_on(tmp_path):
     assert not _part_done(part, {**item, "data": str(tmp_path / "b"), "data_digest": data_digest(b)})
     pd.read_parquet(part).to_parquet(part, index=False)  # a part written before digests were recorded
     assert _part_done(part, {**item, "data_digest": data_digest(b)})  # judged by its true value alone
+
+
+def _interrupted_after_two_chunks(kw, out, monkeypatch):
+    """Collect ``kw`` into ``out`` until the third chunk, as a crash would leave it: two finished chunks."""
+    from mcquad.envs.classic import CartPoleEnv
+
+    real, calls = CartPoleEnv.rollout_batch.__func__, []
+
+    def crashing(cls, seeds, *a, **k):
+        calls.append(list(seeds))
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        return real(cls, seeds, *a, **k)
+
+    monkeypatch.setattr(CartPoleEnv, "rollout_batch", classmethod(crashing))
+    with pytest.raises(KeyboardInterrupt):
+        collect(**kw, out=out)
+    monkeypatch.undo()
+
+
+@pytest.mark.parametrize("damage", ["truncated", "flipped byte", "emptied", "other lengths", "nan reward"])
+def test_a_damaged_chunk_is_discarded_with_a_notice_and_recollected(tmp_path, monkeypatch, capsys, damage):
+    """A damaged finished chunk in OUT.partial (a disk error, a kill the rename did not cover, an edit) is
+    deleted with one line naming it and collected again: the set equals an uninterrupted collection, and a
+    file of the user's in OUT.partial is left where it was."""
+    kw = dict(env_id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=6, env_kwargs={"refine": 2},
+              chunk_size=2, engine="serial", progress=False)
+    full = collect(**kw)
+    out, partial = tmp_path / "set", tmp_path / "set.partial"
+    _interrupted_after_two_chunks(kw, out, monkeypatch)
+    chunk = partial / "chunk-00001-2.npz"
+    data = chunk.read_bytes()
+    if damage == "truncated":
+        chunk.write_bytes(data[: len(data) // 2])
+    elif damage == "flipped byte":
+        i = data.index(b"rewards.npy") + 200  # inside the rewards' stored bytes: the zip CRC catches it
+        chunk.write_bytes(data[:i] + bytes([data[i] ^ 0xFF]) + data[i + 1:])
+    elif damage == "emptied":
+        chunk.write_bytes(b"")
+    else:
+        with np.load(chunk) as z:
+            lengths, rewards = z["lengths"], z["rewards"].copy()
+        if damage == "other lengths":
+            lengths = lengths[:1]
+        else:
+            rewards[3] = np.nan
+        np.savez(chunk, lengths=lengths, rewards=rewards)
+    (partial / "notes.txt").write_text("mine")
+    capsys.readouterr()
+    resumed = collect(**kw, out=out)
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "discarded the damaged chunk 'chunk-00001-2.npz'" in err, err
+    assert resumed.rewards.tobytes() == full.rewards.tobytes()
+    assert np.array_equal(resumed.offsets, full.offsets)
+    assert (partial / "notes.txt").read_text() == "mine" and not (partial / "chunk-00000-2.npz").exists()
+
+
+def test_a_chunk_that_would_not_fit_in_memory_is_collected_in_smaller_ones(tmp_path, monkeypatch):
+    """A long horizon is streamed in chunks sized to the memory (a start's rewards do not depend on its chunk),
+    bit for bit the set of the default chunks; one trajectory per worker that does not fit is one line."""
+    from mcquad import memory
+    from mcquad.collect import STEP_BYTES
+    from mcquad.errors import InvalidArgument
+
+    kw = dict(env_id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=5, env_kwargs={"refine": 2},
+              horizon=400, engine="serial", progress=False)
+    full = collect(**kw)
+    monkeypatch.setattr(memory, "available_memory", lambda: 2 * 2 * STEP_BYTES * 400)  # two starts per chunk
+    small = collect(**kw, out=tmp_path / "set")
+    assert small.rewards.tobytes() == full.rewards.tobytes() and np.array_equal(small.offsets, full.offsets)
+    monkeypatch.setattr(memory, "available_memory", lambda: 10**6)
+    with pytest.raises(InvalidArgument, match=r"a trajectory of 1,000,000,000 fine steps .* needs about 22\.4 GB"):
+        collect(**{**kw, "horizon": 10**9}, out=tmp_path / "big")
+    assert not (tmp_path / "big").exists() and not (tmp_path / "big.partial").exists()

@@ -13,7 +13,6 @@ from .common import INT64_MAX, add_engine_args, add_output_args, check_engine_ar
 from .helptext import method_names, method_parameters, one_of, rule_names
 
 
-
 def register(sub) -> None:
     p = sub.add_parser("collect", help="collect reward trajectories into a TrajectorySet",
                        description="Collect S reward trajectories of a policy, "

@@ -142,7 +142,8 @@ ENV_KEYS = {
     "label": _NAME, "policy": schema.string(), "n_starts": _N_STARTS,
     "budget_base": schema.integer(min=1, max=MAX_BUDGET), "env_kwargs": schema.table(), "seed0": _SEED0,
     "horizon": schema.integer(min=1, max=MAX_HORIZON),
-    "smoothing_degree": schema.integer(min=1, max=MAX_DEGREE), "reward_noise": schema.number(min=0.0), "truth": schema.choice(TRUTHS),
+    "smoothing_degree": schema.integer(min=1, max=MAX_DEGREE), "reward_noise": schema.number(min=0.0),
+    "truth": schema.choice(TRUTHS),
     "smooth_rewards": schema.boolean(),
     "paper_h_hat": schema.list_of(schema.number(min=0.0, to_float=False)),
     "paper_true_value": schema.number(to_float=False),
@@ -152,7 +153,8 @@ _ENV_REQUIRED = ("id", "policy", "n_starts", "budget_base")
 
 TOP_KEYS = {
     "name": _NAME, "title": schema.string(), "seed": schema.integer(min=0),
-    "trials": schema.integer(min=1, max=MAX_TRIALS), "budget_multipliers": schema.list_of(_POSITIVE), "gamma": schema.number(min=0.0, max=1.0, min_open=True),
+    "trials": schema.integer(min=1, max=MAX_TRIALS), "budget_multipliers": schema.list_of(_POSITIVE),
+    "gamma": schema.number(min=0.0, max=1.0, min_open=True),
     "report": schema.choice(REPORTS), "skip_missing_policies": schema.boolean(),
     "paper_tolerances": schema.list_of(schema.number(min=0.0, to_float=False)),
     "env": schema.list_of(schema.table()), "method": schema.list_of(schema.table()), "quick": schema.table(),
