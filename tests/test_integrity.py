@@ -527,6 +527,28 @@ def test_plot_writes_only_into_a_marked_sweep_and_never_over_a_users_file(run_a,
     assert main(["plot", str(out), "--quiet"]) == 0 and main(["plot", str(out), "--quiet"]) == 0  # its own: rewritten
 
 
+@pytest.mark.parametrize("edit, says", [
+    ({"name": "../evil"}, "'name': '../evil' cannot be a file name"),
+    ({"name": "/tmp/evil"}, "'name': '/tmp/evil' cannot be a file name"),
+    ({"name": None}, "'name' is missing or not a str"),
+    ({"envs": None}, "'envs' is missing or not a dict"),
+    ({"envs": {"CartPole": {}}}, "lacks 'n_starts'"),
+    ({"report": "../x"}, "is not one mcquad writes"),
+    ({"seconds": {}}, "'seconds' needs numbers"),
+])
+def test_plot_of_a_hand_edited_manifest_is_one_line_and_writes_nothing_outside(run_a, tmp_path, capsys, edit, says):
+    """A manifest's name becomes a figure's file name: a hand-edited one cannot lead outside the output, and a
+    missing or mistyped key is one line, never a traceback."""
+    out = _copy_run(run_a, tmp_path)
+    manifest = json.loads((out / "manifest.json").read_text())
+    (out / "manifest.json").write_text(json.dumps({**manifest, **edit}))
+    before = _tree(tmp_path)
+    assert main(["plot", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err, err
+    assert _tree(tmp_path) == before and not list(Path("/tmp").glob("evil.*"))
+
+
 @pytest.mark.parametrize("content", [b"my notes", b"mcquad lock\nand more"])
 def test_a_lock_file_mcquad_did_not_write_is_left_alone(tmp_path, capsys, content):
     lock_file = tmp_path / ".set.mcquad-lock"

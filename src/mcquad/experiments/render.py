@@ -15,10 +15,11 @@ from pathlib import Path
 import pandas as pd
 
 from .. import plotting
-from ..errors import DataError, OutputExists
-from ..outputs import kind_of, record, recorded
+from ..errors import DataError, InvalidArgument, OutputExists
+from ..outputs import inside, kind_of, record, recorded
 from . import figures, stats, tables
 from .methods import get_method
+from .spec import REPORTS
 
 
 @dataclass(frozen=True)
@@ -64,9 +65,41 @@ def load_run(out) -> tuple[pd.DataFrame, dict]:
     if not (out / "results.parquet").is_file() or not (out / "manifest.json").is_file():
         raise DataError(f"{str(out)!r} holds no finished sweep (results.parquet and manifest.json)")
     try:
-        return pd.read_parquet(out / "results.parquet"), json.loads((out / "manifest.json").read_text())
+        df, manifest = pd.read_parquet(out / "results.parquet"), json.loads((out / "manifest.json").read_text())
     except (OSError, ValueError) as e:
         raise DataError(f"cannot read the sweep in {str(out)!r}: {e}") from None
+    _check_manifest(manifest, out / "manifest.json")
+    missing = [c for c in MINIMAL_COLUMNS if c not in df.columns]
+    if missing:
+        raise DataError(f"{str(out / 'results.parquet')!r} lacks the columns {', '.join(missing)}")
+    return df, manifest
+
+
+# what a report reads of a run: the manifest's keys with their types, the results' columns
+MANIFEST_KEYS = {"name": str, "envs": dict, "versions": dict, "seconds": dict}
+MINIMAL_COLUMNS = ("env", "method", "method_name", "param", "budget", "estimate", "true_value", "abs_error",
+                   "feasible")
+
+
+def _check_manifest(manifest, path: Path) -> None:
+    """Refuse a manifest that lacks a key a report reads, holds one of the wrong type, or whose ``name``
+    (a figure's file name) or ``report`` could not be mcquad's: a hand-edited manifest is one line, never
+    a traceback or a figure written outside the output."""
+    if not isinstance(manifest, dict):
+        raise DataError(f"{str(path)!r} is not a JSON object")
+    for key, kind in MANIFEST_KEYS.items():
+        if not isinstance(manifest.get(key), kind):
+            raise DataError(f"{str(path)!r}: {key!r} is missing or not a {kind.__name__} "
+                            f"(got {manifest.get(key)!r:.60})")
+    try:
+        inside(path.parent, manifest["name"])
+    except InvalidArgument as e:
+        raise DataError(f"{str(path)!r}: 'name': {e}") from None
+    if "/" in manifest["name"] or manifest.get("report", "sweep") not in REPORTS:
+        raise DataError(f"{str(path)!r}: 'name' {manifest['name']!r} or 'report' {manifest.get('report')!r} "
+                        "is not one mcquad writes")
+    if not all(isinstance(manifest["seconds"].get(k), (int, float)) for k in ("data", "sweep")):
+        raise DataError(f"{str(path)!r}: 'seconds' needs numbers 'data' and 'sweep'")
 
 
 def _written(out: Path, figure_paths) -> dict:
@@ -85,15 +118,24 @@ def render(out, *, n_boot: int = 2000) -> dict:
     The files are recorded in the output's marker, so a run that replaces this
     one (``--force``) removes them too.
     """
-    _check_own(Path(out))
-    paths = _render(Path(out), n_boot)
+    names = _check_own(Path(out))
+    absent = [Path(out) / n for n in names if not (Path(out) / n).exists()]
+    try:
+        paths = _render(Path(out), n_boot)
+    except BaseException as e:  # what this call wrote is not left behind, unrecorded, to block the next plot
+        for p in absent:
+            p.unlink(missing_ok=True)
+        if isinstance(e, KeyError):  # a key inside the manifest's tables, or a column, not checked above
+            raise DataError(f"the sweep in {str(out)!r} lacks {e} in its manifest.json or results.parquet "
+                            "(hand-edited, or written by another mcquad)") from None
+        raise
     record(out, *paths["figure"], paths["report"], paths["summary"], *paths.get("tables", []))
     return paths
 
 
-def _check_own(out: Path) -> None:
+def _check_own(out: Path) -> list[str]:
     """Refuse to write into ``out`` unless mcquad's marker says it is a sweep, and to overwrite a file there
-    that mcquad did not record as its own (a ``report.md`` of the user's, say)."""
+    that mcquad did not record as its own (a ``report.md`` of the user's, say); returns the names plot writes."""
     if kind_of(out) != "sweep":
         raise OutputExists(f"{str(out)!r} is not a sweep output of mcquad's (no .mcquad marker saying so); "
                            "plot writes figures and report.md only into one")
@@ -101,10 +143,12 @@ def _check_own(out: Path) -> None:
     kind = manifest.get("report", "sweep")
     stem = "compare" if kind == "compare" else manifest.get("name") if kind == "sweep" else kind
     own = {p.name for p in recorded(out)}
-    for name in ("report.md", "summary.csv", "compare.csv", f"{stem}.png", f"{stem}.pdf"):
+    names = ["report.md", "summary.csv", "compare.csv", "coverage.csv", f"{stem}.png", f"{stem}.pdf"]
+    for name in names:
         if (out / name).exists() and name not in own:
             raise OutputExists(f"{str(out / name)!r} was not written by mcquad; plot does not overwrite it "
                                "(move it away)")
+    return names
 
 
 def _render(out: Path, n_boot: int) -> dict:
