@@ -180,3 +180,21 @@ def test_export_force_never_deletes_a_dataset_mcquad_did_not_write(cartpole, min
         minari_io.export_minari(cartpole, "mcquad/CartPole/mine-v0", force=True)
     (minari_root / "mcquad/CartPole/mine-v0" / "notes.txt").unlink()
     assert minari_io.export_minari(cartpole, "mcquad/CartPole/mine-v0", force=True).total_episodes == 5
+
+
+@pytest.mark.parametrize("edit", [{"dt": 1000.0}, {"seeds": [0, 1, 2, 3, 99]}, {"env_id": "other"},
+                                  {"reward_dtype": "float16"}])
+def test_a_hand_edited_export_fails_its_checksum_on_import(cartpole, tmp_path, minari_root, capsys, edit):
+    """mcquad's metadata of an exported dataset (dt, seeds, ...) is under a checksum with the rewards: an edited
+    dt would scale every value of the imported set, under checksums of its own."""
+    minari_io.export_minari(cartpole, DATASET)
+    path = minari_root / DATASET / "data" / "metadata.json"
+    raw = json.loads(path.read_text())
+    info = json.loads(raw["mcquad"]) if isinstance(raw["mcquad"], str) else raw["mcquad"]
+    info.update(edit)
+    raw["mcquad"] = json.dumps(info) if isinstance(raw["mcquad"], str) else info
+    path.write_text(json.dumps(raw))
+    assert main(["import-minari", DATASET, "--out", str(tmp_path / "set"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "fails its checksum" in err, err
+    assert not (tmp_path / "set").exists()

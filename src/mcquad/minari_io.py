@@ -20,13 +20,16 @@ given to Minari; the env is named in the metadata instead.  The dataset's
 metadata key ``"mcquad"`` holds ``format``, ``dt``, the time grid
 (``time_grid = {"start": 0.0, "step": dt, "unit": ...}``), ``env_id``,
 ``env_kwargs``, ``policy``, ``seeds`` and the whole TrajectorySet ``meta``, so
-:func:`import_minari` gives back the same rewards and metadata.  Datasets live
+:func:`import_minari` gives back the same rewards and metadata; its ``sha256`` covers
+that metadata and the rewards' bytes, so a dataset edited after export (a ``dt``, a
+seed, a reward) is refused on import.  Datasets live
 under ``MINARI_DATASETS_PATH`` (default ``~/.minari/datasets``), as Minari decides.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import os
 import re
@@ -41,7 +44,8 @@ from .outputs import check_replaceable, is_empty_dir
 from .trajectories import TrajectorySet
 
 META_KEY = "mcquad"
-MINARI_FORMAT = "mcquad.TrajectorySet/minari-1"
+MINARI_FORMAT = "mcquad.TrajectorySet/minari-2"  # minari-1: the same without the checksum
+_FORMATS = ("mcquad.TrajectorySet/minari-1", MINARI_FORMAT)
 _BATCH = 256
 _ID = re.compile(r"^(?:[\w.-]+/)?(?:[\w.-]+/)?[\w.-]+-v\d+$")
 
@@ -92,8 +96,17 @@ def _written_by_mcquad(path: Path, dataset_id: str) -> bool:
     if isinstance(info, str):
         with contextlib.suppress(ValueError):
             info = json.loads(info)
-    return (isinstance(info, dict) and info.get("format") == MINARI_FORMAT
+    return (isinstance(info, dict) and info.get("format") in _FORMATS
             and raw.get("dataset_id") == dataset_id)
+
+
+def _digest(info: dict, rewards: np.ndarray) -> str:
+    """sha256 of mcquad's metadata (its canonical JSON, less this digest) and of the rewards' bytes, so that
+    a hand-edited ``dt`` or reward is refused on import, as a set's own checksums refuse it."""
+    h = hashlib.sha256(json.dumps({k: v for k, v in info.items() if k != "sha256"}, sort_keys=True,
+                                  default=_json_default).encode())
+    h.update(np.ascontiguousarray(rewards).tobytes())
+    return h.hexdigest()
 
 
 def _time_unit(ts: TrajectorySet) -> str:
@@ -147,6 +160,7 @@ def export_minari(trajectories, dataset_id: str, *, force: bool = False, descrip
             "env_kwargs": meta.get("env_kwargs", {}), "policy": meta.get("policy"),
             "seeds": [int(x) for x in ts.seeds], "reward_dtype": str(ts.rewards.dtype),
             "meta": json.loads(json.dumps(meta, default=_json_default))}
+    info["sha256"] = _digest(info, ts.rewards)
     if os.path.lexists(path):  # checked above: mcquad's own export, replaced with force
         shutil.rmtree(path)
     try:
@@ -202,11 +216,18 @@ def import_minari(dataset_id: str, out=None, *, force: bool = False) -> Trajecto
         raise DataError(f"Minari dataset {dataset_id!r} has no episodes")
     info = raw.get(META_KEY)
     rewards = [np.asarray(ep.rewards) for ep in episodes]
-    if isinstance(info, dict) and info.get("format") == MINARI_FORMAT:
-        dtype = np.dtype(info["reward_dtype"])
-        seeds, dt, meta = info["seeds"], info["dt"], info["meta"]
-        if len(seeds) != len(rewards):
-            raise DataError(f"Minari dataset {dataset_id!r}: {len(rewards)} episodes but {len(seeds)} seeds")
+    if isinstance(info, dict) and info.get("format") in _FORMATS:
+        try:
+            dtype = np.dtype(info["reward_dtype"])
+            seeds, dt, meta = info["seeds"], info["dt"], info["meta"]
+        except (KeyError, TypeError) as e:
+            raise DataError(f"Minari dataset {dataset_id!r}: mcquad's metadata lacks {e}") from None
+        if info["format"] == MINARI_FORMAT and (
+                dtype.kind != "f" or info.get("sha256") != _digest(info, np.concatenate(rewards).astype(dtype))):
+            raise DataError(f"Minari dataset {dataset_id!r} fails its checksum: its rewards or mcquad's metadata "
+                            "(dt, seeds, ...) were changed after export")
+        if not isinstance(seeds, list) or len(seeds) != len(rewards):
+            raise DataError(f"Minari dataset {dataset_id!r}: {len(rewards)} episodes but seeds {seeds!r:.40}")
     else:
         dtype = np.result_type(*[r.dtype for r in rewards], np.float32)
         seeds = [int(getattr(ep, "seed", None) or i) for i, ep in enumerate(episodes)]

@@ -38,7 +38,7 @@ def _check_declared(path: Path, nbytes: float, what: str) -> None:
 def _finite(rewards: np.ndarray, where: str) -> None:
     bad = np.flatnonzero(~np.isfinite(rewards))
     if bad.size:
-        raise DataError(f"{where}: reward {int(bad[0])} is {rewards[bad[0]]!r}; every reward must be finite")
+        raise DataError(f"{where}: reward {int(bad[0])} is {float(rewards[bad[0]])!r}; every reward must be finite")
 
 
 def _from_npy(path: Path) -> tuple[list[np.ndarray], float | None]:
@@ -139,6 +139,7 @@ def _from_long(path: Path) -> tuple[list[np.ndarray], float | None]:
         raise DataError(f"{str(path)!r}: reward and {key} must be numbers ({e})") from None
     out, spacing = [], []
     for ep, idx in df.groupby("episode", sort=True).indices.items():
+        ep = ep.item() if isinstance(ep, np.generic) else ep  # named as written: 0, not np.int64(0)
         k = idx[np.argsort(order[idx], kind="stable")]
         x = order[k]
         if key == "step":
