@@ -652,3 +652,24 @@ def test_the_partial_spec_is_written_atomically(tmp_path, monkeypatch):
         C._partial_dir(out, spec)
     monkeypatch.undo()
     assert json.loads((tmp_path / "set.partial" / "spec.json").read_text()) == spec  # the old stamp, whole
+
+
+@pytest.mark.parametrize("command", ["collect", "import-rewards", "sweep"])
+def test_a_symlinked_output_is_refused_and_neither_it_nor_its_target_changes(run_a, specs, tmp_path, capsys,
+                                                                             command):
+    """An --out that is a link (to an mcquad set or sweep, here) is the user's: with --force it used to be
+    replaced by a new directory (collect, import-rewards) or written through (sweep)."""
+    target = _copy_run(run_a, tmp_path) if command == "sweep" else tmp_path / "set"
+    if command != "sweep":
+        collect(**SMALL, out=target)
+    link = tmp_path / "link"
+    link.symlink_to(target)
+    (tmp_path / "r.csv").write_text("episode,step,reward\n0,0,1\n0,1,2\n")
+    argv = {"collect": COLLECT_ARGV + [str(link)],
+            "import-rewards": ["import-rewards", str(tmp_path / "r.csv"), "--quiet", "--out", str(link)],
+            "sweep": ["sweep", str(specs[1]), "--engine", "serial", "--quiet", "--out", str(link)]}[command]
+    before = _tree(target)
+    assert main(argv + ["--force"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "is a symbolic link" in err, err
+    assert link.is_symlink() and _tree(target) == before

@@ -222,10 +222,19 @@ def check_target(out, what: str = "output") -> Path:
     return p
 
 
+def refuse_link(path) -> None:
+    """Raise :class:`OutputExists` if output ``path`` is a symbolic link: the link is the user's, whatever it
+    points to, so mcquad neither replaces it nor writes through it."""
+    if os.path.islink(path):
+        raise OutputExists(f"output {str(path)!r} is a symbolic link (to {os.readlink(path)!r}); mcquad writes "
+                           "only into directories, never over or through a link (give the directory itself)")
+
+
 def check_owned(path, kind: str) -> None:
     """Raise :class:`OutputExists` unless ``path`` is absent, an empty directory, or marked mcquad's ``kind``
     (and :class:`InvalidArgument` if it is below a file, see :func:`check_target`)."""
     p = check_target(path)
+    refuse_link(p)
     if not os.path.lexists(p) or is_empty_dir(p) or kind_of(p) == kind:
         return
     kind_found = kind_of(p)

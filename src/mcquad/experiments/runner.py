@@ -45,6 +45,7 @@ from ..outputs import (
     record,
     recorded,
     records_own_files,
+    refuse_link,
 )
 from ..provenance import git_revision  # noqa: F401  (re-exported: the manifest's revision)
 from ..trajectories import TrajectorySet, package_versions
@@ -331,6 +332,7 @@ def _claim(out: Path, run: dict, force: bool) -> None:
     and the figures and reports it recorded, and keeps the data cache.  A
     non-empty directory mcquad did not write is refused whatever ``force``.
     """
+    refuse_link(out)
     kind = kind_of(out)
     if kind is None and not is_empty_dir(out):
         raise OutputExists(f"output {str(out)!r} is not empty and holds no mcquad run; a sweep writes "
