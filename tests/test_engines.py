@@ -383,3 +383,15 @@ def test_no_worker_outlives_a_run_killed_while_its_pool_starts(tmp_path):
                 os.kill(k, signal.SIGKILL)
             except ProcessLookupError:
                 pass
+
+
+def test_more_local_workers_than_memory_holds_are_refused_before_starting(monkeypatch):
+    """--jobs 4096 on a small machine started thousands of processes of ~200 MB each."""
+    from mcquad import memory
+    from mcquad.engines import run_jobs
+    from mcquad.errors import InvalidArgument
+
+    monkeypatch.setattr(memory, "available_memory", lambda: 2**30)  # 1 GB to spare
+    with pytest.raises(InvalidArgument, match=r"64 worker processes \(--jobs 4,096\) needs about 12\.5 GB"):
+        run_jobs(abs, list(range(-64, 0)), engine="joblib", n_jobs=4096, progress=False)
+    assert run_jobs(abs, [-1, -2], engine="joblib", n_jobs=2, progress=False) == [1, 2]

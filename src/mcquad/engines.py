@@ -14,9 +14,11 @@ import sys
 from collections.abc import Callable, Sequence
 
 from .errors import InvalidArgument
+from .memory import check_memory
 from .progress import progress_bar
 
 ENGINES = ("serial", "joblib", "dask", "ray")
+WORKER_BYTES = 200 * 2**20  # what a local worker process holds once it has imported mcquad and NumPy
 
 
 def default_jobs() -> int:
@@ -102,13 +104,16 @@ def run_jobs(fn: Callable, items: Sequence, *, engine: str = "joblib", n_jobs: i
     if engine == "joblib":
         from joblib import Parallel, delayed, parallel_config
 
+        workers = min(n_jobs, len(items))
+        check_memory(WORKER_BYTES * workers, f"{workers:,} worker processes (--jobs {n_jobs:,})",
+                     "ask for fewer --jobs")
         out = [None] * len(items)
         parent = os.getpid()
         # Each worker arms its parent-death signal as it starts (the pool's initializer), not only when
         # it receives a job: a run killed while its pool starts leaves no worker behind either.
         with progress_bar(len(items), desc, progress) as bar, \
                 parallel_config(backend="loky", initializer=_worker_start, initargs=(parent,)):
-            par = Parallel(n_jobs=min(n_jobs, len(items)), return_as="generator")
+            par = Parallel(n_jobs=workers, return_as="generator")
             for i, res in enumerate(par(delayed(_guarded)(fn, parent, it) for it in items)):
                 out[i] = res
                 bar.update()
