@@ -169,11 +169,11 @@ def test_env_reward_and_reward_fn_give_the_same_estimate(method):
     assert a.points_used == b.points_used - b.points_dropped
 
 
-def test_auto_reports_its_choice_and_bias():
-    res = evaluate("Pendulum-v1", pd_policy, budget=2000, horizon=H, seed=0)
+def test_auto_reports_its_choice_and_the_probes_bias():
+    res = evaluate("Pendulum-v1", pd_policy, budget=4000, horizon=H, seed=0)
     assert res.requested == "auto" and res.method in METHODS and res.method != "auto"
     assert np.isfinite(res.param) and np.isfinite(res.bias_estimate) and res.bias_se >= 0
-    assert res.points_used <= 2000 and res.n_trajectories > 8
+    assert res.interval == "total" and res.points_used <= 4000 and res.n_trajectories > 8
 
 
 def test_single_observation_policy_and_factory_env():

@@ -87,7 +87,7 @@ def test_envs_are_built_once():
         made.append(1)
         return gymnasium.make("Pendulum-v1", max_episode_steps=20)
 
-    res = evaluate(make, pd, budget=20 * 100, seed=0, **EVERY)
+    res = evaluate(make, pd, budget=20 * 100, seed=0, interval="mc", **EVERY)  # no probe trajectories
     assert res.n_trajectories == 100
     # a first chunk of 16, then the 84 the rest of the budget buys: the larger chunk's Envs serve
     # both, plus the one that reads the env's dt

@@ -23,24 +23,32 @@ come with the simulation) a trajectory's cost is known before it is charged, so 
 does not fit costs nothing (pilots of ``auto`` and ``shared`` are charged what they observed either
 way); the estimate is the same as with a ``fn`` returning the env's rewards.
 
-**Interval.**  ``[ci_low, ci_high]`` is the Student-t interval ``mean ± t_{(1+c)/2, M-1} s/√M``
-over the M per-trajectory estimates, treated as i.i.d.  It covers the sampling error of the
-Monte-Carlo mean only: the quadrature's own bias (observing a trajectory at some points, not
-all) is not in it.  ``method="auto"`` estimates that bias from its pilot and reports it
-(``bias_estimate``, ``bias_se``); for a biased method at a large budget the interval can be
-narrower than the bias.
+**Interval.**  With ``interval="total"`` (the default) ``[ci_low, ci_high]`` holds the
+Monte-Carlo and the quadrature error, by the one interval of :func:`mcquad.estimator.interval`:
+a *bias probe* observes the first 16 trajectories (after auto's or shared's pilot) both by the
+method and by a finer reference level (global adaptive within ``max(257, 8 n̄)`` points, the whole
+trajectory where that reaches it; :func:`mcquad.estimator.reference_points`) on the same reward
+source, so each step is read once; the method's returns on them enter the estimate like any
+other, the reference's further points are charged to the budget (``probe_points``).  Their mean
+difference ``b̂`` (standard error ``s_b``) estimates the bias, and the interval is
+``V̂ ± (|b̂| + t_ν sqrt(s²/M + s_b²) + ρ)``, ``ρ`` a bound on the reference's own bias.  When the
+reference would take more than a quarter of the budget, the interval is the Monte-Carlo one
+(``interval="mc"``, with ``interval_note`` saying so and the budget that would afford the probe).
+``interval="mc"``: the Student-t interval ``mean ± t_{(1+c)/2, M-1} s/√M`` of the sampling error
+alone, which at few points per trajectory can exclude the value in nearly every run.
 """
 
 from __future__ import annotations
 
 import contextlib
 import math
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
 from . import quadrature as quad
 from .errors import BudgetExhausted, InvalidArgument, McquadError, checked_reward
+from .estimator import PROBES
 from .policies.loaders import policy_name
 from .progress import progress_bar
 
@@ -67,7 +75,14 @@ class Evaluation:
     """The result of :func:`evaluate`.
 
     value : the estimate V̂, the mean of ``estimates`` (NaN when no trajectory fit the budget).
-    ci_low, ci_high : the Student-t interval at ``confidence`` over ``estimates`` (NaN when M < 2).
+    ci_low, ci_high : the interval at ``confidence`` (NaN when M < 2): with ``interval="total"``
+        the Monte-Carlo and the quadrature error, else the Student-t interval over ``estimates``.
+    interval : ``"total"`` or ``"mc"`` (what ``ci_low``/``ci_high`` hold; ``"mc"`` with a note when
+        the budget could not afford the bias probe: ``interval_note``).
+    mc_half_width : the Monte-Carlo part ``t s / sqrt(M)``; quad_term : what the quadrature adds.
+    bias_estimate, bias_se : the bias probe's estimate of the estimate's bias and its standard
+        error; residual : the bound on the reference level's own bias; probe_points : the points
+        the reference level read on the probe trajectories (within ``points_used``; 0 without a probe).
     n_trajectories : M, trajectories in the estimate.
     points_used : observations charged (<= budget): the estimate's, the pilot's, and those of a
         dropped trajectory (``points_dropped``); with ``reward=fn``, the evaluations of ``fn``.
@@ -76,8 +91,6 @@ class Evaluation:
     estimates : (M,) per-trajectory return estimates; n_points : (M,) points each observed;
     seeds : (M,) their reset seeds.
     requested : the method asked for (``"auto"`` or the same as ``method``).
-    bias_estimate, bias_se : auto's estimate of the chosen method's bias per trajectory, and its
-        standard error (None for other methods).
     """
 
     value: float
@@ -93,11 +106,16 @@ class Evaluation:
     seeds: np.ndarray = field(repr=False)
     budget: int = 0
     confidence: float = 0.95
-    interval: str = "student-t"
-    points_dropped: int = 0
-    requested: str = ""
+    interval: str = "mc"
+    interval_note: str = ""
+    mc_half_width: float = math.nan
+    quad_term: float = 0.0
     bias_estimate: float | None = None
     bias_se: float | None = None
+    residual: float | None = None
+    probe_points: int = 0
+    points_dropped: int = 0
+    requested: str = ""
     dt: float = 1.0
     gamma: float = 1.0
     env: str = ""
@@ -129,17 +147,6 @@ def _jsonable(v):
         return v
     except (TypeError, ValueError):
         return repr(v)
-
-
-def student_t_interval(estimates, confidence: float) -> tuple[float, float]:
-    """``mean ± t s / sqrt(M)`` over (M,) estimates; (NaN, NaN) when M < 2."""
-    from scipy import stats
-
-    x = np.asarray(estimates, np.float64)
-    if len(x) < 2:
-        return math.nan, math.nan
-    half = stats.t.ppf((1 + confidence) / 2, len(x) - 1) * x.std(ddof=1) / math.sqrt(len(x))
-    return float(x.mean() - half), float(x.mean() + half)
 
 
 # -- samplers ----------------------------------------------------------------------------------
@@ -299,11 +306,14 @@ def _finisher(value_kind: str, gamma: float):
     return finish
 
 
-def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma, finish):
+def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma, finish, limit=None,
+           episodes=None):
     """Observe trajectories until the budget rule stops: ``(estimates, n_points, seeds, dropped points)``.
 
     Trajectories go to the sampler in batches whose most possible points fit in what is left, so
     a batch never runs out; a single trajectory that might not fit is attempted alone (capped).
+    ``limit``: at most this many trajectories; ``episodes``: a list that receives the episodes of
+    the trajectories kept in the estimate.
     """
     est: list[float] = []
     pts: list[int] = []
@@ -311,10 +321,10 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma, 
     cache: dict = {}
     kw = dict(dt=dt, gamma=gamma, options=options)
     bounds = [0, 0]  # sum and count of the bounds seen: how many more trajectories the rest may buy
-    while remaining > 0:
+    while remaining > 0 and (limit is None or len(est) < limit):
         batch: list = []
         room = remaining
-        while True:
+        while limit is None or len(est) + len(batch) < limit:
             if bounds[1]:  # simulate about what the budget can still buy, not more
                 stream.chunk = int(np.clip(math.ceil(room * bounds[1] / max(bounds[0], 1)), 1, 256))
             elif stream.longest:  # none seen yet: what it buys if every episode runs to the limit
@@ -343,11 +353,85 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma, 
         if n.sum() > remaining:  # the env's rewards: the cost is known before it is charged
             return est, pts, seeds, 0
         est += finish(v, n, src).tolist()
+        if episodes is not None:
+            episodes += [ep for _, ep in batch]
         stream.charge(int(n.sum()))
         pts += n.tolist()
         seeds += [s for s, _ in batch]
         remaining -= int(n.sum())
     return est, pts, seeds, 0
+
+
+# -- the bias probe (interval="total") -----------------------------------------------------------
+
+PROBE_SHARE = 0.25  # the most of the budget the bias probe's reference level may take
+
+
+@dataclass
+class _ProbeObs:
+    """What the probe trajectories gave: per probe trajectory (P,) the method's return, the
+    reference's, the reference's residual (reference minus the same at half its points, 0 where it
+    observed the whole trajectory) and the pilot level's return (auto, shared: NaN until set)."""
+
+    method: np.ndarray
+    reference: np.ndarray
+    residual: np.ndarray
+    points: int
+    source: object = None
+    pilot: np.ndarray | None = None
+
+
+def _bias_probe(stream: _Stream, base, param, options, remaining: int, budget: int, *, dt, gamma, finish,
+                n_probes: int):
+    """The bias probe: the next ``n_probes`` trajectories, taken by the budget rule as any others
+    (:func:`_spend`; their returns enter the estimate), then observed again by the reference level
+    of :func:`mcquad.estimator.reference_points` on a reward source of their own (global adaptive
+    within ``R`` points, and within ``R/2`` for its residual, which reads a subset of the same).
+
+    Returns ``(probe observations or None, estimates, n_points, seeds, points dropped, note)``:
+    None with a note when fewer than ``n_probes`` trajectories fit, or when the reference would take
+    more than ``PROBE_SHARE`` of the budget or more than is left."""
+    from .estimator import reference_points
+
+    episodes: list = []
+    est, pts, seeds, dropped = _spend(stream, base, param, options, remaining, dt=dt, gamma=gamma, finish=finish,
+                                      limit=n_probes, episodes=episodes)
+    spent = sum(pts) + dropped
+    if len(est) < n_probes:
+        return None, est, pts, seeds, dropped, "the budget ran out before the bias probe's trajectories"
+    lengths = np.array([len(ep) for ep in episodes], np.int64)
+    R = reference_points(float(np.mean(pts)), int(lengths.max()))
+    need = int(np.minimum(lengths, R).sum())
+    if need > min(remaining - spent, int(PROBE_SHARE * budget)):
+        note = (f"the budget cannot afford the bias probe of interval='total' (about {need:,} points on "
+                f"{n_probes} trajectories, {PROBE_SHARE:.0%} of the budget at most): the interval is "
+                f"the Monte-Carlo one; a budget of about {int(need / PROBE_SHARE):,} affords it")
+        return None, est, pts, seeds, dropped, note
+    src = stream.source(episodes, need, lazy=True)
+    g, gn = quad.global_adaptive_many(src, max_points=R, dt=dt, gamma=gamma)
+    whole = np.asarray(gn) >= lengths
+    if whole.any():  # every step read: the fine-grid return itself
+        g = np.where(whole, quad.full_many(src, dt=dt, gamma=gamma), g)
+    ref = np.asarray(finish(g, gn, src), np.float64)
+    gh, ghn = quad.global_adaptive_many(src, max_points=max(2, (R + 1) // 2), dt=dt, gamma=gamma)
+    residual = np.where(whole, 0.0, ref - np.asarray(finish(gh, ghn, src), np.float64))
+    obs = _ProbeObs(np.asarray(est, np.float64), ref, residual, int(src.n_evaluations), src)
+    return obs, est, pts, seeds, dropped, ""
+
+
+def _probe_result(obs: _ProbeObs | None, n_method: int, n_pilot: int, confidence: float):
+    """The :class:`mcquad.estimator.Probe` of an evaluation whose estimate averages ``n_pilot``
+    pilot returns (auto's, shared's) and ``n_method`` returns of the method: the errors are those
+    of the same mixture, ``(n_pilot (pilot - ref) + n_method (method - ref)) / (n_pilot + n_method)``."""
+    from .estimator import probe_of
+
+    if obs is None:
+        return None
+    e = obs.method - obs.reference
+    if n_pilot and obs.pilot is not None:
+        w = n_pilot / (n_pilot + n_method)
+        e = w * (obs.pilot - obs.reference) + (1 - w) * e
+    return probe_of(e, obs.residual, obs.points, confidence=confidence)
 
 
 # -- auto ----------------------------------------------------------------------------------------
@@ -493,6 +577,7 @@ def evaluate(
     options: dict | None = None,
     batched: bool | None = None,
     deterministic: bool = True,
+    interval: str = "total",
     progress: bool = False,
 ) -> Evaluation:
     """Estimate the value of ``policy`` in ``env`` from at most ``budget`` reward observations.
@@ -519,7 +604,11 @@ def evaluate(
         it scales the integral only (and the time ``t`` a policy receives).
     seed : trajectory m starts from ``reset(seed=seed + m)``; None (default) draws a fresh seed,
         reported as ``Evaluation.seed``, so that passing it again reproduces the result.
-    confidence : level of the Student-t interval.
+    confidence : the interval's nominal coverage.
+    interval : ``"total"`` (default): the interval holds the Monte-Carlo and the quadrature error
+        (a bias probe of 16 trajectories observed also by a finer reference level, charged to the
+        budget; see the module docstring); ``"mc"``: the Student-t interval of the Monte-Carlo
+        error alone.
     env_kwargs : keyword arguments of the env (``gymnasium.make(id, **env_kwargs)``).
     horizon : at most this many steps per trajectory (default: the env's own limit).
     options : extra options of the sampler (e.g. ``{"min_step": 2}`` for causal).
@@ -537,6 +626,8 @@ def evaluate(
         res.value, (res.ci_low, res.ci_high), res.value_kind   # a return, as a Gymnasium loop sums it
     """
     _check(budget, gamma, confidence, seed, value)
+    if interval not in ("total", "mc"):
+        raise InvalidArgument(f"interval must be 'total' or 'mc', got {interval!r}")
     if seed is None:
         seed = fresh_seed()
     seed = int(seed)
@@ -595,7 +686,7 @@ def evaluate(
             version=__version__,
         )
         spent, extra_est, extra_pts, extra_seeds = 0, [], [], []
-        bias = bias_se = None
+        pilot_points = None  # auto's and shared's pilot level, which their estimate averages too
         if method == "auto":
             f = 0.2 if param is None else float(param)
             if not 0 < f < 1:
@@ -605,11 +696,12 @@ def evaluate(
             stream.charge(spent)
             if chosen is None:
                 return _result([], [], [], spent, "auto", f, spent, common)
-            family, param, keep, bias, bias_se, pvals, pcounts, pseeds = chosen
+            family, param, keep, _, _, pvals, pcounts, pseeds = chosen
             method = family
             pname, base, opts = METHODS[family]
             if keep:
                 extra_est, extra_pts, extra_seeds = pvals, pcounts, pseeds
+                pilot_points = (max(pcounts), {})
         sampler_param = param
         if method == "shared":
             base, sampler_param, spent, extra_est, extra_pts, extra_seeds = _shared(
@@ -618,12 +710,29 @@ def evaluate(
             stream.charge(spent)
             if base is None:
                 return _result([], [], [], spent, "shared", param, spent, common)
+            pilot_points = (2 * int(param), opts)
+        n_pilot = len(extra_est)
+        obs, note, p_dropped = None, "", 0
+        if interval == "total":
+            obs, p_est, p_pts, p_seeds, p_dropped, note = _bias_probe(
+                stream, base, sampler_param, opts, int(budget) - spent, int(budget), dt=sdt, gamma=float(gamma),
+                finish=finish, n_probes=PROBES)
+            if obs is not None and n_pilot and pilot_points is not None:  # the pilot level, read within R
+                pv, pn = quad.global_adaptive_many(obs.source, max_points=pilot_points[0], dt=sdt,
+                                                   gamma=float(gamma), **pilot_points[1])
+                obs.pilot = np.asarray(finish(pv, pn, obs.source), np.float64)
+                obs.points = int(obs.source.n_evaluations)
+            reference = obs.points if obs is not None else 0
+            spent += reference + p_dropped + sum(p_pts)
+            stream.charge(reference)  # _spend charged the method's own points
+            extra_est, extra_pts, extra_seeds = extra_est + p_est, extra_pts + p_pts, extra_seeds + p_seeds
         est, pts, seeds, dropped = _spend(
             stream, base, sampler_param, opts, int(budget) - spent, dt=sdt, gamma=float(gamma), finish=finish
         )
         used = spent + sum(pts) + dropped
-        out = _result(extra_est + est, extra_pts + pts, extra_seeds + seeds, used, method, param, dropped, common)
-        return replace(out, bias_estimate=bias, bias_se=bias_se)
+        probe = _probe_result(obs, len(extra_est) - n_pilot + len(est), n_pilot, confidence)
+        return _result(extra_est + est, extra_pts + pts, extra_seeds + seeds, used, method, param,
+                       dropped + p_dropped, common, probe=probe, note=note if interval == "total" else "")
 
 
 def _shared(stream, n, budget, opts, *, dt, gamma, finish, pilot=4):
@@ -649,10 +758,23 @@ def _shared(stream, n, budget, opts, *, dt, gamma, finish, pilot=4):
     return "fixed", schedule_from_pilots(pivs, n), spent, est, pts, seeds
 
 
-def _result(est, pts, seeds, used, method, param, dropped, common) -> Evaluation:
+def _result(est, pts, seeds, used, method, param, dropped, common, *, probe=None, note="") -> Evaluation:
+    """The :class:`Evaluation` of per-trajectory estimates, its interval by :func:`mcquad.estimator.interval`
+    (the total one with a bias probe, else the Student-t one)."""
+    from .estimator import interval as make_interval
+
     est = np.asarray(est, np.float64)
     M = len(est)
-    lo, hi = student_t_interval(est, common["confidence"])
+    parts: dict = {"interval": "mc", "interval_note": note}
+    lo = hi = math.nan
+    if M >= 2:
+        iv = make_interval(float(est.mean()), float(est.std(ddof=1)), M, probe=probe,
+                           kind="total" if probe is not None else "mc", confidence=common["confidence"])
+        lo, hi = float(iv.low), float(iv.high)
+        parts.update(interval=iv.kind, mc_half_width=float(iv.mc_half_width), quad_term=float(iv.quad_term))
+        if probe is not None:
+            parts.update(bias_estimate=float(iv.bias_estimate), bias_se=float(iv.bias_se),
+                         residual=float(iv.residual), probe_points=int(probe.points[0]))
     return Evaluation(
         value=float(est.mean()) if M else math.nan,
         ci_low=lo,
@@ -666,5 +788,6 @@ def _result(est, pts, seeds, used, method, param, dropped, common) -> Evaluation
         n_points=np.asarray(pts, np.int64),
         seeds=np.asarray(seeds, np.int64),
         points_dropped=int(dropped),
+        **parts,
         **common,
     )

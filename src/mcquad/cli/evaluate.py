@@ -64,6 +64,10 @@ def register(sub) -> None:
     p.add_argument("--stochastic", action="store_true",
                    help="sample an SB3 model's actions (default: its deterministic ones)")
     p.add_argument("--confidence", type=float, default=0.95, help="interval level (default 0.95)")
+    p.add_argument("--interval", choices=("total", "mc"), default="total",
+                   help="total (default): the interval holds the Monte-Carlo and the quadrature error (a "
+                   "bias probe of 16 trajectories against a finer reference, charged to the budget); mc: "
+                   "the Student-t interval of the Monte-Carlo error alone")
     p.add_argument("--json", action="store_true",
                    help="print only one JSON object on stdout (everything else goes to stderr)")
     p.add_argument("--per-trajectory", action="store_true",
@@ -97,6 +101,7 @@ def _evaluate(args) -> int:
             env_kwargs=parse_kwargs(list(args.env_kwargs_old) + list(args.env_kwarg)),
             horizon=args.horizon,
             deterministic=not args.stochastic,
+            interval=args.interval,
             progress=not args.quiet,
         )
     summary(res, sys.stderr if args.json else sys.stdout)
@@ -106,19 +111,22 @@ def _evaluate(args) -> int:
 
 
 def summary(res, file) -> None:
-    """The result in three lines of text (value and interval; trajectories and points; auto's bias)."""
+    """The result in a few lines of text (value and interval; trajectories and points; the probe)."""
     pct = round(100 * res.confidence)
     chosen = f"{res.method} {res.param:g}" + (" (chosen by auto)" if res.requested == "auto" else "")
     kind = "return (gamma per step)" if res.value_kind == "return" else "integral (gamma per unit of time)"
-    print(
-        f"{res.env}: {kind} {res.value:.6g}, {pct}% interval [{res.ci_low:.6g}, {res.ci_high:.6g}] "
-        f"(Student t; excludes quadrature bias)",
-        file=file,
-    )
+    what = ("Monte-Carlo and quadrature error" if res.interval == "total"
+            else "Student t; excludes quadrature bias")
+    print(f"{res.env}: {kind} {res.value:.6g}, {pct}% interval [{res.ci_low:.6g}, {res.ci_high:.6g}] ({what})",
+          file=file)
     print(
         f"{res.n_trajectories} trajectories, {res.points_used:,} of {res.budget:,} observations "
         f"({res.points_per_trajectory:.1f} per trajectory), method {chosen}, seed {res.seed}",
         file=file,
     )
-    if res.bias_estimate is not None:
-        print(f"auto's bias estimate per trajectory: {res.bias_estimate:.3g} ± {res.bias_se:.2g}", file=file)
+    if res.interval == "total":
+        print(f"bias probe: {res.bias_estimate:.3g} ± {res.bias_se:.2g} (16 trajectories, {res.probe_points:,} "
+              f"points); Monte-Carlo half-width {res.mc_half_width:.3g}, quadrature term {res.quad_term:.3g}",
+              file=file)
+    if res.interval_note:
+        print(f"note: {res.interval_note}", file=file)
