@@ -686,7 +686,7 @@ def evaluate(
             version=__version__,
         )
         spent, extra_est, extra_pts, extra_seeds = 0, [], [], []
-        pilot_points = None  # auto's and shared's pilot level, which their estimate averages too
+        pilot_points: tuple[int, dict] | None = None  # the pilot level their estimate averages too (auto, shared)
         if method == "auto":
             f = 0.2 if param is None else float(param)
             if not 0 < f < 1:
