@@ -325,3 +325,22 @@ def test_env_instance_runs_its_episodes_one_after_another():
                  seed=0)
     np.testing.assert_array_equal(a.estimates, b.estimates)
     assert a.env == "Pendulum-v1" and a.n_trajectories == 30
+
+
+def test_a_horizon_beyond_memory_is_simulated_in_fewer_starts_at_a_time_or_refused(monkeypatch):
+    """A rollout reserves its whole horizon per start: evaluate simulates as many starts at a time as fit
+    (the same estimate) and refuses, in one line, a horizon of which one trajectory does not fit."""
+    from mcquad import memory
+    from mcquad.collect import STEP_BYTES
+    from mcquad.errors import InvalidArgument
+
+    kw = dict(budget=400, method="uniform", param=4, seed=3, env_kwargs={"refine": 2}, horizon=10**5,
+              progress=False)
+    whole = evaluate("mcquad/CartPole-v0", "cartpole/drop", **kw)
+    monkeypatch.setattr(memory, "available_memory", lambda: 2 * 2 * STEP_BYTES * 10**5)  # two starts a chunk
+    few = evaluate("mcquad/CartPole-v0", "cartpole/drop", **kw)
+    assert few.value == whole.value and few.points_used == whole.points_used
+    assert few.n_trajectories == whole.n_trajectories
+    monkeypatch.setattr(memory, "available_memory", lambda: 10**6)
+    with pytest.raises(InvalidArgument, match=r"trajectory of 100,000 fine steps .* needs about 2 MB"):
+        evaluate("mcquad/CartPole-v0", "cartpole/drop", **kw)

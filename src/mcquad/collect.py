@@ -141,16 +141,18 @@ def _drop_damaged_chunks(jobs, partial: Path) -> None:
                   "collecting its starts again", file=sys.stderr)
 
 
-def _chunk_size(chunk_size: int, steps: int | None, workers: int) -> int:
+def chunk_for_memory(chunk_size: int, steps: int | None, workers: int = 1,
+                     step_bytes: int = STEP_BYTES) -> int:
     """The starts per chunk: ``chunk_size``, fewer if ``workers`` rollouts of that many would not fit in memory.
 
-    A rollout reserves ``STEP_BYTES`` per (start, fine step) of its chunk.  Chunks are streamed to disk and a
+    A rollout reserves ``step_bytes`` per (start, fine step) of its chunk, ``steps`` fine steps a start
+    (None: unknown, taken as 1).  Chunks are streamed to disk and a
     start's rewards do not depend on the chunk it is in (batch invariance), so a smaller chunk changes
     nothing but the speed.  Raises InvalidArgument when not even one start per worker fits.
     """
-    per_start = STEP_BYTES * max(steps or 1, 1)
+    per_start = step_bytes * max(steps or 1, 1)
     check_memory(per_start * workers, f"a trajectory of {steps or 1:,} fine steps on each of {workers} workers",
-                 "ask for a shorter horizon, or fewer --jobs")
+                 "ask for a shorter horizon" + (", or fewer --jobs" if workers > 1 else ""))
     avail = available_memory()
     fit = chunk_size if avail is None else max(1, avail // (2 * per_start * workers))  # half: room to spare
     return int(min(chunk_size, fit))
@@ -265,7 +267,7 @@ def _collect(env_id: str, policy, n_starts: int, *, seed0: int = 0, horizon: int
     spec = collection_spec(env_id, policy, n_starts, seed0=seed0, horizon=horizon, env_kwargs=env_kwargs)
     engine = engine or cls.default_engine
     workers = 1 if engine == "serial" else (n_jobs or default_jobs())
-    chunk_size = _chunk_size(chunk_size or cls.default_chunk_size, steps, workers)
+    chunk_size = chunk_for_memory(chunk_size or cls.default_chunk_size, steps, workers)
     seeds = np.arange(seed0, seed0 + n_starts, dtype=np.int64)
     chunks = [seeds[i:i + chunk_size] for i in range(0, n_starts, chunk_size)]
     partial = None

@@ -212,8 +212,13 @@ class _Stream:
 
     def peek(self, k: int) -> list:
         """The next ``k`` (seed, episode) pairs, simulating more when needed (not consumed)."""
+        from .collect import STEP_BYTES, chunk_for_memory
+
         while len(self.buffer) < k:
-            size = max(k - len(self.buffer), self.chunk)
+            # a rollout reserves its whole horizon per start: as many as fit in memory at a time (a recorded
+            # step also keeps its observations and action, counted as 8 rewards)
+            size = chunk_for_memory(max(k - len(self.buffer), self.chunk), self.longest,
+                                    step_bytes=STEP_BYTES * (1 if self.reward is None else 8))
             seeds = np.arange(self.next_seed, self.next_seed + size, dtype=np.int64)
             self.next_seed += size
             run = self.cls.rollout_batch if self.reward is None else self.cls.rollout_record
