@@ -7,6 +7,7 @@ interval holds the value are counted.  Finally one run per method with a countin
 checks evaluations == points charged <= B.
 
     python benchmarks/evaluate_coverage.py [--budget 20000] [--runs 20] [--reference 10000] [--method auto]
+        [--param X] [--interval total|mc] [--value V] [--no-counting]
 """
 
 from __future__ import annotations
@@ -53,6 +54,9 @@ def main():
     ap.add_argument("--reference", type=int, default=10000)
     ap.add_argument("--method", default="auto")
     ap.add_argument("--value", type=float, default=None, help="the full-grid value, if already known")
+    ap.add_argument("--param", type=float, default=None, help="the method's parameter (default: PARAMS)")
+    ap.add_argument("--interval", choices=("total", "mc"), default="total")
+    ap.add_argument("--no-counting", action="store_true", help="skip the counting-reward check")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp())
     (tmp / "pd.py").write_text(POLICY)
@@ -93,10 +97,13 @@ def main():
             str(k * 10**5),
             "--value",
             "integral",  # the full-grid value above is the time integral
+            "--interval",
+            args.interval,
+            "--quiet",
             "--json",
         ]
-        if args.method != "auto":
-            cmd += ["--param", str(PARAMS[args.method])]
+        if args.method != "auto" or args.param is not None:
+            cmd += ["--param", f"{args.param if args.param is not None else PARAMS[args.method]:g}"]
         d = json.loads(
             subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.splitlines()[-1]
         )
@@ -105,9 +112,11 @@ def main():
         print(
             f"  seed {k * 10**5:>9,}: {d['value']:.4f} [{d['ci_low']:.4f}, {d['ci_high']:.4f}] "
             f"{'covers' if hit else 'MISSES'}; {d['method']} {d['param']:.4g}, M = {d['n_trajectories']}, "
-            f"{d['points_used']:,} points"
+            f"{d['points_used']:,} points" + (f" (probe {d['probe_points']:,})" if d.get("probe_points") else "")
         )
-    print(f"{covered} of {args.runs} intervals cover the full-grid value")
+    print(f"{covered} of {args.runs} intervals ({args.interval}) cover the full-grid value")
+    if args.no_counting:
+        return
 
     class Counting:
         n = 0
