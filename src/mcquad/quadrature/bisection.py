@@ -7,7 +7,7 @@ resume where it stopped once the reward is known (ask/tell, as python-adaptive's
 - **arrays** (every reward known, ``lazy=False``): the tree is walked depth first and left first
   with a stack of at most :data:`.kernels.STACK` intervals; finished values are folded as they
   come (:func:`.kernels.push_value`, the recursion's sum tree).  This is the batch loop of
-  :func:`.compiled.adaptive_many` and the single call of ``adaptive``.
+  :func:`.compiled.adaptive_batch` and the single call of ``adaptive``.
 - **a reward source** (``lazy=True``, ``known`` marks the rewards read): an interval whose points
   are not known yet is set aside and its points are *asked*; the walk goes on with the other open
   intervals and returns the asked points when none is left.  The caller (:mod:`.lazy`) fetches

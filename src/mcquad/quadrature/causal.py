@@ -61,6 +61,7 @@ from . import lazy
 from .bisection import FULL
 from .compiled import composite
 from .kernels import batch_loop, batch_outputs, jit, wr
+from .results import Batch, QuadResult
 from .validate import finite_results, validate
 
 SAFETY = 0.9
@@ -270,8 +271,6 @@ def causal(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
     signal (noisy rewards drive the step down to it).  Returns a
     :class:`QuadResult`; each observation depends only on the rewards read before it.
     """
-    from .core import QuadResult
-
     a = validate(rewards=rewards, tol=tol, dt=dt, gamma=gamma, rule=rule)
     code, p, C, period = _rule_args(a.rule)
     ms = _min_step(min_step)
@@ -295,8 +294,8 @@ def causal_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_s
     code, p, C, period = _rule_args(a.rule)
     ms = _min_step(min_step)
     if code is not None and a.source is None:
-        return _many(a.ragged.rewards, a.ragged.offsets, a.tol, a.dt, a.gamma, code, p, C, period, ms,
-                     parallel=parallel)
+        return Batch(*_many(a.ragged.rewards, a.ragged.offsets, a.tol, a.dt, a.gamma, code, p, C, period, ms,
+                            parallel=parallel))
     obs = lazy.observed(a)
     walks = [Walk(s, a.rule, a.tol, a.dt, a.gamma, ms) for s in range(len(obs))]
-    return lazy.results(lazy.drive(obs, walks), (len(obs),))
+    return Batch(*lazy.results(lazy.drive(obs, walks), (len(obs),)))

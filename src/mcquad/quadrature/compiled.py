@@ -93,12 +93,12 @@ def _adaptive_many(code, rewards, offsets, tols, dt, gamma, mode):
     return values, counts
 
 
-def uniform_many(code, rewards, offsets, h, dt, gamma, parallel):
+def uniform_batch(code, rewards, offsets, h, dt, gamma, parallel):
     """(values (S,), n_points (S,)) of Uniform(h) under the compiled rule ``code``."""
     return _uniform_many(code, rewards, offsets, h, dt, gamma, parallel=parallel)
 
 
-def adaptive_many(code, rewards, offsets, tols, dt, gamma, mode, parallel):
+def adaptive_batch(code, rewards, offsets, tols, dt, gamma, mode, parallel):
     """(values (T, S), n_points (T, S)) of Adaptive(tols[k]); ``mode`` the accept mode's index."""
     return _adaptive_many(code, rewards, offsets, tols, dt, gamma, mode, parallel=parallel)
 

@@ -8,34 +8,13 @@ TrajectorySet: pass ``dt=ts.dt`` to integrate in the set's own time unit.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from ..errors import InvalidArgument
 from . import bisection, compiled, lazy, trapezoid
 from .kernels import uniform_pivots, use_parallel
+from .results import Batch, QuadResult
 from .validate import finite_results, validate
-
-
-@dataclass(frozen=True, eq=False)
-class QuadResult:
-    """The outcome of one quadrature of one trajectory.
-
-    value : float, the estimated integral of ``w(t) r(t)`` over ``[0, (L-1)*dt]``.
-    n_points : int, observations charged against the budget, ``== len(pivots)``.
-    pivots : (n_points,) int64, sorted unique indices observed; includes 0 and L-1.
-    """
-
-    value: float
-    n_points: int
-    pivots: np.ndarray
-
-    def __post_init__(self):
-        self.pivots.setflags(write=False)
-
-    def __repr__(self) -> str:
-        return f"QuadResult(value={self.value!r}, n_points={self.n_points})"
 
 
 @finite_results
@@ -100,61 +79,61 @@ def full_many(trajectories, *, dt=1.0, gamma=1.0, parallel=False) -> np.ndarray:
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule="trapezoid")
     par = use_parallel(parallel)
     return lazy.run(a, lazy.full_pivot_sets,
-                    lambda r, o: compiled.uniform_many(a.rule.code, r, o, 1, a.dt, a.gamma, par))[0]
+                    lambda r, o: compiled.uniform_batch(a.rule.code, r, o, 1, a.dt, a.gamma, par))[0]
 
 
 @finite_results
 def uniform_many(trajectories, h, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
-    """Uniform(h) on S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
+    """Uniform(h) on S trajectories: a :class:`Batch` ``(values (S,) float64, n_points (S,) int64)``.
 
     Bitwise equal to :func:`uniform` one trajectory at a time; no pivots are built.
     """
     a = validate(h=h)  # named "h" in the message, not "hs[0]"
     values, counts = uniform_many_hs(trajectories, [a.h], dt=dt, gamma=gamma, rule=rule, parallel=parallel)
-    return values[0], counts[0]
+    return Batch(values[0], counts[0])
 
 
 @finite_results
 def uniform_many_hs(trajectories, hs, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
-    """Uniform on S trajectories for each step in ``hs``: ``(values (n_h, S), n_points (n_h, S))``."""
+    """Uniform on S trajectories for each step in ``hs``: a :class:`Batch` ``(values (n_h, S), n_points (n_h, S))``."""
     a = validate(trajectories=trajectories, hs=hs, dt=dt, gamma=gamma, rule=rule)
     par = use_parallel(parallel)
 
     def kernel(r, o):
-        out = [compiled.uniform_many(a.rule.code, r, o, h, a.dt, a.gamma, par) for h in a.hs]
+        out = [compiled.uniform_batch(a.rule.code, r, o, h, a.dt, a.gamma, par) for h in a.hs]
         S = len(o) - 1
         return (np.array([v for v, _ in out], np.float64).reshape(len(a.hs), S),
                 np.array([c for _, c in out], np.int64).reshape(len(a.hs), S))
 
     S = len(a.source.lengths) if a.source is not None else len(a.ragged.offsets) - 1
-    return lazy.run(a, lambda lengths: lazy.uniform_pivot_sets(lengths, a.hs), kernel,
-                    shape=(len(a.hs), S))
+    return Batch(*lazy.run(a, lambda lengths: lazy.uniform_pivot_sets(lengths, a.hs), kernel,
+                           shape=(len(a.hs), S)))
 
 
 @finite_results
 def adaptive_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine", parallel=False):
-    """Adaptive(tol) on S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
+    """Adaptive(tol) on S trajectories: a :class:`Batch` ``(values (S,) float64, n_points (S,) int64)``.
 
     Bitwise equal to :func:`adaptive` one trajectory at a time; no pivots are built.
     """
     a = validate(tol=tol)  # named "tol" in the message, not "tols[0]"
     values, counts = adaptive_many_tols(trajectories, [a.tol], dt=dt, gamma=gamma, rule=rule, accept=accept,
                                         parallel=parallel)
-    return values[0], counts[0]
+    return Batch(values[0], counts[0])
 
 
 @finite_results
 def adaptive_many_tols(trajectories, tols, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine",
                        parallel=False):
-    """Adaptive on S trajectories for each tolerance: ``(values (n_tol, S), n_points (n_tol, S))``."""
+    """Adaptive on S trajectories for each tolerance: a :class:`Batch` ``(values (n_tol, S), n_points (n_tol, S))``."""
     a = validate(trajectories=trajectories, tols=tols, dt=dt, gamma=gamma, rule=rule, accept=accept)
     par = use_parallel(parallel)
     mode = a.rule.accept_modes.index(a.accept)
     S = len(a.source.lengths) if a.source is not None else len(a.ragged.offsets) - 1
     if a.rule.code is not None and a.source is None:
-        return compiled.adaptive_many(a.rule.code, a.ragged.rewards, a.ragged.offsets, a.tols, a.dt, a.gamma,
-                                      mode, par)
-    return bisection.many(a, mode, (len(a.tols), S))
+        return Batch(*compiled.adaptive_batch(a.rule.code, a.ragged.rewards, a.ragged.offsets, a.tols, a.dt,
+                                              a.gamma, mode, par))
+    return Batch(*bisection.many(a, mode, (len(a.tols), S)))
 
 
 def h_hat(lengths, n_points):

@@ -46,6 +46,7 @@ from . import lazy
 from .bisection import FULL, SIMPSON
 from .compiled import coarse, node, node_cost
 from .kernels import batch_loop, batch_outputs, heap_pop, heap_push, jit
+from .results import Batch, QuadResult
 from .validate import finite_results, point_budget, validate
 
 START, ROOT, LOOP, FINISH, DONE = 0, 1, 2, 3, 4
@@ -316,8 +317,6 @@ def global_adaptive(rewards, *, tol=None, max_points=None, dt=1.0, gamma=1.0, ru
     limit), or None.  At least one of tol and max_points is required.  Returns a
     :class:`QuadResult`.
     """
-    from .core import QuadResult
-
     a = validate(rewards=rewards, dt=dt, gamma=gamma, rule=rule)
     tol, max_points = _check(tol, max_points, a.rule)
     L = a.rewards.shape[0]
@@ -346,8 +345,9 @@ def global_adaptive_many(trajectories, *, tol=None, max_points=None, dt=1.0, gam
     mp = np.iinfo(np.int64).max if max_points is None else max_points
     code, root_mid = a.rule.code, bool(a.rule.root_points(3))
     if code is not None and a.source is None:
-        return _many(a.ragged.rewards, a.ragged.offsets, tol, mp, a.dt, a.gamma, code, root_mid, parallel=parallel)
+        return Batch(*_many(a.ragged.rewards, a.ragged.offsets, tol, mp, a.dt, a.gamma, code, root_mid,
+                            parallel=parallel))
     obs = lazy.observed(a)
     run = machine if code is not None else python_machine(a.rule)
     walks = [Walk(s, L, code, tol, mp, a.dt, a.gamma, root_mid, run) for s, L in enumerate(obs.lengths)]
-    return lazy.results(lazy.drive(obs, walks), (len(obs),))
+    return Batch(*lazy.results(lazy.drive(obs, walks), (len(obs),)))

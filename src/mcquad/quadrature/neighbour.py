@@ -81,8 +81,9 @@ from . import lazy
 from .bisection import FULL
 from .compiled import composite
 from .kernels import batch_loop, batch_outputs, heap_pop, heap_push, jit
+from .results import Batch, QuadResult
 from .rules import get_rule
-from .validate import point_budget, validate
+from .validate import finite_results, point_budget, validate
 
 CUBIC = -1
 """The value code of the neighbour cubics; a compiled rule's value code is its ``Rule.code``."""
@@ -424,6 +425,7 @@ def _python_rule(rule, r, piv, n, dt, gamma) -> float:
     return float(rule.composite(r, piv[:n], n, dt, gamma))
 
 
+@finite_results
 def neighbour(rewards, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cubic"):
     """Neighbour refinement of one trajectory (see the module docstring).
 
@@ -435,8 +437,6 @@ def neighbour(rewards, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cu
     depend on it).
     Returns a :class:`~mcquad.quadrature.QuadResult` (``n_points == len(pivots)``).
     """
-    from .core import QuadResult
-
     a = validate(rewards=rewards, dt=dt, gamma=gamma)
     tol, max_points, code, rule_ = _check(tol, max_points, rule)
     L = a.rewards.shape[0]
@@ -448,6 +448,7 @@ def neighbour(rewards, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cu
     return QuadResult(float(value), int(n), piv[:n].copy())
 
 
+@finite_results
 def neighbour_many(trajectories, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cubic",
                    parallel=False):
     """Neighbour refinement of S trajectories: ``(values (S,) float64, n_points (S,) int64)``.
@@ -463,11 +464,11 @@ def neighbour_many(trajectories, *, max_points=None, tol=None, dt=1.0, gamma=1.0
     if a.source is not None:
         obs = lazy.observed(a)
         walks = [Walk(s, L, tol, mp, a.dt, a.gamma, code, python_rule) for s, L in enumerate(obs.lengths)]
-        return lazy.results(lazy.drive(obs, walks), (len(obs),))
+        return Batch(*lazy.results(lazy.drive(obs, walks), (len(obs),)))
     rg = a.ragged
     if python_rule is not None:
-        return _python_many(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, python_rule)
-    return _many(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, code, parallel=parallel)
+        return Batch(*_python_many(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, python_rule))
+    return Batch(*_many(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, code, parallel=parallel))
 
 
 def _python_many(rewards, offsets, tol, mp, dt, gamma, rule):

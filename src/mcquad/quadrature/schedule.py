@@ -18,6 +18,7 @@ from ..errors import InvalidArgument
 from . import lazy
 from .compiled import composite
 from .kernels import batch_loop, batch_outputs, jit
+from .results import Batch, QuadResult
 from .validate import finite_results, validate
 
 
@@ -89,8 +90,6 @@ def fixed(rewards, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid"):
     int indices >= 0 (fine steps; entries >= L-1 are dropped, 0 and L-1 added).
     Returns a :class:`QuadResult` whose pivots are the ones observed.
     """
-    from .core import QuadResult
-
     a = validate(rewards=rewards, dt=dt, gamma=gamma, rule=rule)
     p = check_pivots(pivots)
     if a.rule.code is None:
@@ -110,5 +109,5 @@ def fixed_many(trajectories, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid", par
     """
     a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
     p = check_pivots(pivots)
-    return lazy.run(a, lambda lengths: lazy.schedule_pivot_sets(lengths, p),
-                    lambda r, o: _many(r, o, p, a.dt, a.gamma, a.rule.code, parallel=parallel))
+    return Batch(*lazy.run(a, lambda lengths: lazy.schedule_pivot_sets(lengths, p),
+                           lambda r, o: _many(r, o, p, a.dt, a.gamma, a.rule.code, parallel=parallel)))
