@@ -27,7 +27,7 @@ import argparse  # noqa: E402
 import json  # noqa: E402
 import time  # noqa: E402
 
-from mcquad.dau.evaluate import evaluate, table_row  # noqa: E402
+from mcquad.dau.evaluate import run_policy, table_row  # noqa: E402
 from mcquad.policies import available, load  # noqa: E402
 from mcquad.policies.mlp import load_npz  # noqa: E402
 
@@ -52,7 +52,7 @@ def main(argv=None):
     print(head)
     for pol in policies:
         t0 = time.perf_counter()
-        row = table_row(pol.name, evaluate(pol, range(a.seeds), a.horizon, progress=a.progress))
+        row = table_row(pol.name, run_policy(pol, range(a.seeds), a.horizon, progress=a.progress))
         row["wall_seconds"] = time.perf_counter() - t0
         rows.append(row)
         print(f"{row['policy']:<28} {row['runs']:>4} {row['no_termination']:>7} {row['v_mean']:>8.3f} "

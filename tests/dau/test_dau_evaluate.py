@@ -7,7 +7,7 @@ pytest.importorskip("mujoco", reason="the evaluator needs the mujoco extra")
 import gymnasium  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mcquad.dau.evaluate import evaluate, table_row  # noqa: E402
+from mcquad.dau.evaluate import run_policy, table_row  # noqa: E402
 from mcquad.envs import env_class  # noqa: E402
 from mcquad.errors import InvalidArgument  # noqa: E402
 from mcquad.policies.mlp import MLPPolicy  # noqa: E402
@@ -29,7 +29,7 @@ def _policy(name):
 def test_evaluator_equals_collection_and_env_step(name):
     cls, mlp = _policy(name)
     seeds, steps = [0, 7], 400
-    res = evaluate(mlp, seeds, horizon_seconds=steps * 0.001)
+    res = run_policy(mlp, seeds, horizon_seconds=steps * 0.001)
     # collection's rewards, summed
     rewards = cls.rollout_batch(seeds, mlp, horizon=steps, **mlp.env_kwargs)
     np.testing.assert_array_equal(res.ret, [r.sum() for r in rewards])
@@ -61,4 +61,4 @@ def test_unknown_task():
     _, mlp = _policy("Hopper")
     mlp.env_id = "Linear"
     with pytest.raises(InvalidArgument, match="Linear"):
-        evaluate(mlp, [0], horizon_seconds=0.01)
+        run_policy(mlp, [0], horizon_seconds=0.01)

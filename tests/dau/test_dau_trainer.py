@@ -78,9 +78,9 @@ def linear_cfg(**kw):
 
 def test_short_training_improves_the_return(tmp_path):
     tr = T.Trainer(linear_cfg(), tmp_path / "run", quiet=True)
-    before = tr.evaluate()[0]
+    before = tr.eval_episodes()[0]
     tr.run()
-    after = tr.evaluate()[0]
+    after = tr.eval_episodes()[0]
     # return per second of the single integrator x' = u: u = 0 scores -E[x0^2] = -1/3, pushing
     # the wrong way below -1 (the untrained actor, here), pushing x to 0 about -0.05
     assert before < -1 and after > -0.2, (before, after)
@@ -252,12 +252,12 @@ def test_evaluation_runs_the_tasks_eval_horizon_and_best_is_ranked_over_it(tmp_p
 
     cfg = linear_cfg(steps=1600, warmup=400, eval_every=800, ckpt_every=800)
     tr = T.train(cfg, tmp_path / "a", quiet=True)  # ranked over 5 s, one episode
-    assert tr.evaluate()[1] == pytest.approx(5.0) and tr._best_metric() == "horizon_rate/5s"
+    assert tr.eval_episodes()[1] == pytest.approx(5.0) and tr._best_metric() == "horizon_rate/5s"
     assert np.isfinite(tr.best)
     monkeypatch.setitem(E.TASKS, "Linear", dataclasses.replace(E.TASKS["Linear"], eval_seconds=2.0))
     tr = T.Trainer(linear_cfg(steps=10), tmp_path / "b", quiet=True)
     assert tr.envs.max_steps == 100  # 5 s of 0.05 s: the training episodes are unchanged
-    assert tr.evaluate()[1] == pytest.approx(2.0) and tr._best_metric() == "horizon_rate/2s"
+    assert tr.eval_episodes()[1] == pytest.approx(2.0) and tr._best_metric() == "horizon_rate/2s"
     resumed = T.Trainer(T.Config(steps=2000), tmp_path / "a", resume=True, quiet=True)  # its own settings
     assert resumed.best == -np.inf  # ranked over 5 s before: ranked again over 2 s from here
     assert E.task("Pusher").eval_horizon == 50.0 and E.task("Pusher").max_episode_seconds == 10.0

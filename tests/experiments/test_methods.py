@@ -130,31 +130,31 @@ def _pilot_rows(ts, points, noise=0.0, seed=0):
     vals, pivs = [r.value for r in res], [r.pivots for r in res]
     sur, clean = _surrogates(ts, range(len(ts)), pivs, noise, np.random.default_rng(seed))
     return choose(sur, points, 5000, float(np.var(vals, ddof=1)), dt=1.0, gamma=1.0, methods=PER_START,
-                  uniform=UNIFORM, global_=GLOBAL, clean=clean)[3]
+                  uniform=UNIFORM, global_=GLOBAL, clean=clean).rows
 
 
 def test_auto_does_not_judge_the_pilots_method_on_the_pilots_own_knots(ts):
     # On the surrogates, global adaptive (trapezoid) retraces the pilot: at the pilot's size it reads
     # exactly the knots and looks exact.  It is a candidate only up to half the pilot's points.
     rows = _pilot_rows(ts, 65)
-    own = [r[1] for r in rows if r[0].method.name == "global" and not r[0].options]
-    simpson = [r[1] for r in rows if r[0].method.name == "global" and r[0].options]
+    own = [r.param for r in rows if r.candidate.method.name == "global" and not r.candidate.options]
+    simpson = [r.param for r in rows if r.candidate.method.name == "global" and r.candidate.options]
     assert own and max(own) <= 32 and max(simpson) > 65
 
 
 def test_auto_has_no_tolerance_driven_candidates(ts):
     # a stopping threshold on unseen trajectories' data is what a pilot cannot judge
-    assert {r[0].method.name for r in _pilot_rows(ts, 33)} == {"uniform", "global", "mlmc"}
+    assert {r.candidate.method.name for r in _pilot_rows(ts, 33)} == {"uniform", "global", "mlmc"}
 
 
 def test_auto_counts_observation_noise_as_error(ts):
     # Reading every sample of a noisy surrogate is exact for its noisy sum but off the clean
     # value by the noise: error variance noise² (L - 1.5) per trajectory (trapezoid weights).
     s = 0.3
-    row = next(r for r in _pilot_rows(ts, 33, noise=s) if r[0].method.name == "uniform" and r[1] == 1
-               and not r[0].options)
+    row = next(r for r in _pilot_rows(ts, 33, noise=s) if r.candidate.method.name == "uniform" and r.param == 1
+               and not r.candidate.options)
     expected = s * s * (np.mean(ts.lengths) - 1.5)
-    assert 0.6 * expected < row[4] < 1.5 * expected
+    assert 0.6 * expected < row.error_var < 1.5 * expected
 
 
 def test_auto_rejects_bad_fraction(ts):

@@ -30,7 +30,7 @@ def _env_class(env_id: str):
 
 @dataclass
 class Result:
-    """Per-run results of :func:`evaluate` (arrays of shape (runs,))."""
+    """Per-run results of :func:`run_policy` (arrays of shape (runs,))."""
 
     seeds: np.ndarray
     survived_seconds: np.ndarray
@@ -40,7 +40,7 @@ class Result:
     object_goal_distance: np.ndarray  # Pusher: at the run's end, m (NaN for the other tasks)
 
 
-def evaluate(policy, seeds=range(100), horizon_seconds=None, progress=False) -> Result:
+def run_policy(policy, seeds=range(100), horizon_seconds=None, progress=False) -> Result:
     """Run ``policy`` (needs ``env_id``, ``env_kwargs``) from each seed's reset state.
 
     Runs stop at termination (Gymnasium v5 rules) or after ``horizon_seconds``

@@ -319,7 +319,7 @@ class Trainer:
         self.updates += 1
         self.losses.append((loss_c.item(), loss_a.item()))
 
-    def evaluate(self):
+    def eval_episodes(self):
         """Deterministic episodes from fixed seeds, each of the task's ``eval_horizon`` (one
         training episode unless the task sets ``eval_seconds``).
 
@@ -370,7 +370,7 @@ class Trainer:
                     self.credit -= 1
             bar.update(n)
             if self.t % c.eval_every < n:
-                self.last_eval = self.evaluate()
+                self.last_eval = self.eval_episodes()
                 self._save(self.out / "snapshots" / f"{self.t:09d}.pt", replay=False)
                 if self.last_eval[0] > self.best:
                     self.best = self.last_eval[0]
@@ -470,7 +470,7 @@ class Trainer:
             os.replace(self.out / "replay.tmp", self.out / "replay.pt")
 
     def _best_metric(self) -> str:
-        """What ``best`` ranks: the return rate over the evaluation horizon (see :meth:`evaluate`)."""
+        """What ``best`` ranks: the return rate over the evaluation horizon (see :meth:`eval_episodes`)."""
         return f"horizon_rate/{task(self.cfg.env).eval_horizon:g}s"
 
     def _load(self, path, with_replay, refill=None):

@@ -41,10 +41,10 @@ def load(name: str, *, deterministic: bool = True):
     applies to ``sb3:`` models."""
     if not isinstance(name, str):
         raise InvalidArgument(f"policy name must be a string, got {type(name).__name__}")
-    from .loaders import is_spec, load_spec
+    from .loaders import is_spec, load_policy_spec
 
     if is_spec(name):
-        return load_spec(name, deterministic=deterministic)
+        return load_policy_spec(name, deterministic=deterministic)
     if name in _BUILTIN:
         module, factory = _BUILTIN[name].split(":")
         return getattr(import_module(module), factory)()

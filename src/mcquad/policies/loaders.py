@@ -50,7 +50,7 @@ def is_spec(name: str) -> bool:
     return isinstance(name, str) and (":" in name)
 
 
-def load_spec(spec: str, *, deterministic: bool = True):
+def load_policy_spec(spec: str, *, deterministic: bool = True):
     """The policy ``spec`` names (see the module docstring); InvalidArgument says what is wrong.
 
     deterministic : for ``sb3:``, whether the model's actions are its deterministic ones.

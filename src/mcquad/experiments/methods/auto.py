@@ -59,6 +59,7 @@ import functools
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -88,6 +89,38 @@ class Candidate:
 
     def label(self, param) -> str:
         return self.method.label(param, dict(self.options))
+
+
+class ErrorStats(NamedTuple):
+    """A candidate's errors on the surrogates (:func:`_error_stats`)."""
+
+    bias: float  # mean error
+    bias_se: float  # its standard error
+    error_var: float  # variance of the errors (ddof 1)
+    points: float  # mean points per trajectory
+
+
+class Score(NamedTuple):
+    """One row of :func:`choose`: a candidate at one parameter, as judged on the surrogates."""
+
+    candidate: Candidate
+    param: object
+    bias: float
+    bias_se: float
+    error_var: float
+    points: float  # mean points per trajectory
+    trajectories: float  # M, the trajectories the rest of the budget affords (the pilot's included if kept)
+    keep_pilot: bool
+    mse: float
+
+
+class Choice(NamedTuple):
+    """What :func:`choose` picks, and every row it scored."""
+
+    candidate: Candidate
+    param: object
+    keep_pilot: bool
+    rows: list[Score]
 
 
 def candidates(methods: Sequence[Method], mean_length: float, scale: float) -> list[tuple[Candidate, float]]:
@@ -162,12 +195,12 @@ def _error_stats(candidate: Candidate, param, surrogates, ref, *, dt, gamma):
     v, n = candidate.run(param, surrogates, dt=dt, gamma=gamma)
     e = v - ref
     var = float(np.var(e, ddof=1)) if len(e) > 1 else 0.0
-    return float(np.mean(e)), float(np.sqrt(var / len(e))), var, float(np.mean(n))
+    return ErrorStats(float(np.mean(e)), float(np.sqrt(var / len(e))), var, float(np.mean(n)))
 
 
 def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: float, gamma: float,
-           methods: Sequence[Method], uniform: Method, global_: Method, z: float = 1.0, clean=None):
-    """The candidate with the smallest estimated MSE: ``(candidate, param, keep_pilot, rows)``.
+           methods: Sequence[Method], uniform: Method, global_: Method, z: float = 1.0, clean=None) -> Choice:
+    """The candidate with the smallest estimated MSE: a :class:`Choice` ``(candidate, param, keep_pilot, rows)``.
 
     ``methods`` give the candidates (:func:`candidates`); ``uniform`` is the method Zhang et al.'s
     step ``h*`` is tried with (trapezoid), ``global_`` the pilot's own method (trapezoid) and, with
@@ -181,23 +214,25 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
     trajectories of a candidate unless their expected squared error, judged at half their
     points, is larger than the candidate's (noisy rewards, where global adaptive chases the
     noise, or rewards that vary between the pilot's pivots).
-    Rows are ``(candidate, param, bias, bias_se, error_var, points, M, keep_pilot, mse)``; of equal
-    MSEs the candidate with the fewest points wins (on constant rewards every one is exact).
+    Rows are :class:`Score` ``(candidate, param, bias, bias_se, error_var, points, trajectories,
+    keep_pilot, mse)``; of equal MSEs the candidate with the fewest points wins (on constant rewards
+    every one is exact).
     """
     ref = quad.full_many(surrogates if clean is None else clean, dt=dt, gamma=gamma)
     n_pilot = len(surrogates)
     mean_len = float(np.mean([len(r) for r in surrogates]))
     pilot_method, uni = Candidate(global_), Candidate(uniform)
     half = max(2, pilot_points // 2)
-    pb, _, pvar, _ = _error_stats(pilot_method, half, surrogates, ref, dt=dt, gamma=gamma)
-    rows = []
+    pilot_stats = _error_stats(pilot_method, half, surrogates, ref, dt=dt, gamma=gamma)
+    pb, pvar = pilot_stats.bias, pilot_stats.error_var
+    rows: list[Score] = []
 
     def score(candidate, param):
         b, se, var, nbar = _error_stats(candidate, param, surrogates, ref, dt=dt, gamma=gamma)
         keep = pb * pb + pvar <= b * b + var
         m = (n_pilot if keep else 0) + (remaining // nbar if remaining >= nbar else 0)
         mse = (abs(b) + z * se) ** 2 + (sigma2 + var) / m if m else np.inf
-        rows.append((candidate, param, b, se, var, nbar, m, keep, mse))
+        rows.append(Score(candidate, param, b, se, var, nbar, m, keep, mse))
 
     for candidate, param in candidates(methods, mean_len, float(np.mean(np.abs(ref)))):
         if candidate != pilot_method or param <= half:
@@ -215,18 +250,18 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
         b, se = float(np.mean(ef)), float(np.std(ef, ddof=1) / np.sqrt(len(ef)))
         mse = (abs(b) + z * se) ** 2 + (sigma2 + float(np.var(vc - ref, ddof=1))) / n_c \
             + float(np.var(d, ddof=1)) / n_f
-        rows.append((Candidate(MLMC), m, b, se, float(np.var(d, ddof=1)), float(np.mean(nc)), n_c + n_f,
-                     False, mse))
+        rows.append(Score(Candidate(MLMC), m, b, se, float(np.var(d, ddof=1)), float(np.mean(nc)), n_c + n_f,
+                          False, mse))
     # Zhang et al.: uniform MSE ≈ C_a h² + σ² n(h) / B', so h* = (σ² L̄ / (2 C_a B'))^(1/3)
-    u = [(p, b) for c, p, b, *_ in rows if c == uni and p > 1 and b != 0]
+    u = [(r.param, r.bias) for r in rows if r.candidate == uni and r.param > 1 and r.bias != 0]
     if u and remaining > 0:
         c_a = float(np.median([b * b / (p * p) for p, b in u]))
         h_star = (max(sigma2, 1e-300) * mean_len / (2 * c_a * remaining)) ** (1 / 3)
         h_star = int(np.clip(round(h_star), 1, max(1, mean_len - 1)))
         score(uni, h_star)
     # equal MSEs (constant rewards: every candidate exact, every return alike) go to the fewest points
-    best = min(rows, key=lambda r: (r[-1], r[5]))
-    return best[0], best[1], best[7], rows
+    best = min(rows, key=lambda r: (r.mse, r.points))
+    return Choice(best.candidate, best.param, best.keep_pilot, rows)
 
 
 def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: Sequence[Method],

@@ -7,12 +7,32 @@ budgeted draws from a per-start table, with the same generator.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from ... import quadrature as quad
 from ...estimator import Trials, budgeted_trials
 
 MAX_PILOT_POINTS = 257  # points per pilot trajectory at most (auto's and evaluate's default)
+
+
+class Pilots(NamedTuple):
+    """What :func:`observe_pilots` observed."""
+
+    starts: np.ndarray  # (P,) the start states
+    values: np.ndarray  # (P,) float64, each one's global adaptive value
+    pivots: list  # P sorted int64 arrays, the indices each observed
+    cost: int  # points charged in all
+
+
+class Spent(NamedTuple):
+    """What :func:`spend` drew with the rest of a budget."""
+
+    total: float  # sum of the drawn estimates
+    n_trajectories: int  # M, draws made
+    points: int  # points they charged
+    std: float  # the draws' standard deviation (ddof 1; NaN when M < 2)
 
 
 def global_adaptive_one(r, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="trapezoid"):
@@ -35,17 +55,17 @@ def pilot_sizes(mean_length: float, budget: int, fraction: float, pilot: int, ma
     return per, int(np.clip(fraction * budget // per, pilot, max(pilot, max_pilots)))
 
 
-def observe_pilots(ts, starts, points: int, *, dt, gamma, rule):
+def observe_pilots(ts, starts, points: int, *, dt, gamma, rule) -> Pilots:
     """Observe the trajectories ``starts`` (P,) by global adaptive within ``points`` each.
 
-    Returns ``(starts (P,), values (P,), pivots list, cost)``.
+    Returns :class:`Pilots` ``(starts (P,), values (P,), pivots list, cost)``.
     """
     vals, pivs = [], []
     for s in starts:
         v, p = global_adaptive_one(ts[int(s)], max_points=points, dt=dt, gamma=gamma, rule=rule)
         vals.append(v)
         pivs.append(p)
-    return starts, np.array(vals), pivs, int(sum(len(p) for p in pivs))
+    return Pilots(starts, np.array(vals), pivs, int(sum(len(p) for p in pivs)))
 
 
 def points_per_trajectory(trials: Trials) -> float:
@@ -54,14 +74,13 @@ def points_per_trajectory(trials: Trials) -> float:
     return float(np.mean(trials.points_used[ok] / trials.n_trajectories[ok])) if ok.any() else np.nan
 
 
-def spend(values, costs, remaining: int, generator):
-    """Budgeted draws from a per-start table with what is left: ``(sum of estimates, M, points, std)``,
-    ``std`` the draws' standard deviation (ddof 1; NaN when M < 2)."""
+def spend(values, costs, remaining: int, generator) -> Spent:
+    """Budgeted draws from a per-start table with what is left: :class:`Spent` ``(total, M, points, std)``."""
     if remaining < int(np.min(costs)):
-        return 0.0, 0, 0, np.nan
+        return Spent(0.0, 0, 0, np.nan)
     tr = budgeted_trials(values, costs, int(remaining), [generator])
     m = int(tr.n_trajectories[0])
-    return (float(tr.estimate[0]) * m if m else 0.0), m, int(tr.points_used[0]), float(tr.std[0])
+    return Spent((float(tr.estimate[0]) * m if m else 0.0), m, int(tr.points_used[0]), float(tr.std[0]))
 
 
 def pooled_std(parts) -> float:
