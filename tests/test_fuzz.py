@@ -244,6 +244,343 @@ def test_h_hat_only_invalid_argument():
     check()
 
 
+# -- every public name of mcquad.quadrature ----------------------------------------------------------
+#
+# Each name of ``q.__all__`` has a fuzz below (FUZZ maps the name to it; a new public name without
+# one fails test_every_public_name_is_fuzzed).  Random valid input must give finite results equal
+# to the slow references of mcquad.testing.reference; random invalid input must raise one of
+# mcquad's one-line errors (McquadError), never a NumPy, Numba or Python exception.
+
+from mcquad.errors import BudgetExhausted, McquadError  # noqa: E402
+from mcquad.testing import reference as ref  # noqa: E402
+
+MODERATE = 1e6  # |r| for the comparisons with the references: no overflow, well scaled
+moderate_rewards = hnp.arrays(np.float64, st.integers(1, 40), elements=st.floats(-MODERATE, MODERATE))
+moderate_dt = st.sampled_from([1.0, 0.5, 0.01, 3.0])
+moderate_gamma = st.sampled_from([1.0, 0.999, 0.9])
+rules2 = st.sampled_from(["trapezoid", "simpson"])
+any_arg = st.one_of(st.none(), st.booleans(), any_float, st.integers(-2**70, 2**70), st.text(max_size=3),
+                    st.lists(st.integers(-3, 3), max_size=3), st.just(np.array([[1, 2]])), st.just(object()))
+
+
+def _tol_or_none(tol):
+    """The valid draws' tol 0.0 as None (no tolerance stop) for the samplers that take either; any other
+    value as drawn."""
+    return None if isinstance(tol, float) and tol == 0.0 else tol
+
+
+def _errs_in_one_line(call):
+    """``call()``, or None when it raised a McquadError of one line (any other exception fails the test)."""
+    try:
+        return call()
+    except McquadError as e:
+        assert str(e) and "\n" not in str(e), repr(e)
+        return None
+
+
+def _close(got, want, r, dt):
+    scale = dt * len(r) * (float(np.max(np.abs(r), initial=0.0)) + 1.0)
+    assert math.isfinite(got)
+    assert abs(got - want) <= 1e-9 * scale, (got, want)
+
+
+def _uniform_ref(r, h, dt, gamma, rule):
+    if rule == "simpson":
+        piv = ref.uniform_pivots(len(r), h)
+        return ref.composite_simpson(r, piv, dt, gamma), piv
+    return ref.uniform(r, h, dt, gamma)
+
+
+def _adaptive_ref(r, tol, dt, gamma, rule, accept):
+    if rule == "simpson":
+        return ref.adaptive_simpson(r, tol, dt, gamma, accept)
+    return ref.adaptive(r, tol, dt, gamma, accept)
+
+
+def _fixed_ref(r, pivots, dt, gamma, rule):
+    L = len(r)
+    piv = sorted({0, L - 1} | {int(p) for p in pivots if 0 < p < L - 1})
+    if rule == "simpson":
+        return ref.composite_simpson(r, piv, dt, gamma), piv
+    return (sum(ref.Q(r, a, b, dt, gamma) for a, b in zip(piv[:-1], piv[1:])) if L > 1 else 0.0), piv
+
+
+valid_sampler_args = st.fixed_dictionaries({
+    "r": moderate_rewards, "dt": moderate_dt, "gamma": moderate_gamma, "rule": rules2,
+    "h": st.integers(1, 50), "tol": st.one_of(st.just(0.0), st.floats(1e-6, 1e6)),
+    "accept": st.sampled_from(["fine", "coarse"]), "max_points": st.integers(3, 50),
+    "min_step": st.integers(1, 5), "pivots": st.lists(st.integers(0, 60), max_size=8, unique=True).map(sorted),
+    "parallel": st.booleans()})
+
+
+def _check_single(name, a):
+    """One valid call of the single-trajectory sampler ``name`` against its reference."""
+    r, dt, g, rule = a["r"], a["dt"], a["gamma"], a["rule"]
+    if name == "full":
+        _close(q.full(r, dt=dt, gamma=g), ref.full(r, dt, g), r, dt)
+        return
+    if name == "uniform":
+        res, (want, piv) = q.uniform(r, a["h"], dt=dt, gamma=g, rule=rule), _uniform_ref(r, a["h"], dt, g, rule)
+    elif name == "adaptive":
+        res = q.adaptive(r, a["tol"], dt=dt, gamma=g, rule=rule, accept=a["accept"])
+        want, piv = _adaptive_ref(r, a["tol"], dt, g, rule, a["accept"])
+    elif name == "global_adaptive":
+        res = q.global_adaptive(r, tol=_tol_or_none(a["tol"]), max_points=a["max_points"], dt=dt, gamma=g, rule=rule)
+        want, piv = ref.global_ref(r, _tol_or_none(a["tol"]), a["max_points"], dt, g, rule)
+    elif name == "causal":
+        res = q.causal(r, a["tol"], dt=dt, gamma=g, rule=rule, min_step=a["min_step"])
+        want, piv = ref.causal_ref(r, a["tol"], dt, g, rule, a["min_step"])
+    elif name == "fixed":
+        res, (want, piv) = q.fixed(r, a["pivots"], dt=dt, gamma=g, rule=rule), _fixed_ref(r, a["pivots"], dt, g,
+                                                                                           rule)
+    elif name == "neighbour":
+        nrule = "cubic" if a["accept"] == "fine" else rule
+        res = q.neighbour(r, max_points=a["max_points"], tol=_tol_or_none(a["tol"]), dt=dt, gamma=g, rule=nrule)
+        want, piv = ref.neighbour_ref(r, max_points=a["max_points"], tol=_tol_or_none(a["tol"]), dt=dt, gamma=g,
+                                      rule=nrule)
+    else:
+        raise AssertionError(name)
+    assert isinstance(res, q.QuadResult)
+    assert res.pivots.tolist() == list(piv), name
+    assert res.n_points == len(piv)
+    _close(res.value, want, r, dt)
+
+
+SINGLE_OF = {"full_many": "full", "uniform_many": "uniform", "adaptive_many": "adaptive",
+             "global_adaptive_many": "global_adaptive", "causal_many": "causal", "fixed_many": "fixed",
+             "neighbour_many": "neighbour"}
+
+
+def _many_call(name, t, a):
+    kw = dict(dt=a["dt"], gamma=a["gamma"], parallel=a["parallel"])
+    rule = a["rule"]
+    if name == "full_many":
+        return q.full_many(t, **kw)
+    if name == "uniform_many":
+        return q.uniform_many(t, a["h"], rule=rule, **kw)
+    if name == "adaptive_many":
+        return q.adaptive_many(t, a["tol"], rule=rule, accept=a["accept"], **kw)
+    if name == "uniform_many_hs":
+        return q.uniform_many_hs(t, [a["h"], 1], rule=rule, **kw)
+    if name == "adaptive_many_tols":
+        return q.adaptive_many_tols(t, [a["tol"], 0.0], rule=rule, accept=a["accept"], **kw)
+    if name == "global_adaptive_many":
+        return q.global_adaptive_many(t, tol=_tol_or_none(a["tol"]), max_points=a["max_points"], rule=rule, **kw)
+    if name == "causal_many":
+        return q.causal_many(t, a["tol"], rule=rule, min_step=a["min_step"], **kw)
+    if name == "fixed_many":
+        return q.fixed_many(t, a["pivots"], rule=rule, **kw)
+    if name == "neighbour_many":
+        nrule = "cubic" if a["accept"] == "fine" else rule
+        return q.neighbour_many(t, max_points=a["max_points"], tol=_tol_or_none(a["tol"]), rule=nrule, **kw)
+    raise AssertionError(name)
+
+
+def _single_call(name, r, a):
+    """The single call that ``_many_call(name, [r, ...], a)`` equals trajectory by trajectory."""
+    kw = dict(dt=a["dt"], gamma=a["gamma"])
+    rule = a["rule"]
+    if name == "full_many":
+        return q.full(r, **kw)
+    if name in ("uniform_many", "uniform_many_hs"):
+        return q.uniform(r, a["h"], rule=rule, **kw).value
+    if name in ("adaptive_many", "adaptive_many_tols"):
+        return q.adaptive(r, a["tol"], rule=rule, accept=a["accept"], **kw).value
+    if name == "global_adaptive_many":
+        return q.global_adaptive(r, tol=_tol_or_none(a["tol"]), max_points=a["max_points"], rule=rule, **kw).value
+    if name == "causal_many":
+        return q.causal(r, a["tol"], rule=rule, min_step=a["min_step"], **kw).value
+    if name == "fixed_many":
+        return q.fixed(r, a["pivots"], rule=rule, **kw).value
+    nrule = "cubic" if a["accept"] == "fine" else rule
+    return q.neighbour(r, max_points=a["max_points"], tol=_tol_or_none(a["tol"]), rule=nrule, **kw).value
+
+
+def _check_many(name, a, extra, lazy):
+    """A valid batch call over [r, *extra] (arrays or a CallbackSource): each value equal to the single
+    call's (itself checked against its reference by the single fuzz)."""
+    t = [a["r"], *extra]
+    src = t
+    if lazy:
+        flat, offsets = np.concatenate(t), np.cumsum([0] + [len(x) for x in t])
+        src = q.CallbackSource([len(x) for x in t], lambda tr, idx: flat[offsets[tr] + idx])
+    out = _many_call(name, src, a)
+    values = out if name == "full_many" else out.values
+    if name != "full_many":
+        assert isinstance(out, q.Batch) and out.n_points.shape == values.shape
+    first = values[0] if values.ndim == 2 else values
+    assert np.isfinite(values).all()
+    for s, r in enumerate(t):
+        assert first[s] == _single_call(name, r, a), (name, s)
+
+
+@FAST
+@given(name=st.sampled_from(["full", "uniform", "adaptive", "global_adaptive", "causal", "fixed", "neighbour"]),
+       a=valid_sampler_args)
+def test_all_single_samplers_equal_their_references(name, a):
+    _check_single(name, a)
+
+
+@FAST
+@given(name=st.sampled_from(sorted(SINGLE_OF) + ["uniform_many_hs", "adaptive_many_tols"]), a=valid_sampler_args,
+       extra=st.lists(moderate_rewards, max_size=2), lazy=st.booleans())
+def test_all_batch_samplers_equal_the_single_calls(name, a, extra, lazy):
+    _check_many(name, a, extra, lazy)
+
+
+any_sampler_args = st.fixed_dictionaries({
+    "r": st.one_of(rewards_any, trajectories_any), "dt": st.one_of(dt_any, any_arg),
+    "gamma": st.one_of(gamma_any, any_arg), "rule": st.one_of(rule_any, any_arg, st.just("cubic")),
+    "h": st.one_of(h_any, any_arg), "tol": st.one_of(tol_any, any_arg), "accept": st.one_of(accept_any, any_arg),
+    "max_points": st.one_of(h_any, any_arg), "min_step": st.one_of(h_any, any_arg),
+    "pivots": st.one_of(st.lists(st.integers(-3, 60), max_size=6), any_arg, st.just([3, 1])),
+    "parallel": st.one_of(st.booleans(), any_arg)})
+
+SAMPLERS = ["full", "uniform", "adaptive", "global_adaptive", "causal", "fixed", "neighbour", *sorted(SINGLE_OF),
+            "uniform_many_hs", "adaptive_many_tols"]
+
+
+def _any_call(name, a):
+    """``name`` on arbitrary arguments, the sweep forms with their list argument given as drawn."""
+    r, kw = a["r"], dict(dt=a["dt"], gamma=a["gamma"])
+    calls = {
+        "full": lambda: q.full(r, **kw), "uniform": lambda: q.uniform(r, a["h"], rule=a["rule"], **kw),
+        "adaptive": lambda: q.adaptive(r, a["tol"], rule=a["rule"], accept=a["accept"], **kw),
+        "global_adaptive": lambda: q.global_adaptive(r, tol=a["tol"], max_points=a["max_points"], rule=a["rule"],
+                                                     **kw),
+        "causal": lambda: q.causal(r, a["tol"], rule=a["rule"], min_step=a["min_step"], **kw),
+        "fixed": lambda: q.fixed(r, a["pivots"], rule=a["rule"], **kw),
+        "neighbour": lambda: q.neighbour(r, max_points=a["max_points"], tol=a["tol"], rule=a["rule"], **kw),
+        "uniform_many_hs": lambda: q.uniform_many_hs(r, a["h"], rule=a["rule"], parallel=a["parallel"], **kw),
+        "adaptive_many_tols": lambda: q.adaptive_many_tols(r, a["tol"], rule=a["rule"], parallel=a["parallel"],
+                                                           **kw),
+    }
+    if name in calls:
+        return calls[name]()
+    return _many_call(name, r, a)
+
+
+@FAST
+@given(name=st.sampled_from(SAMPLERS), a=any_sampler_args)
+def test_all_samplers_on_any_input_give_a_result_or_one_line_error(name, a):
+    out = _errs_in_one_line(lambda: _any_call(name, a))
+    if out is not None and _bounded(a["r"], a["dt"] if isinstance(a["dt"], (int, float)) else 1.0):
+        values = out if isinstance(out, (float, np.ndarray)) else out[0]
+        assert np.all(np.isfinite(values))
+
+
+@FAST
+@given(lengths=st.one_of(hnp.arrays(np.int64, st.integers(1, 5), elements=st.integers(1, 50))),
+       data=st.data())
+def test_h_hat_equals_the_mean_step(lengths, data):
+    n = np.array([data.draw(st.integers(1 if L == 1 else 2, L)) for L in lengths], np.int64)
+    steps = [(L - 1) / (k - 1) for L, k in zip(lengths.tolist(), n.tolist()) if L > 1]
+    got = q.h_hat(lengths, n)
+    assert (math.isnan(got) and not steps) or got == pytest.approx(sum(steps) / len(steps), rel=1e-12)
+
+
+@FAST
+@given(value=any_arg, n=any_arg, pivots=st.one_of(hnp.arrays(np.int64, st.integers(0, 5)), any_arg))
+def test_result_types_name_what_they_hold(value, n, pivots):
+    p = np.asarray(pivots if isinstance(pivots, np.ndarray) else [0], np.int64).copy()
+    res = q.QuadResult(value, n, p)
+    assert tuple(res) == (value, n, p) and res.value is value and not res.pivots.flags.writeable
+    b = q.Batch(value, n)
+    assert tuple(b) == (value, n) and (b.values, b.n_points) == (value, n)
+
+
+@FAST
+@given(name=st.one_of(st.text(max_size=10), any_arg, st.sampled_from(["trapezoid", "simpson"])))
+def test_rule_registry_lookups(name):
+    got = _errs_in_one_line(lambda: q.get_rule(name))
+    assert (got is q.RULES[name]) if got is not None else (not isinstance(name, str) or name not in q.RULES)
+    assert set(q.RULES) >= {"trapezoid", "simpson"} and all(isinstance(v, q.Rule) for v in q.RULES.values())
+
+
+@FAST
+@given(obj=st.one_of(any_arg, st.sampled_from(["trapezoid", "simpson"])), replace=st.booleans())
+def test_register_rule_refuses_what_is_not_a_new_rule(obj, replace):
+    before = dict(q.RULES)
+    rule = q.RULES[obj] if isinstance(obj, str) and obj in q.RULES else obj
+    got = _errs_in_one_line(lambda: q.register_rule(rule, replace=replace))
+    if isinstance(rule, q.Rule):  # an existing rule: refused unless replaced by itself
+        assert (got is rule) == replace
+        q.RULES.update(before)
+    else:
+        assert got is None
+    assert q.RULES == before
+
+
+@FAST
+@given(t=st.one_of(valid_trajectories, trajectories_any), traj=st.lists(st.integers(-2, 6), max_size=5),
+       idx=st.lists(st.integers(-2, 40), max_size=5))
+def test_array_source_reads_what_it_holds(t, traj, idx):
+    src = _errs_in_one_line(lambda: q.ArraySource(t))
+    if src is None:
+        return
+    assert isinstance(src, q.RewardSource)
+    n = min(len(traj), len(idx))
+    tr, ix = np.array(traj[:n], np.int64), np.array(idx[:n], np.int64)
+    got = _errs_in_one_line(lambda: src.values(tr, ix))
+    ok = all(0 <= s < len(src) and 0 <= i < src.lengths[s] for s, i in zip(tr, ix))
+    assert (got is not None) == ok
+    if ok:
+        assert got.tolist() == [float(src.rewards[src.offsets[s] + i]) for s, i in zip(tr, ix)]
+
+
+@FAST
+@given(lengths=st.one_of(st.lists(st.integers(1, 30), max_size=4), any_arg),
+       fn=st.sampled_from(["sum", "bad shape", "text", "not callable"]),
+       cap=st.one_of(st.none(), st.integers(-1, 20), any_arg), tol=st.floats(0, 10))
+def test_callback_source_computes_only_what_is_read(lengths, fn, cap, tol):
+    calls = []
+
+    def f(traj, idx):
+        calls.append(len(idx))
+        if fn == "bad shape":
+            return np.zeros(len(idx) + 1)
+        if fn == "text":
+            return ["x"] * len(idx)
+        return np.sin(traj + 0.1 * idx)
+
+    src = _errs_in_one_line(lambda: q.CallbackSource(lengths, f if fn != "not callable" else 3,
+                                                     max_evaluations=cap))
+    if src is None:
+        return
+    assert isinstance(src, q.RewardSource)
+    try:
+        values, n = q.adaptive_many(src, tol)
+    except BudgetExhausted:
+        assert src.max_evaluations is not None and src.n_evaluations <= src.max_evaluations
+        return
+    except InvalidArgument as e:
+        assert fn in ("bad shape", "text") and "\n" not in str(e)
+        return
+    assert fn == "sum" or not calls
+    want = q.adaptive_many([np.sin(s + 0.1 * np.arange(L)) for s, L in enumerate(src.lengths)], tol)
+    assert values.tolist() == want.values.tolist() and n.tolist() == want.n_points.tolist()
+    assert src.n_evaluations == sum(calls) <= int(np.sum(src.lengths))
+
+
+def _fuzzed_by():
+    """Public name -> the fuzz test(s) that cover it."""
+    samplers = {n: "test_all_samplers_on_any_input_give_a_result_or_one_line_error" for n in SAMPLERS}
+    return {**samplers, "h_hat": "test_h_hat_equals_the_mean_step",
+            "QuadResult": "test_result_types_name_what_they_hold", "Batch": "test_result_types_name_what_they_hold",
+            "RULES": "test_rule_registry_lookups", "get_rule": "test_rule_registry_lookups",
+            "Rule": "test_register_rule_refuses_what_is_not_a_new_rule",
+            "register_rule": "test_register_rule_refuses_what_is_not_a_new_rule",
+            "ArraySource": "test_array_source_reads_what_it_holds",
+            "RewardSource": "test_array_source_reads_what_it_holds",
+            "CallbackSource": "test_callback_source_computes_only_what_is_read"}
+
+
+def test_every_public_name_is_fuzzed():
+    fuzzed = _fuzzed_by()
+    assert set(fuzzed) == set(q.__all__), set(q.__all__) ^ set(fuzzed)
+    assert all(callable(globals()[t]) for t in fuzzed.values())
+
+
 # -- damaged directories ----------------------------------------------------------------------------
 
 def _json_values():

@@ -477,11 +477,11 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng
     noise = noise_from_differences(d1, d2)
     # _surrogates reads each trajectory only at its pivots, which the pilot has observed.
     sur, clean = _surrogates(full, range(len(full)), pivs, noise, rng)
-    _, _, _, rows = choose(sur, per, budget - spent, float(np.var(pvals, ddof=1)), dt=dt, gamma=gamma,
-                           methods=PER_START, uniform=UNIFORM, global_=GLOBAL, clean=clean)
+    rows = choose(sur, per, budget - spent, float(np.var(pvals, ddof=1)), dt=dt, gamma=gamma,
+                  methods=PER_START, uniform=UNIFORM, global_=GLOBAL, clean=clean).rows
     # mlmc's estimate is not one return per trajectory, so it is left out here.
-    cand, param, bias, bias_se, *_, keep, _ = min((r for r in rows if r[0].method.kind == "per_start"),
-                                                  key=lambda r: r[-1])
+    best = min((r for r in rows if r.candidate.method.kind == "per_start"), key=lambda r: r.mse)
+    cand, param, bias, bias_se, keep = best.candidate, best.param, best.bias, best.bias_se, best.keep_pilot
     rule = dict(cand.options).get("rule", "trapezoid")
     family = cand.method.name + ("" if rule == "trapezoid" else "-" + rule)
     return (family, param, keep, bias, bias_se, pvals, [len(p) for p in pivs], list(seeds)), spent
@@ -544,12 +544,12 @@ _MAX_SEED = 2**62  # trajectory m resets with seed + m, an int64 for any budget
 
 
 def _check(budget, gamma, confidence, seed, value):
+    """The scalar arguments, by the quadrature layer's checks where it has them (a bool is no number)."""
+    from .quadrature.validate import integer, validate
     from .values import check_value_kind
 
-    if isinstance(budget, bool) or not isinstance(budget, (int, np.integer)) or budget < 1:
-        raise InvalidArgument(f"budget must be a positive integer, got {budget!r}")
-    if not (isinstance(gamma, (int, float)) and 0 < gamma <= 1):
-        raise InvalidArgument(f"gamma must be in (0, 1], got {gamma!r}")
+    integer(budget, "budget", 1)
+    validate(gamma=gamma)
     if not (isinstance(confidence, float) and 0 < confidence < 1):
         raise InvalidArgument(f"confidence must be a float in (0, 1), got {confidence!r}")
     if seed is not None and (

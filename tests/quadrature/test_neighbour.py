@@ -9,115 +9,16 @@ rules on the pivots it chose.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import pytest
 
 from mcquad import TrajectorySet
 from mcquad import quadrature as q
 from mcquad.errors import InvalidArgument
-from mcquad.testing.reference import signals
+from mcquad.testing.reference import neighbour_ref, signals
 
 LENGTHS = (1, 2, 3, 4, 5, 6, 7, 9, 17, 100, 1000)
 SETTINGS = [(1.0, 1.0), (0.01, 1.0), (3.0, 0.999), (1.0, 0.9)]
-
-
-# -- the slow reference --------------------------------------------------------------------------
-
-def _lam(a, b, nodes, y, dt):
-    """Λ of the module docstring: the trapezoid sum at unit spacing of the polynomial through
-    (a, b, *nodes) over [a, b] (nodes: 0, 1 or 2 extra indices)."""
-    H = b - a
-    T = H * dt * (y[a] + y[b]) / 2
-    if not nodes or H == 1:
-        return T
-    c = nodes[0]
-    t2 = (c - a) / H
-    f01 = y[b] - y[a]
-    f12 = (y[c] - y[b]) / (t2 - 1.0)
-    d2 = (f12 - f01) / t2
-    corr = d2 * (1.0 / H - H) / 6.0
-    if len(nodes) == 2:
-        d = nodes[1]
-        t3 = (d - a) / H
-        f23 = (y[d] - y[c]) / (t3 - t2)
-        f123 = (f23 - f12) / (t3 - 1.0)
-        d3 = (f123 - d2) / t3
-        corr += d3 * (H * (t2 / 6.0 - 1.0 / 12.0) + (1.0 - 2.0 * t2) / (12.0 * H))
-    return T + dt * corr
-
-
-def _indicator(P, k, y, dt):
-    a, b = P[k], P[k + 1]
-    if b - a <= 1:
-        return 0.0
-    T = (b - a) * dt * (y[a] + y[b]) / 2
-    left, right = k > 0, k + 2 < len(P)
-    if left and right:
-        p, r = P[k - 1], P[k + 2]
-        ql, qr, c4 = _lam(a, b, [p], y, dt), _lam(a, b, [r], y, dt), _lam(a, b, [p, r], y, dt)
-        return math.sqrt((abs(ql - T) + abs(qr - T)) / 2 * ((abs(c4 - ql) + abs(c4 - qr)) / 2))
-    if left:
-        return abs(_lam(a, b, [P[k - 1]], y, dt) - T)
-    if right:
-        return abs(_lam(a, b, [P[k + 2]], y, dt) - T)
-    return 0.0
-
-
-def neighbour_ref(r, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cubic"):
-    """(value, pivots) by the module docstring's algorithm, O(n^2), reading r only at the pivots."""
-    L = len(r)
-    y = {}
-
-    def observe(i):
-        x = float(r[i])
-        y[i] = x if gamma == 1.0 else gamma ** (i * dt) * x
-
-    observe(0)
-    if L == 1:
-        return 0.0, [0]
-    mp = L if max_points is None else min(max_points, L)
-    P = [0, L - 1] if mp < 3 or L < 3 else [0, (L - 1) // 2, L - 1]
-    for i in P[1:]:
-        observe(i)
-    tol = tol or 0.0
-    while len(P) < mp:
-        errs = [_indicator(P, k, y, dt) for k in range(len(P) - 1)]
-        if tol > 0 and sum(errs) <= tol:
-            break
-        cand = [k for k in range(len(P) - 1) if P[k + 1] - P[k] >= 2]
-        if not cand:
-            break
-        k = max(cand, key=lambda k: (errs[k], -P[k]))  # largest; ties: leftmost
-        c = (P[k] + P[k + 1]) // 2
-        observe(c)
-        P.insert(k + 1, c)
-    n = len(P)
-    if rule == "simpson":
-        return q.fixed(_dense(y, L), P, dt=dt, rule="simpson").value, P  # y is already weighted
-    s = 0.0
-    for k in range(n - 1):
-        a, b = P[k], P[k + 1]
-        if rule == "trapezoid" or n == 2:
-            s += (b - a) * dt * (y[a] + y[b]) / 2
-        elif n == 3:
-            s += _lam(a, b, [P[2] if k == 0 else P[0]], y, dt)
-        elif k == 0:
-            s += _lam(a, b, [P[2], P[3]], y, dt)
-        elif k == n - 2:
-            s += _lam(a, b, [P[k - 1], P[k - 2]], y, dt)
-        else:
-            s += _lam(a, b, [P[k - 1], P[k + 2]], y, dt)
-    return s, P
-
-
-def _dense(y, L):
-    """The observed weighted values at their indices, 0 elsewhere (never read by Simpson)."""
-    out = np.zeros(L)
-    for i, v in y.items():
-        out[i] = v
-    return out
 
 
 # -- against the reference -----------------------------------------------------------------------

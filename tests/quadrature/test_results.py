@@ -39,8 +39,14 @@ def test_a_batch_call_is_a_named_tuple_that_unpacks(call):
     assert values.shape[-1] == len(TS)
 
 
-@pytest.mark.parametrize("call", [lambda r: q.neighbour(r, max_points=5),
-                                  lambda r: q.neighbour_many([r], max_points=5)])
-def test_neighbour_has_the_overflow_guard_of_the_other_samplers(call):
+def _lazy(t):
+    t = list(t)
+    return q.CallbackSource([len(x) for x in t], lambda tr, idx: np.array([t[s][i] for s, i in zip(tr, idx)]))
+
+
+@pytest.mark.parametrize("call", SINGLE + [q.full] + [lambda r, c=c: c([r]) for c in MANY + [q.full_many]]
+                         + [lambda r, c=c: c(_lazy([r])) for c in MANY + [q.full_many]])
+def test_every_sampler_has_the_overflow_guard(call):
+    # finite rewards whose integral overflows float64: an error naming the cause, never inf
     with pytest.raises(InvalidArgument, match="overflows float64"):
-        call(np.full(10, 1e308))
+        call(np.full(60, 1.7e308))

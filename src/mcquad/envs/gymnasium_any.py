@@ -38,6 +38,7 @@ import gymnasium
 import numpy as np
 
 from ..errors import InvalidArgument, McquadError, UserCodeError, checked_policy
+from ..quadrature.validate import validate
 from .protocol import check_horizon
 
 
@@ -409,8 +410,8 @@ def adapter(env, *, dt: float | None = None, name: str | None = None) -> type[Gy
     name : how the env is named in messages and metadata (default: the id, or the class name).
     Classes for an id (and no dt) are cached, so ``adapter("Pendulum-v1") is adapter("Pendulum-v1")``.
     """
-    if dt is not None and not (isinstance(dt, (int, float)) and np.isfinite(dt) and dt > 0):
-        raise InvalidArgument(f"dt must be a positive finite number, got {dt!r}")
+    if dt is not None:
+        validate(dt=dt)  # a positive finite number, not a bool
     attrs = {"_dt": None if dt is None else float(dt)}
     if isinstance(env, str):
         if env in _CLASSES and dt is None:

@@ -51,12 +51,10 @@ G (bitwise, for the trapezoid).
 from __future__ import annotations
 
 import math
-import numbers
 
 import numba
 import numpy as np
 
-from ..errors import InvalidArgument
 from . import lazy
 from .bisection import FULL
 from .compiled import composite
@@ -248,16 +246,12 @@ class Walk(lazy.Walk):
         return None
 
 
-def _min_step(min_step) -> int:
-    if isinstance(min_step, (bool, np.bool_)) or not isinstance(min_step, numbers.Integral) or min_step < 1:
-        raise InvalidArgument(f"min_step must be an integer >= 1, got {min_step!r}")
-    return int(min_step)
+ORDERS = (1, 4)
+"""The rule orders the step-size control handles (:func:`.validate.validate`'s ``order_in``)."""
 
 
 def _rule_args(rule):
-    """(code, order, error constant, panel) of ``rule`` for the kernels; InvalidArgument if unusable."""
-    if not (isinstance(rule.order, int) and 1 <= rule.order <= 4) or rule.panel < 1:
-        raise InvalidArgument(f"rule {rule.name!r} has order {rule.order!r}; causal needs an order in 1..4")
+    """(code, order, error constant, panel) of a validated ``rule`` for the kernels."""
     return rule.code, rule.order, float(rule.error_constant), int(rule.panel)
 
 
@@ -271,9 +265,10 @@ def causal(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
     signal (noisy rewards drive the step down to it).  Returns a
     :class:`QuadResult`; each observation depends only on the rewards read before it.
     """
-    a = validate(rewards=rewards, tol=tol, dt=dt, gamma=gamma, rule=rule)
+    a = validate(rewards=rewards, tol=tol, dt=dt, gamma=gamma, rule=rule, min_step=min_step, order_in=ORDERS,
+                 sampler="causal")
     code, p, C, period = _rule_args(a.rule)
-    ms = _min_step(min_step)
+    ms = a.min_step
     piv = np.empty(a.rewards.shape[0], np.int64)
     if code is None:
         ts, ys, d, tt, fi, fy, stt, fst = _ring()
@@ -290,12 +285,13 @@ def causal(rewards, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1):
 def causal_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", min_step=1, parallel=False):
     """Causal sampling of S trajectories: ``(values (S,) float64, n_points (S,) int64)``, as
     :func:`causal`."""
-    a = validate(trajectories=trajectories, tol=tol, dt=dt, gamma=gamma, rule=rule)
+    a = validate(trajectories=trajectories, tol=tol, dt=dt, gamma=gamma, rule=rule, min_step=min_step,
+                 order_in=ORDERS, parallel=parallel, sampler="causal_many")
     code, p, C, period = _rule_args(a.rule)
-    ms = _min_step(min_step)
+    ms = a.min_step
     if code is not None and a.source is None:
         return Batch(*_many(a.ragged.rewards, a.ragged.offsets, a.tol, a.dt, a.gamma, code, p, C, period, ms,
-                            parallel=parallel))
+                            parallel=a.parallel))
     obs = lazy.observed(a)
     walks = [Walk(s, a.rule, a.tol, a.dt, a.gamma, ms) for s in range(len(obs))]
     return Batch(*lazy.results(lazy.drive(obs, walks), (len(obs),)))

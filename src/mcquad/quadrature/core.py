@@ -10,11 +10,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InvalidArgument
 from . import bisection, compiled, lazy, trapezoid
 from .kernels import uniform_pivots, use_parallel
 from .results import Batch, QuadResult
-from .validate import finite_results, validate
+from .validate import finite_results, lengths_and_counts, validate
 
 
 @finite_results
@@ -76,8 +75,8 @@ def full_many(trajectories, *, dt=1.0, gamma=1.0, parallel=False) -> np.ndarray:
     parallel : run a prange over trajectories (Numba threads); results are bitwise
         identical either way.  Off by default: see :func:`.kernels.use_parallel`.
     """
-    a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule="trapezoid")
-    par = use_parallel(parallel)
+    a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule="trapezoid", parallel=parallel)
+    par = use_parallel(a.parallel)
     return lazy.run(a, lazy.full_pivot_sets,
                     lambda r, o: compiled.uniform_batch(a.rule.code, r, o, 1, a.dt, a.gamma, par))[0]
 
@@ -96,8 +95,8 @@ def uniform_many(trajectories, h, *, dt=1.0, gamma=1.0, rule="trapezoid", parall
 @finite_results
 def uniform_many_hs(trajectories, hs, *, dt=1.0, gamma=1.0, rule="trapezoid", parallel=False):
     """Uniform on S trajectories for each step in ``hs``: a :class:`Batch` ``(values (n_h, S), n_points (n_h, S))``."""
-    a = validate(trajectories=trajectories, hs=hs, dt=dt, gamma=gamma, rule=rule)
-    par = use_parallel(parallel)
+    a = validate(trajectories=trajectories, hs=hs, dt=dt, gamma=gamma, rule=rule, parallel=parallel)
+    par = use_parallel(a.parallel)
 
     def kernel(r, o):
         out = [compiled.uniform_batch(a.rule.code, r, o, h, a.dt, a.gamma, par) for h in a.hs]
@@ -105,9 +104,8 @@ def uniform_many_hs(trajectories, hs, *, dt=1.0, gamma=1.0, rule="trapezoid", pa
         return (np.array([v for v, _ in out], np.float64).reshape(len(a.hs), S),
                 np.array([c for _, c in out], np.int64).reshape(len(a.hs), S))
 
-    S = len(a.source.lengths) if a.source is not None else len(a.ragged.offsets) - 1
     return Batch(*lazy.run(a, lambda lengths: lazy.uniform_pivot_sets(lengths, a.hs), kernel,
-                           shape=(len(a.hs), S)))
+                           shape=(len(a.hs), a.n_trajectories)))
 
 
 @finite_results
@@ -126,14 +124,14 @@ def adaptive_many(trajectories, tol, *, dt=1.0, gamma=1.0, rule="trapezoid", acc
 def adaptive_many_tols(trajectories, tols, *, dt=1.0, gamma=1.0, rule="trapezoid", accept="fine",
                        parallel=False):
     """Adaptive on S trajectories for each tolerance: a :class:`Batch` ``(values (n_tol, S), n_points (n_tol, S))``."""
-    a = validate(trajectories=trajectories, tols=tols, dt=dt, gamma=gamma, rule=rule, accept=accept)
-    par = use_parallel(parallel)
+    a = validate(trajectories=trajectories, tols=tols, dt=dt, gamma=gamma, rule=rule, accept=accept,
+                 parallel=parallel)
+    par = use_parallel(a.parallel)
     mode = a.rule.accept_modes.index(a.accept)
-    S = len(a.source.lengths) if a.source is not None else len(a.ragged.offsets) - 1
     if a.rule.code is not None and a.source is None:
         return Batch(*compiled.adaptive_batch(a.rule.code, a.ragged.rewards, a.ragged.offsets, a.tols, a.dt,
                                               a.gamma, mode, par))
-    return Batch(*bisection.many(a, mode, (len(a.tols), S)))
+    return Batch(*bisection.many(a, mode, (len(a.tols), a.n_trajectories)))
 
 
 def h_hat(lengths, n_points):
@@ -145,21 +143,9 @@ def h_hat(lengths, n_points):
     with L_s == 1 (no interval to step over) are left out of the mean; if all
     are, the result is NaN.
     """
-    if hasattr(lengths, "lengths"):  # a TrajectorySet or a reward source
-        lengths = lengths.lengths
-    L = np.asarray(lengths)
-    n = np.asarray(n_points)
-    if L.ndim != 1 or L.dtype.kind not in "iu":
-        raise InvalidArgument(f"lengths must be a 1-D integer array, got shape {L.shape} dtype {L.dtype}")
-    if n.ndim < 1 or n.shape[-1] != L.shape[0] or n.dtype.kind not in "iu":
-        raise InvalidArgument(f"n_points must be an integer array of shape (..., {L.shape[0]}), "
-                              f"got shape {n.shape} dtype {n.dtype}")
-    if np.any(L < 1):
-        raise InvalidArgument("lengths must all be >= 1")
+    L, n = lengths_and_counts(lengths, n_points)
     keep = L > 1
     nk = n[..., keep]
-    if np.any(nk < 2) or np.any(n > L):
-        raise InvalidArgument("n_points must satisfy 2 <= n_s <= L_s (1 when L_s == 1)")
     if not keep.any():
         out = np.full(n.shape[:-1], np.nan)
     else:

@@ -41,13 +41,12 @@ import types
 import numba
 import numpy as np
 
-from ..errors import InvalidArgument
 from . import lazy
 from .bisection import FULL, SIMPSON
 from .compiled import coarse, node, node_cost
 from .kernels import batch_loop, batch_outputs, heap_pop, heap_push, jit
 from .results import Batch, QuadResult
-from .validate import finite_results, point_budget, validate
+from .validate import finite_results, validate
 
 START, ROOT, LOOP, FINISH, DONE = 0, 1, 2, 3, 4
 N, NL, SIZE, PHASE = 0, 1, 2, 3  # stt, the machine's counters
@@ -297,16 +296,6 @@ class Walk(lazy.Walk):
 
 # -- public functions ---------------------------------------------------------------------------
 
-def _check(tol, max_points, rule):
-    """(tol as float, max_points as int or None); InvalidArgument naming the argument."""
-    if tol is None and max_points is None:
-        raise InvalidArgument("global_adaptive needs tol or max_points (got neither)")
-    tol = 0.0 if tol is None else validate(tol=tol).tol
-    if max_points is not None:
-        max_points = point_budget(max_points, rule.min_points, f" for rule {rule.name!r}")
-    return tol, max_points
-
-
 @finite_results
 def global_adaptive(rewards, *, tol=None, max_points=None, dt=1.0, gamma=1.0, rule="trapezoid"):
     """Global adaptive quadrature of one trajectory (see the module docstring).
@@ -317,19 +306,19 @@ def global_adaptive(rewards, *, tol=None, max_points=None, dt=1.0, gamma=1.0, ru
     limit), or None.  At least one of tol and max_points is required.  Returns a
     :class:`QuadResult`.
     """
-    a = validate(rewards=rewards, dt=dt, gamma=gamma, rule=rule)
-    tol, max_points = _check(tol, max_points, a.rule)
+    a = validate(rewards=rewards, tol=tol, max_points=max_points, dt=dt, gamma=gamma, rule=rule,
+                 sampler="global_adaptive")
     L = a.rewards.shape[0]
-    mp = L if max_points is None else min(max_points, L)
+    mp = L if a.max_points is None else min(a.max_points, L)
     piv = np.empty(mp + 1, np.int64)
     root_mid = bool(a.rule.root_points(3))
     if a.rule.code is None:
         he, hi, hj, hv, li, lv, stt, fst = _arrays.py_func(mp + 2)
-        python_machine(a.rule)(None, a.rewards, None, False, tol, mp, a.dt, a.gamma, root_mid, True, piv, he, hi,
+        python_machine(a.rule)(None, a.rewards, None, False, a.tol, mp, a.dt, a.gamma, root_mid, True, piv, he, hi,
                                hj, hv, li, lv, stt, fst, piv)
         value, n = fst[VALUE], stt[N]
     else:
-        value, n = _core(a.rewards, tol, mp, a.dt, a.gamma, a.rule.code, root_mid, True, piv)
+        value, n = _core(a.rewards, a.tol, mp, a.dt, a.gamma, a.rule.code, root_mid, True, piv)
     return QuadResult(float(value), int(n), np.sort(piv[:n]))
 
 
@@ -340,14 +329,14 @@ def global_adaptive_many(trajectories, *, tol=None, max_points=None, dt=1.0, gam
 
     Equal to :func:`global_adaptive` one trajectory at a time; ``max_points`` is per trajectory.
     """
-    a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
-    tol, max_points = _check(tol, max_points, a.rule)
-    mp = np.iinfo(np.int64).max if max_points is None else max_points
+    a = validate(trajectories=trajectories, tol=tol, max_points=max_points, dt=dt, gamma=gamma, rule=rule,
+                 parallel=parallel, sampler="global_adaptive_many")
+    mp = np.iinfo(np.int64).max if a.max_points is None else a.max_points
     code, root_mid = a.rule.code, bool(a.rule.root_points(3))
     if code is not None and a.source is None:
-        return Batch(*_many(a.ragged.rewards, a.ragged.offsets, tol, mp, a.dt, a.gamma, code, root_mid,
-                            parallel=parallel))
+        return Batch(*_many(a.ragged.rewards, a.ragged.offsets, a.tol, mp, a.dt, a.gamma, code, root_mid,
+                            parallel=a.parallel))
     obs = lazy.observed(a)
     run = machine if code is not None else python_machine(a.rule)
-    walks = [Walk(s, L, code, tol, mp, a.dt, a.gamma, root_mid, run) for s, L in enumerate(obs.lengths)]
+    walks = [Walk(s, L, code, a.tol, mp, a.dt, a.gamma, root_mid, run) for s, L in enumerate(obs.lengths)]
     return Batch(*lazy.results(lazy.drive(obs, walks), (len(obs),)))

@@ -26,7 +26,7 @@ import numpy as np
 
 from ..errors import InvalidArgument
 from .kernels import uniform_pivots
-from .sources import check_lengths
+from .validate import check_lengths
 
 
 class Observed:

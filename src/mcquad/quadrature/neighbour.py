@@ -76,14 +76,12 @@ import math
 import numba
 import numpy as np
 
-from ..errors import InvalidArgument
 from . import lazy
 from .bisection import FULL
 from .compiled import composite
 from .kernels import batch_loop, batch_outputs, heap_pop, heap_push, jit
 from .results import Batch, QuadResult
-from .rules import get_rule
-from .validate import finite_results, point_budget, validate
+from .validate import finite_results, validate
 
 CUBIC = -1
 """The value code of the neighbour cubics; a compiled rule's value code is its ``Rule.code``."""
@@ -401,23 +399,14 @@ class Walk(lazy.Walk):
 
 # -- public functions ---------------------------------------------------------------------------
 
-def _check(tol, max_points, rule):
-    """(tol as float, max_points as int or None, value code, Rule or None for the cubics);
-    InvalidArgument naming the argument."""
-    if isinstance(rule, str) and rule == "cubic":
-        rule_, code = None, CUBIC
-    else:
-        try:
-            rule_ = get_rule(rule)
-        except InvalidArgument as e:
-            raise InvalidArgument(f"{e} or 'cubic'") from None
-        code = CUBIC if rule_.code is None else rule_.code
-    if tol is None and max_points is None:
-        raise InvalidArgument("neighbour needs tol or max_points (got neither)")
-    tol = 0.0 if tol is None else validate(tol=tol).tol
-    if max_points is not None:
-        max_points = point_budget(max_points, 2)  # a composite rule takes any n >= 2 sorted pivots
-    return tol, max_points, code, rule_
+def _checked(sampler, **args):
+    """:func:`.validate.validate` of a neighbour call, with ``(code, Rule or None)``: the value code
+    (:data:`CUBIC` for the cubics and for a rule without compiled kernels, valued afterwards) and the
+    registered rule (None for the cubics)."""
+    # min_points 2: the pivots do not depend on the rule, and a composite rule takes any n >= 2
+    a = validate(**args, extra_rules=("cubic",), min_points=2, sampler=sampler)
+    rule = None if a.rule == "cubic" else a.rule
+    return a, (CUBIC if rule is None or rule.code is None else rule.code), rule
 
 
 def _python_rule(rule, r, piv, n, dt, gamma) -> float:
@@ -437,12 +426,12 @@ def neighbour(rewards, *, max_points=None, tol=None, dt=1.0, gamma=1.0, rule="cu
     depend on it).
     Returns a :class:`~mcquad.quadrature.QuadResult` (``n_points == len(pivots)``).
     """
-    a = validate(rewards=rewards, dt=dt, gamma=gamma)
-    tol, max_points, code, rule_ = _check(tol, max_points, rule)
+    a, code, rule_ = _checked("neighbour", rewards=rewards, tol=tol, max_points=max_points, dt=dt, gamma=gamma,
+                              rule=rule)
     L = a.rewards.shape[0]
-    mp = L if max_points is None else min(max_points, L)
+    mp = L if a.max_points is None else min(a.max_points, L)
     piv = np.empty(mp, np.int64)
-    value, n = _neighbour_core(a.rewards, tol, mp, a.dt, a.gamma, code, True, piv)
+    value, n = _neighbour_core(a.rewards, a.tol, mp, a.dt, a.gamma, code, True, piv)
     if rule_ is not None and rule_.code is None:
         value = _python_rule(rule_, a.rewards, piv, n, a.dt, a.gamma)
     return QuadResult(float(value), int(n), piv[:n].copy())
@@ -457,9 +446,9 @@ def neighbour_many(trajectories, *, max_points=None, tol=None, dt=1.0, gamma=1.0
     array; ``max_points`` is per trajectory.  Equal to :func:`neighbour` one
     trajectory at a time (bitwise), whether ``parallel`` or not.
     """
-    a = validate(trajectories=trajectories, dt=dt, gamma=gamma)
-    tol, max_points, code, rule_ = _check(tol, max_points, rule)
-    mp = np.iinfo(np.int64).max if max_points is None else max_points
+    a, code, rule_ = _checked("neighbour_many", trajectories=trajectories, tol=tol, max_points=max_points, dt=dt,
+                              gamma=gamma, rule=rule, parallel=parallel)
+    tol, mp = a.tol, np.iinfo(np.int64).max if a.max_points is None else a.max_points
     python_rule = None if rule_ is None or rule_.code is not None else rule_
     if a.source is not None:
         obs = lazy.observed(a)
@@ -468,7 +457,7 @@ def neighbour_many(trajectories, *, max_points=None, tol=None, dt=1.0, gamma=1.0
     rg = a.ragged
     if python_rule is not None:
         return Batch(*_python_many(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, python_rule))
-    return Batch(*_many(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, code, parallel=parallel))
+    return Batch(*_many(rg.rewards, rg.offsets, tol, mp, a.dt, a.gamma, code, parallel=a.parallel))
 
 
 def _python_many(rewards, offsets, tol, mp, dt, gamma, rule):

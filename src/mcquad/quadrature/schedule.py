@@ -14,7 +14,6 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from ..errors import InvalidArgument
 from . import lazy
 from .compiled import composite
 from .kernels import batch_loop, batch_outputs, jit
@@ -57,31 +56,6 @@ def _many(rewards, offsets, pivots, dt, gamma, code):
     return values, counts
 
 
-def check_pivots(pivots) -> np.ndarray:
-    """``pivots`` as a (P,) int64 array, strictly increasing and >= 0; InvalidArgument otherwise."""
-    try:
-        arr = np.asarray(pivots)
-    except (TypeError, ValueError) as e:
-        raise InvalidArgument(f"pivots must be a 1-D array of integers: {e}") from None
-    if arr.ndim != 1:
-        raise InvalidArgument(f"pivots must be a 1-D array of integers, got shape {arr.shape}")
-    if arr.size == 0:
-        return np.zeros(0, np.int64)
-    if arr.dtype.kind not in "iu":
-        raise InvalidArgument(f"pivots must be integers (fine-step indices), got dtype {arr.dtype}")
-    if arr.dtype.kind == "u" and arr.max() > np.iinfo(np.int64).max:
-        raise InvalidArgument("pivots must fit in int64")
-    arr = np.ascontiguousarray(arr, dtype=np.int64)
-    if arr[0] < 0:
-        raise InvalidArgument(f"pivots must be >= 0, got {arr[0]}")
-    bad = np.flatnonzero(np.diff(arr) <= 0)
-    if bad.size:
-        k = int(bad[0])
-        raise InvalidArgument(f"pivots must be strictly increasing, got {arr[k]} then {arr[k + 1]} "
-                              f"at index {k + 1}")
-    return arr
-
-
 @finite_results
 def fixed(rewards, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid"):
     """The rule over a given schedule on one trajectory.
@@ -90,8 +64,8 @@ def fixed(rewards, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid"):
     int indices >= 0 (fine steps; entries >= L-1 are dropped, 0 and L-1 added).
     Returns a :class:`QuadResult` whose pivots are the ones observed.
     """
-    a = validate(rewards=rewards, dt=dt, gamma=gamma, rule=rule)
-    p = check_pivots(pivots)
+    a = validate(rewards=rewards, pivots=pivots, dt=dt, gamma=gamma, rule=rule)
+    p = a.pivots
     if a.rule.code is None:
         value, piv = lazy.generic_single(a.rewards, lazy.clip_schedule(p, a.rewards.shape[0]), a.rule, a.dt,
                                          a.gamma)
@@ -107,7 +81,7 @@ def fixed_many(trajectories, pivots, *, dt=1.0, gamma=1.0, rule="trapezoid", par
 
     Equal to :func:`fixed` one trajectory at a time.
     """
-    a = validate(trajectories=trajectories, dt=dt, gamma=gamma, rule=rule)
-    p = check_pivots(pivots)
+    a = validate(trajectories=trajectories, pivots=pivots, dt=dt, gamma=gamma, rule=rule, parallel=parallel)
+    p = a.pivots
     return Batch(*lazy.run(a, lambda lengths: lazy.schedule_pivot_sets(lengths, p),
-                           lambda r, o: _many(r, o, p, a.dt, a.gamma, a.rule.code, parallel=parallel)))
+                           lambda r, o: _many(r, o, p, a.dt, a.gamma, a.rule.code, parallel=a.parallel)))

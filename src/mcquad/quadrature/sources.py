@@ -18,8 +18,9 @@ The contract (:class:`RewardSource`):
 - ``values(traj, idx) -> (k,) float64``: the rewards at the pairs
   ``(traj[k], idx[k])``, both (k,) int64 arrays, ``0 <= idx[k] < L_traj[k]``.
 
-This module knows nothing of files: a TrajectorySet is read through its
-``rewards`` and ``offsets`` attributes, like any object that has them.
+Their arguments are checked in :mod:`.validate`, like every sampler's.  This module knows
+nothing of files: a TrajectorySet is read through its ``rewards`` and ``offsets`` attributes,
+like any object that has them.
 """
 
 from __future__ import annotations
@@ -29,6 +30,9 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from ..errors import BudgetExhausted, InvalidArgument
+from .validate import callback_args, check_lengths, check_pairs, is_lazy, ragged
+
+__all__ = ["RewardSource", "ArraySource", "CallbackSource", "is_lazy"]  # is_lazy: defined with the checks
 
 
 @runtime_checkable
@@ -40,124 +44,6 @@ class RewardSource(Protocol):
     def values(self, traj: np.ndarray, idx: np.ndarray) -> np.ndarray:
         """(k,) float64 rewards at the pairs ``(traj[k], idx[k])``."""
         ...
-
-
-def float_array(a, name: str) -> np.ndarray:
-    """``a`` as a C-contiguous float32/float64 array (float32 kept: MuJoCo sets store it)."""
-    try:
-        arr = np.asarray(a)
-    except (TypeError, ValueError) as e:
-        raise InvalidArgument(f"{name} must be an array of real numbers: {e}") from None
-    if arr.dtype not in (np.float32, np.float64):
-        if arr.dtype.kind not in "biuf":
-            raise InvalidArgument(f"{name} must be an array of real numbers, got dtype {arr.dtype}")
-        arr = arr.astype(np.float64)
-    # Not np.ascontiguousarray alone: it turns a scalar into shape (1,), which would pass as a trajectory.
-    return arr if arr.flags.c_contiguous else np.ascontiguousarray(arr)
-
-
-def _offsets(offsets, n_rewards: int) -> np.ndarray:
-    o = np.asarray(offsets)
-    if o.ndim != 1 or o.dtype.kind not in "iu" or len(o) < 1:
-        raise InvalidArgument(f"offsets must be a 1-D integer array (S + 1,), got shape {o.shape} "
-                              f"dtype {o.dtype}")
-    o = np.ascontiguousarray(o, dtype=np.int64)
-    if o[0] != 0 or o[-1] != n_rewards:
-        raise InvalidArgument(f"offsets must start at 0 and end at len(rewards) = {n_rewards}, "
-                              f"got {o[0]} and {o[-1]}")
-    bad = np.flatnonzero(np.diff(o) < 1)
-    if bad.size:
-        raise InvalidArgument(f"offsets: trajectory {int(bad[0])} is empty (every trajectory needs a reward)")
-    return o
-
-
-def ragged(trajectories, offsets=None) -> tuple[np.ndarray, np.ndarray]:
-    """S trajectories as ``(rewards (sum L_s,) float32|float64, offsets (S + 1,) int64)``, not copied if
-    possible.
-
-    ``trajectories``: a flat array with ``offsets``; an object with ``.rewards``
-    (flat) and ``.offsets`` (a TrajectorySet, an :class:`ArraySource`); an
-    (S, L) array; or a sequence of 1-D arrays.  A 1-D array of numbers alone is
-    refused: it is one trajectory, not S of them (pass ``[r]``).  Finiteness is
-    not checked here.
-    """
-    if offsets is not None:
-        rewards = float_array(trajectories, "rewards")
-        if rewards.ndim != 1:
-            raise InvalidArgument(f"rewards must be 1-D when offsets are given, got shape {rewards.shape}")
-        return rewards, _offsets(offsets, rewards.shape[0])
-    if hasattr(trajectories, "rewards") and hasattr(trajectories, "offsets"):
-        # A TrajectorySet already guarantees 1-D, float, non-empty pieces; np.asarray drops
-        # the memmap subclass without copying.
-        rewards = np.asarray(trajectories.rewards)
-        if rewards.dtype not in (np.float32, np.float64) or not rewards.flags.c_contiguous \
-                or rewards.ndim != 1:
-            rewards = float_array(rewards, "trajectories.rewards")
-            if rewards.ndim != 1:
-                raise InvalidArgument(f"trajectories.rewards must be 1-D, got shape {rewards.shape}")
-        return rewards, _offsets(trajectories.offsets, rewards.shape[0])
-    if isinstance(trajectories, np.ndarray) and trajectories.ndim == 2:
-        # (S, L): S trajectories of equal length, viewed without copying.
-        arr = float_array(trajectories, "trajectories")
-        S, L = arr.shape
-        if S and L == 0:
-            raise InvalidArgument("trajectories[0] is empty: every trajectory needs at least one reward")
-        return arr.reshape(-1), np.arange(S + 1, dtype=np.int64) * L
-    if isinstance(trajectories, np.ndarray) and trajectories.ndim != 1:
-        raise InvalidArgument(f"trajectories must be an (S, L) array or a sequence of 1-D arrays, "
-                              f"got an array of shape {trajectories.shape}")
-    if isinstance(trajectories, np.ndarray) and trajectories.dtype != object:
-        raise InvalidArgument(f"trajectories must be a sequence of 1-D reward arrays, got one 1-D array of "
-                              f"shape {trajectories.shape} (for a single trajectory pass [rewards])")
-    if isinstance(trajectories, (str, bytes)) or not hasattr(trajectories, "__len__"):
-        raise InvalidArgument("trajectories must be a TrajectorySet, a reward source or a sequence of 1-D "
-                              f"reward arrays, got {type(trajectories).__name__}")
-    pieces = []
-    for s, r in enumerate(trajectories):
-        a = float_array(r, f"trajectories[{s}]")
-        if a.ndim != 1:
-            raise InvalidArgument(f"trajectories[{s}] must be 1-D, got shape {a.shape}")
-        if a.shape[0] == 0:
-            raise InvalidArgument(f"trajectories[{s}] is empty: every trajectory needs at least one reward")
-        pieces.append(a)
-    lengths = np.array([len(a) for a in pieces], dtype=np.int64)
-    offsets = np.zeros(len(pieces) + 1, dtype=np.int64)
-    np.cumsum(lengths, out=offsets[1:])
-    dtype = np.float32 if pieces and all(a.dtype == np.float32 for a in pieces) else np.float64
-    rewards = np.concatenate(pieces, dtype=dtype) if pieces else np.zeros(0, dtype)
-    return rewards, offsets
-
-
-def check_lengths(lengths, name: str = "lengths") -> np.ndarray:
-    """``lengths`` as an (S,) int64 array of values >= 1; InvalidArgument naming ``name`` otherwise."""
-    L = np.asarray(lengths)
-    if L.ndim != 1 or L.dtype.kind not in "iu":
-        raise InvalidArgument(f"{name} must be a 1-D integer array, got shape {L.shape} dtype {L.dtype}")
-    if L.dtype.kind == "u" and L.size and L.max() > np.iinfo(np.int64).max:
-        raise InvalidArgument(f"{name} must fit in int64")
-    L = np.ascontiguousarray(L, dtype=np.int64)
-    if np.any(L < 1):
-        raise InvalidArgument(f"{name} must all be >= 1, got {int(L.min())}")
-    return L
-
-
-def check_pairs(lengths: np.ndarray, traj, idx) -> tuple[np.ndarray, np.ndarray]:
-    """``(traj, idx)`` as equal-length int64 arrays of valid pairs; InvalidArgument otherwise."""
-    t = np.asarray(traj)
-    i = np.asarray(idx)
-    ints = t.dtype.kind in "iu" and i.dtype.kind in "iu"
-    if t.ndim != 1 or i.shape != t.shape or (t.size and not ints):
-        raise InvalidArgument(f"traj and idx must be 1-D integer arrays of equal length, got shapes "
-                              f"{t.shape} and {i.shape}")
-    t = t.astype(np.int64, copy=False)
-    i = i.astype(np.int64, copy=False)
-    if t.size and (t.min() < 0 or t.max() >= len(lengths)):
-        raise InvalidArgument(f"traj must be in [0, {len(lengths)}), got {int(t.min())}..{int(t.max())}")
-    if t.size and (i.min() < 0 or np.any(i >= lengths[t])):
-        k = int(np.flatnonzero((i < 0) | (i >= lengths[t]))[0])
-        raise InvalidArgument(f"idx[{k}] = {int(i[k])} is outside trajectory {int(t[k])} "
-                              f"(length {int(lengths[t[k]])})")
-    return t, i
 
 
 class ArraySource:
@@ -205,15 +91,9 @@ class CallbackSource:
     """
 
     def __init__(self, lengths, fn, *, max_evaluations=None):
-        if not callable(fn):
-            raise InvalidArgument(f"fn must be callable, got {type(fn).__name__}")
-        if max_evaluations is not None and (isinstance(max_evaluations, (bool, np.bool_))
-                                            or not isinstance(max_evaluations, (int, np.integer))
-                                            or max_evaluations < 0):
-            raise InvalidArgument(f"max_evaluations must be an integer >= 0 or None, got {max_evaluations!r}")
+        self.max_evaluations = callback_args(fn, max_evaluations)
         self.lengths = check_lengths(lengths)
         self.lengths.setflags(write=False)
-        self.max_evaluations = None if max_evaluations is None else int(max_evaluations)
         self.n_evaluations = 0
         self.n_calls = 0
         self._fn = fn
@@ -258,9 +138,3 @@ class CallbackSource:
 
     def __repr__(self) -> str:
         return f"CallbackSource(n={len(self)}, n_evaluations={self.n_evaluations}, n_calls={self.n_calls})"
-
-
-def is_lazy(obj) -> bool:
-    """True for a reward source the samplers must query pair by pair (not one backed by arrays)."""
-    return (not (hasattr(obj, "rewards") and hasattr(obj, "offsets"))
-            and hasattr(obj, "lengths") and callable(getattr(obj, "values", None)))
