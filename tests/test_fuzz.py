@@ -1,6 +1,9 @@
 """Hypothesis fuzzing of the quadrature functions, TrajectorySet.load, the command line and spec files.
 
-Quadrature: on any input only InvalidArgument is raised; on valid input
+Quadrature: every name of ``mcquad.quadrature.__all__`` is fuzzed (``test_every_public_name_is_fuzzed``
+holds the list to it): on valid input the samplers equal the slow references of
+:mod:`mcquad.testing.reference` and their batch forms the single calls, on arrays and on reward
+sources; on any input only mcquad's one-line errors are raised.  On valid input
 (finite rewards whose integral is representable, h integer >= 1, tol >= 0,
 dt > 0 finite, gamma in (0, 1]) the value is finite and the pivots are a
 sorted subset of the indices holding 0 and L-1.  Loading a randomly damaged
