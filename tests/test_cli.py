@@ -251,3 +251,23 @@ def test_evaluate_integer_options_beyond_their_range_are_one_line(capsys, option
     assert main(argv + [option, "99999999999999999999999"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and option in err and "must be an integer in" in err
+
+
+@pytest.mark.parametrize("name, content, says", [
+    ("dau/../../../evil", b"", "--name must look like dau/ENV"),
+    ("dau/..", b"", "'..' cannot be a file name"),
+    ("dau/Hopper", b"", "cannot read the checkpoint"),  # empty: torch's EOFError was a traceback
+    ("dau/Hopper", b"not a checkpoint", "cannot read the checkpoint"),
+])
+def test_export_policy_names_stay_in_the_weights_and_bad_checkpoints_are_one_line(tmp_path, capsys, name,
+                                                                                  content, says):
+    pytest.importorskip("torch")
+    from mcquad.policies import WEIGHTS_DIR
+
+    ck = tmp_path / "best.pt"
+    ck.write_bytes(content)
+    before = sorted(WEIGHTS_DIR.parents[2].rglob("*.npz"))  # src/: where "../../../evil" led
+    assert main(["export-policy", str(ck), "--name", name]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and says in err and "Traceback" not in err, err
+    assert sorted(WEIGHTS_DIR.parents[2].rglob("*.npz")) == before

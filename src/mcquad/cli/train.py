@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..errors import InvalidArgument
+from ..errors import DataError, InvalidArgument, McquadError
 from .helptext import one_of
 
 
@@ -110,18 +110,28 @@ def _train_sac(args) -> int:
 
 
 def _export(args) -> int:
+    from ..outputs import inside
     from ..policies import WEIGHTS_DIR
 
     T = _trainer()
-    if not args.name.startswith("dau/") or len(args.name) <= 4:
+    env = args.name[4:]
+    if not args.name.startswith("dau/") or "/" in env:
         raise InvalidArgument(f"--name must look like dau/ENV, got {args.name!r}")
+    inside(WEIGHTS_DIR, env)  # ENV names the weights file: a plain name, never a path out of it
     if not args.checkpoint.is_file():
         raise InvalidArgument(f"checkpoint {args.checkpoint} does not exist")
-    out = args.out or WEIGHTS_DIR / f"{args.name[4:]}.npz"
+    out = args.out or WEIGHTS_DIR / f"{env}.npz"
     if args.checkpoint.suffix == ".zip":
         from ..dau import sac
 
-        print(sac.export_npz(args.checkpoint, args.name, out))
+        export = sac.export_npz
     else:
-        print(T.export_npz(args.checkpoint, args.name, out))
+        export = T.export_npz
+    try:
+        print(export(args.checkpoint, args.name, out))
+    except (McquadError, OSError):
+        raise
+    except Exception as e:  # torch's or SB3's loader on a file that is no checkpoint, or one lacking a key
+        raise DataError(f"cannot read the checkpoint {str(args.checkpoint)!r} ({type(e).__name__}: {e}); "
+                        "expected a train-dau best.pt or a train-sac best.zip") from None
     return 0
