@@ -137,3 +137,13 @@ def test_imports_point_down_only():
         if _layer(b) > _layer(a)
     ]
     assert not upward, "\n".join(upward)
+
+
+def test_shipped_policies_import_nothing_above_them_by_name():
+    # policies.load imports each built-in policy's module from a string, which the AST walk above
+    # cannot see: those modules must be the policies layer's own
+    from mcquad.policies import _BUILTIN
+
+    for name, target in _BUILTIN.items():
+        module = target.split(":")[0]
+        assert module.startswith("mcquad.policies."), (name, target)

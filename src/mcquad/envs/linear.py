@@ -251,12 +251,3 @@ class LinearQuadraticEnv(BatchedEnvBase, gymnasium.Env):
         w = gamma ** (np.arange(L) * dt)
         f = -c * P * w
         return float(dt * (f.sum() - (f[0] + f[-1]) / 2))
-
-
-def zero_policy():
-    """The ``"linear/zero"`` policy: offset 0, so the closed loop is ``u = −k x``."""
-    def policy(obs, t=None):
-        return np.zeros((len(obs), 1), dtype=np.float32)
-
-    policy.name = "linear/zero"
-    return policy

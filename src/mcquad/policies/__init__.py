@@ -20,12 +20,13 @@ from ..errors import InvalidArgument
 
 WEIGHTS_DIR = Path(__file__).parent / "weights"
 
-# name -> "module:factory"; the factory takes no arguments and returns the policy.
+# name -> "module:factory"; the factory takes no arguments and returns the policy.  Every module
+# named here is in this package (tests/test_layering.py checks: a string import is an import).
 _BUILTIN = {
     "cartpole/drop": "mcquad.policies.classic:cartpole_drop",
     "cartpole/balance": "mcquad.policies.classic:cartpole_balance",
     "mountaincar/energy": "mcquad.policies.classic:mountaincar_energy",
-    "linear/zero": "mcquad.envs.linear:zero_policy",  # LinearQuadratic-v0: offset 0, u = -k x
+    "linear/zero": "mcquad.policies.classic:linear_zero",  # LinearQuadratic-v0: offset 0, u = -k x
 }
 
 

@@ -119,3 +119,13 @@ def cartpole_drop() -> CartPoleDrop:
 def mountaincar_energy() -> MountainCarEnergy:
     """The ``"mountaincar/energy"`` policy."""
     return MountainCarEnergy()
+
+
+def linear_zero():
+    """The ``"linear/zero"`` policy of ``mcquad/LinearQuadratic-v0``: offset 0, so the closed loop is
+    the env's own feedback ``u = −k x``."""
+    def policy(obs, t=None):
+        return np.zeros((len(obs), 1), dtype=np.float32)
+
+    policy.name = "linear/zero"
+    return policy
