@@ -271,3 +271,16 @@ def test_export_policy_names_stay_in_the_weights_and_bad_checkpoints_are_one_lin
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and says in err and "Traceback" not in err, err
     assert sorted(WEIGHTS_DIR.parents[2].rglob("*.npz")) == before
+
+
+def test_many_trials_show_a_progress_bar_of_their_trials(data, capsys):
+    """10^4 trials (and their probes) take seconds to minutes: a bar counts them; --quiet hides it."""
+    from mcquad.cli.data import PROGRESS_TRIALS
+
+    argv = ["estimate", str(data / "good"), "--method", "uniform", "--param", "4", "--budget", "200",
+            "--trials", str(PROGRESS_TRIALS)]
+    assert main(argv) == 0
+    out, err = capsys.readouterr()
+    assert "trials:" in err and f"/{2 * PROGRESS_TRIALS}" in err and "mean estimate" in out
+    assert main(argv + ["--quiet"]) == 0
+    assert capsys.readouterr().err == ""

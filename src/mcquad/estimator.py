@@ -169,6 +169,8 @@ class TrialGenerators(Sequence):
     """The ``n`` trial generators of one cell, each made when asked for (``gens[t]``, iteration),
     so that many trials never hold as many generators at once (about 1 kB each)."""
 
+    on_make = None  # called once per generator made: a progress bar's update, say
+
     def __init__(self, n: int, keys: tuple):
         self.n, self.keys = n, keys
 
@@ -180,6 +182,8 @@ class TrialGenerators(Sequence):
             return [self[i] for i in range(*t.indices(self.n))]
         if not -self.n <= t < self.n:
             raise IndexError(t)
+        if self.on_make is not None:
+            self.on_make()
         return np.random.default_rng(cell_seed(*self.keys, t % self.n))
 
 

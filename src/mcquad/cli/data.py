@@ -9,8 +9,11 @@ import numpy as np
 from ..collect import MAX_HORIZON, MAX_STARTS
 from ..errors import InvalidArgument
 from ..estimator import MAX_BUDGET, MAX_TRIALS
+from ..progress import progress_bar
 from .common import INT64_MAX, add_engine_args, add_output_args, check_engine_args, integer, parse_kwargs
 from .helptext import method_names, method_parameters, one_of, rule_names
+
+PROGRESS_TRIALS = 10_000  # estimate shows a bar of its trials from this many on
 
 
 def register(sub) -> None:
@@ -116,33 +119,38 @@ def _estimate(args) -> int:
         values = returns_from_arrays(values, costs, ts, args.gamma)
         full = returns_from_arrays(full, ts.lengths, ts, args.gamma)
     truth = float(np.mean(full))
-    tr = budgeted_trials(values, costs, args.budget,
-                         trial_generators(args.trials, args.seed, str(args.data), args.method, args.param,
-                                          args.budget))
-    ok = tr.feasible
-    err = np.abs(tr.estimate[ok] - truth)
-    print(f"value kind              {args.value}")
-    print(f"true value (fine grid)  {truth:.6g}")
-    print(f"points per trajectory   {costs.mean():.4g} (h_hat {quad.h_hat(ts.lengths, costs):.4g})")
-    if ok.any():
-        print(f"mean estimate           {tr.estimate[ok].mean():.6g}")
-        print(f"mean |error|            {err.mean():.4g}")
-        print(f"trajectories per trial  {tr.n_trajectories[ok].mean():.4g}")
-    print(f"infeasible trials       {int((~ok).sum())} of {args.trials}")
-    if ok.any():
-        from ..estimator import interval, probe, reference_table
+    # many trials take minutes (about a millisecond each, the probe's as many again): a bar then
+    bar = progress_bar(args.trials * (2 if args.interval == "total" else 1), "trials",
+                       enabled=not args.quiet and args.trials >= PROGRESS_TRIALS, unit="trial")
+    gens = trial_generators(args.trials, args.seed, str(args.data), args.method, args.param, args.budget)
+    gens.on_make = bar.update
+    with bar:  # closed on any exit, before the result is printed in full
+        tr = budgeted_trials(values, costs, args.budget, gens)
+        ok = tr.feasible
+        err = np.abs(tr.estimate[ok] - truth)
+        print(f"value kind              {args.value}")
+        print(f"true value (fine grid)  {truth:.6g}")
+        print(f"points per trajectory   {costs.mean():.4g} (h_hat {quad.h_hat(ts.lengths, costs):.4g})")
+        if ok.any():
+            print(f"mean estimate           {tr.estimate[ok].mean():.6g}")
+            print(f"mean |error|            {err.mean():.4g}")
+            print(f"trajectories per trial  {tr.n_trajectories[ok].mean():.4g}")
+        print(f"infeasible trials       {int((~ok).sum())} of {args.trials}")
+        if ok.any():
+            from ..estimator import interval, probe, reference_table
 
-        pr = None
-        if args.interval == "total":  # the bias probe beside each trial, its points reported
-            ref = reference_table(ts, float(costs.mean()), dt=dt, gamma=args.gamma)
-            pr = probe([((1.0, sampled, costs),)] * args.trials, ref,
-                       trial_generators(args.trials, args.seed, str(args.data), args.method, args.param,
-                                        args.budget, "probe"))
-        iv = interval(tr.estimate, tr.std, tr.n_trajectories, probe=pr, kind=args.interval)
-        cov = iv.covers(truth)[ok]
-        print(f"interval ({args.interval}) holds v  {int(cov.sum())} of {int(ok.sum())} trials, mean half-width "
-              f"{np.mean(iv.half_width[ok]):.4g} (Monte Carlo {np.mean(iv.mc_half_width[ok]):.4g})")
-        if pr is not None:
-            print(f"bias estimate           {np.nanmean(pr.bias[ok]):.4g} (probe {pr.n} starts, "
-                  f"{np.nanmean(pr.points[ok]):,.0f} points beside each trial's budget)")
+            pr = None
+            if args.interval == "total":  # the bias probe beside each trial, its points reported
+                ref = reference_table(ts, float(costs.mean()), dt=dt, gamma=args.gamma)
+                gens = trial_generators(args.trials, args.seed, str(args.data), args.method, args.param,
+                                        args.budget, "probe")
+                gens.on_make = bar.update
+                pr = probe([((1.0, sampled, costs),)] * args.trials, ref, gens)
+            iv = interval(tr.estimate, tr.std, tr.n_trajectories, probe=pr, kind=args.interval)
+            cov = iv.covers(truth)[ok]
+            print(f"interval ({args.interval}) holds v  {int(cov.sum())} of {int(ok.sum())} trials, mean half-width "
+                  f"{np.mean(iv.half_width[ok]):.4g} (Monte Carlo {np.mean(iv.mc_half_width[ok]):.4g})")
+            if pr is not None:
+                print(f"bias estimate           {np.nanmean(pr.bias[ok]):.4g} (probe {pr.n} starts, "
+                      f"{np.nanmean(pr.points[ok]):,.0f} points beside each trial's budget)")
     return 0
