@@ -284,3 +284,13 @@ def test_many_trials_show_a_progress_bar_of_their_trials(data, capsys):
     assert "trials:" in err and f"/{2 * PROGRESS_TRIALS}" in err and "mean estimate" in out
     assert main(argv + ["--quiet"]) == 0
     assert capsys.readouterr().err == ""
+
+
+def test_refine_given_twice_with_two_values_is_one_line(tmp_path, capsys):
+    """--refine 2 silently overrode --env-kwarg refine=-1 (a set collected at a refine the user did not ask)."""
+    argv = ["collect", "mcquad/CartPole-v0", "--policy", "cartpole/drop", "--n-starts", "2", "--engine", "serial",
+            "--quiet", "--out", str(tmp_path / "set")]
+    assert main(argv + ["--refine", "2", "--env-kwarg", "refine=-1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "disagree" in err and not (tmp_path / "set").exists()
+    assert main(argv + ["--refine", "2", "--env-kwarg", "refine=2"]) == 0

@@ -78,6 +78,9 @@ def _collect(args) -> int:
     check_engine_args(args)
     kwargs = parse_kwargs(args.env_kwarg)
     if args.refine is not None:
+        if kwargs.get("refine", args.refine) != args.refine:  # which one was meant? never one silently
+            raise InvalidArgument(f"--refine {args.refine} and --env-kwarg refine={kwargs['refine']!r} disagree; "
+                                  "give one of them")
         kwargs["refine"] = args.refine
     t0 = time.perf_counter()
     ts = collect(args.env, args.policy, args.n_starts, seed0=args.seed0, horizon=args.horizon,
