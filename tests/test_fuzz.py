@@ -417,15 +417,18 @@ def _check_many(name, a, extra, lazy):
         assert first[s] == _single_call(name, r, a), (name, s)
 
 
+SINGLE_SAMPLERS = ["full", "uniform", "adaptive", "global_adaptive", "causal", "fixed", "neighbour"]
+BATCH_SAMPLERS = sorted(SINGLE_OF) + ["uniform_many_hs", "adaptive_many_tols"]
+
+
 @FAST
-@given(name=st.sampled_from(["full", "uniform", "adaptive", "global_adaptive", "causal", "fixed", "neighbour"]),
-       a=valid_sampler_args)
+@given(name=st.sampled_from(SINGLE_SAMPLERS), a=valid_sampler_args)
 def test_all_single_samplers_equal_their_references(name, a):
     _check_single(name, a)
 
 
 @FAST
-@given(name=st.sampled_from(sorted(SINGLE_OF) + ["uniform_many_hs", "adaptive_many_tols"]), a=valid_sampler_args,
+@given(name=st.sampled_from(BATCH_SAMPLERS), a=valid_sampler_args,
        extra=st.lists(moderate_rewards, max_size=2), lazy=st.booleans())
 def test_all_batch_samplers_equal_the_single_calls(name, a, extra, lazy):
     _check_many(name, a, extra, lazy)
@@ -439,8 +442,7 @@ any_sampler_args = st.fixed_dictionaries({
     "pivots": st.one_of(st.lists(st.integers(-3, 60), max_size=6), any_arg, st.just([3, 1])),
     "parallel": st.one_of(st.booleans(), any_arg)})
 
-SAMPLERS = ["full", "uniform", "adaptive", "global_adaptive", "causal", "fixed", "neighbour", *sorted(SINGLE_OF),
-            "uniform_many_hs", "adaptive_many_tols"]
+SAMPLERS = SINGLE_SAMPLERS + BATCH_SAMPLERS
 
 
 def _any_call(name, a):
@@ -705,6 +707,12 @@ def test_long_fuzz_quadrature_and_loaders(pristine):
     SLOW(given(**valid_single_args)(test_single_valid_input_is_finite.hypothesis.inner_test))()
     SLOW(given(t=trajectories_any, hs=seq_any, dt=dt_any, gamma=gamma_any, accept=accept_any)(
         test_many_only_invalid_argument.hypothesis.inner_test))()
+    SLOW(given(name=st.sampled_from(SINGLE_SAMPLERS), a=valid_sampler_args)(
+        test_all_single_samplers_equal_their_references.hypothesis.inner_test))()
+    SLOW(given(name=st.sampled_from(BATCH_SAMPLERS), a=valid_sampler_args, extra=st.lists(moderate_rewards, max_size=2),
+               lazy=st.booleans())(test_all_batch_samplers_equal_the_single_calls.hypothesis.inner_test))()
+    SLOW(given(name=st.sampled_from(SAMPLERS), a=any_sampler_args)(
+        test_all_samplers_on_any_input_give_a_result_or_one_line_error.hypothesis.inner_test))()
     _damage_test(SLOW)(pristine)
 
 
