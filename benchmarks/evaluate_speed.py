@@ -4,10 +4,11 @@ Both simulate the episodes from ``reset(seed=s)`` for the same seeds with the sa
 loop one Env, one step and one policy call at a time (what a user writes); evaluate through its
 Gymnasium adapter (Envs built once and reused, the policy called on the batch of running episodes),
 observing every step (``uniform``, h = 1, budget = the loop's steps).  Rounds alternate the two; the
-script prints each subject's best wall time, the speed ratio (loop time / evaluate time: above 1,
-evaluate is faster) and checks that both give the same returns (to a relative 1e-6).
+script prints each subject's best wall and CPU time (``time.process_time``, steadier on a busy
+machine), the speed ratios (loop time / evaluate time: above 1, evaluate is faster) and checks that
+both give the same returns (to a relative 1e-6).
 
-    python benchmarks/evaluate_speed.py [--envs InvertedPendulum-v5 Pendulum-v1] [--trajectories 60]
+    python benchmarks/evaluate_speed.py [--envs InvertedPendulum-v5 Pendulum-v1] [--trajectories 60] [--rounds 3]
 """
 
 from __future__ import annotations
@@ -50,24 +51,27 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     args = ap.parse_args()
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores; best of {args.rounds} rounds")
-    print(f"{'env':22s} {'traj':>5s} {'steps':>7s} {'loop s':>8s} {'evaluate s':>11s} {'speed ratio':>12s}  "
-          "same returns")
+    print(f"{'env':22s} {'traj':>5s} {'steps':>7s} {'loop s':>8s} {'evaluate s':>11s} {'speed ratio':>12s} "
+          f"{'loop cpu':>9s} {'eval cpu':>9s} {'cpu ratio':>10s}  same returns")
     seeds = np.arange(args.trajectories)
     for env_id in args.envs:
         policy = make_policy(env_id)
         want, steps = plain_loop(env_id, policy, seeds)  # warm-up, and the budget
-        t_loop, t_eval = [], []
+        mcquad.evaluate(env_id, policy, budget=steps, method="uniform", param=1, seed=0)  # warm-up (compiled kernels)
+        t_loop, t_eval = [], []  # (wall, cpu) of each round
         for _ in range(args.rounds):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             plain_loop(env_id, policy, seeds)
-            t_loop.append(time.perf_counter() - t0)
-            t0 = time.perf_counter()
+            t_loop.append((time.perf_counter() - t0, time.process_time() - c0))
+            t0, c0 = time.perf_counter(), time.process_time()
             res = mcquad.evaluate(env_id, policy, budget=steps, method="uniform", param=1, seed=0)
-            t_eval.append(time.perf_counter() - t0)
+            t_eval.append((time.perf_counter() - t0, time.process_time() - c0))
         # to 1e-6: the policy's products on a batch and on one row may differ in their last bits
         same = res.n_trajectories == len(seeds) and np.allclose(res.estimates, want, rtol=1e-6, atol=1e-9)
-        lo, ev = min(t_loop), min(t_eval)
-        print(f"{env_id:22s} {len(seeds):5d} {steps:7,d} {lo:8.3f} {ev:11.3f} {lo / ev:11.2f}x  {same}")
+        (lo, lc), (ev, ec) = (np.min(t, axis=0) for t in (t_loop, t_eval))
+        print(f"{env_id:22s} {len(seeds):5d} {steps:7,d} {lo:8.3f} {ev:11.3f} {lo / ev:11.2f}x "
+              f"{lc:9.3f} {ec:9.3f} {lc / ec:9.2f}x  {same}")
+    print(f"load average {os.getloadavg()[0]:.1f} at the end")
 
 
 if __name__ == "__main__":

@@ -55,6 +55,42 @@ def test_vector_env_with_terminations_and_a_reward_fn():
         assert est == pytest.approx(total, rel=1e-6)
 
 
+def cart(obs, t=None):
+    return (obs[..., 2] > 0).astype(np.int64)
+
+
+@pytest.mark.parametrize("kind", [gymnasium.vector.SyncVectorEnv, gymnasium.vector.AsyncVectorEnv])
+def test_each_vector_env_trajectory_is_its_own_seeds_episode(kind):
+    # CartPole's episodes end at their own lengths, and 7 seeds make waves of 3, 3 and a padded 1:
+    # every trajectory equals reset(seed=its reported seed) on a single env, bitwise
+    venv = kind([lambda: gymnasium.make("CartPole-v1")] * 3)
+    try:
+        res = evaluate(venv, cart, budget=100_000, seed=11, horizon=60, **EVERY)
+    finally:
+        venv.close()
+    assert res.n_trajectories >= 7
+    assert list(res.seeds) == list(range(11, 11 + res.n_trajectories))
+    want = plain_returns(gymnasium.make("CartPole-v1", max_episode_steps=60), lambda o: int(o[2] > 0), res.seeds)[0]
+    np.testing.assert_array_equal(res.estimates, want)
+
+
+def test_a_vector_env_taking_one_seed_for_all_is_refused_in_one_line():
+    venv = gymnasium.make_vec("CartPole-v1", num_envs=3, vectorization_mode="vector_entry_point")
+    with pytest.raises(InvalidArgument, match=r"takes no seed per sub-env .*SyncVectorEnv") as e:
+        evaluate(venv, cart, budget=1000, seed=0, **EVERY)
+    assert "\n" not in str(e.value)
+    venv.close()
+
+
+def test_a_vector_env_policys_non_finite_actions_are_never_stepped():
+    from mcquad.errors import UserCodeError
+
+    venv = gymnasium.make_vec("Pendulum-v1", num_envs=2, vectorization_mode="sync")
+    with pytest.raises(UserCodeError, match="non-finite action"):
+        evaluate(venv, lambda obs: np.full((len(obs), 1), np.nan), budget=1000, seed=0, **EVERY)
+    venv.close()
+
+
 class NoLimit(gymnasium.Env):
     observation_space = gymnasium.spaces.Box(-1, 1, (1,))
     action_space = gymnasium.spaces.Box(-1, 1, (1,))

@@ -330,6 +330,8 @@ def _spend(stream: _Stream, base, param, options, remaining: int, *, dt, gamma, 
         batch: list = []
         room = remaining
         while limit is None or len(est) + len(batch) < limit:
+            if batch and room <= 0:  # no trajectory fits in nothing: none more is simulated
+                break
             if bounds[1]:  # simulate about what the budget can still buy, not more
                 stream.chunk = int(np.clip(math.ceil(room * bounds[1] / max(bounds[0], 1)), 1, 256))
             elif stream.longest:  # none seen yet: what it buys if every episode runs to the limit

@@ -11,7 +11,9 @@ Simulation: the episodes of a chunk of seeds run in lock-step, one ``Env`` per s
 the batch of the episodes still running.  This is what ``gymnasium.vector.SyncVectorEnv`` does
 with autoreset disabled; it is written out here because each episode must stop at its own
 termination or truncation, unlike a vector env's shared step.  An ``Env`` instance (which cannot
-be copied) runs its episodes one after another.
+be copied) runs its episodes one after another.  A ``gymnasium.vector.VectorEnv`` is stepped whole,
+its sub-envs reset each from its own seed (``reset(seed=[...])``), so each episode equals the same
+seed run on a single env.
 
 Conventions:
 
@@ -30,6 +32,7 @@ Conventions:
 from __future__ import annotations
 
 import json
+import math
 import sys
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -37,7 +40,7 @@ from dataclasses import dataclass
 import gymnasium
 import numpy as np
 
-from ..errors import InvalidArgument, McquadError, UserCodeError, checked_policy
+from ..errors import CheckedPolicy, InvalidArgument, McquadError, UserCodeError, checked_policy
 from ..quadrature.validate import validate
 from .protocol import check_horizon
 
@@ -77,6 +80,7 @@ class GymnasiumBatched:
     _instance: gymnasium.Env | None = None
     _vector = None  # a gymnasium.vector.VectorEnv whose sub-envs are the batch
     _vector_limited = False  # its sub-envs truncate themselves
+    _vector_dt: float | None = None  # its sub-envs' unwrapped.dt
     _dt: float | None = None
 
     @classmethod
@@ -116,7 +120,7 @@ class GymnasiumBatched:
             if cls._vector is not None:
                 if env_kwargs:
                     raise InvalidArgument(f"env kwargs {sorted(env_kwargs)} cannot apply to a VectorEnv instance")
-                dt = _vector_dt(cls._vector)
+                dt = cls._vector_dt
             else:
                 env = cls._env(env_kwargs)
                 dt = getattr(env.unwrapped, "dt", None)
@@ -231,38 +235,54 @@ class GymnasiumBatched:
                 f"{envs[0].observation_space}; wrap it in FlattenObservation"
             )
         act_space = envs[0].action_space
-        batched = as_batched(policy, np.stack(obs))
+        batched = as_batched(policy)
         batched.check_spaces(envs[0].observation_space, act_space, cls.env_id)
+        act = _checked(batched)
+        scalar = not act_space.shape  # a Discrete action is stepped as a Python number
+        # Each episode's current observation is row j of `current` (the batch is its live rows,
+        # a copy); an env whose observations change dtype is batched by np.stack, as the rows were.
+        current = np.stack(obs)
+        dtype, shape, mixed = current.dtype, current.shape[1:], False
+        step = [env.step for env in envs]
         traces = [([], [], [], []) for _ in range(n)]  # obs, actions, next_obs, rewards
+        rewards = [t[3] for t in traces]
         flags = [(False, False)] * n
         alive = list(range(n))
+        live = np.arange(n)
         k = 0
         while alive and (limit is None or k < limit):
-            batch = np.stack([obs[j] for j in alive])
-            actions = np.asarray(batched(batch, np.full(len(alive), k * dt)))
-            actions = _shape_actions(actions, len(alive), act_space, cls.env_id)
-            if actions.dtype.kind in "fc" and not np.isfinite(actions).all():  # checked or not, never stepped
-                raise UserCodeError(f"policy {getattr(policy, 'name', policy)!r} returned a non-finite action; "
-                                    "actions must be finite numbers")
-            still = []
+            m = len(alive)
+            if mixed:
+                batch = np.stack([obs[j] for j in alive])
+            else:
+                batch = current.copy() if m == n else current[live]
+            actions = _shape_actions(np.asarray(act(batch, np.full(m, k * dt))), m, act_space, cls.env_id)
+            rows = list(actions)
+            args = actions.tolist() if scalar else rows
+            ended = False
             for row, j in enumerate(alive):
-                a = actions[row]
-                nxt, r, term, trunc, _ = envs[j].step(a.item() if a.ndim == 0 else a)
+                nxt, r, term, trunc, _ = step[j](args[row])
                 nxt = np.asarray(nxt)
-                o, acts, nos, rs = traces[j]
                 if record:
+                    o, acts, nos, _ = traces[j]
                     o.append(obs[j])
-                    acts.append(a)
+                    acts.append(rows[row])
                     nos.append(nxt)
-                rs.append(float(r))
+                rewards[j].append(float(r))
                 obs[j] = nxt
+                if not mixed:
+                    if nxt.dtype == dtype and nxt.shape == shape:
+                        current[j] = nxt
+                    else:
+                        mixed = True
                 if term or trunc:
                     flags[j] = (bool(term), bool(trunc))
-                else:
-                    still.append(j)
+                    ended = True
             if on_steps is not None:
-                on_steps(len(alive))
-            alive = still
+                on_steps(m)
+            if ended:
+                alive = [j for j in alive if flags[j] == (False, False)]
+                live = np.array(alive, np.int64)
             k += 1
         return cls._episodes(traces, flags, record, limit)
 
@@ -282,11 +302,12 @@ class GymnasiumBatched:
 
     @classmethod
     def _vector_waves(cls, seeds, policy, horizon, dt, on_steps, record) -> list[Episode]:
-        """Episodes of a ``VectorEnv``: waves of ``num_envs`` seeds, ``reset(seed=[...])`` and one
-        ``step`` of all sub-envs per step; a sub-env's episode ends at its first termination or
-        truncation (what autoreset does after it is ignored); a short last wave pads its seeds.
-        (Sync and async vector envs then give the episodes of ``reset(seed=s)``; a natively
-        vectorised env that takes a single seed gets the wave's first, and its starts are its own.)"""
+        """Episodes of a ``VectorEnv``: waves of ``num_envs`` seeds, ``reset(seed=[...])`` (sub-env i
+        from the wave's seed i, so each episode is that of ``reset(seed=s)`` on a single env, as
+        ``SyncVectorEnv`` and ``AsyncVectorEnv`` do) and one ``step`` of all sub-envs per step; a
+        sub-env's episode ends at its first termination or truncation (what autoreset does after it
+        is ignored); a short last wave pads its seeds.  A vector env that takes one seed for all its
+        sub-envs (a natively vectorised one) is refused: its episodes' starts are not their seeds'."""
         from ..policies.loaders import as_batched
 
         venv = cls._vector
@@ -298,6 +319,7 @@ class GymnasiumBatched:
         batched = as_batched(policy)
         space = venv.single_action_space
         batched.check_spaces(venv.single_observation_space, space, cls.env_id)
+        act = _checked(batched)
         same_step = "SAME" in str(venv.metadata.get("autoreset_mode", "")).upper()
         out = []
         for start in range(0, len(seeds), k):
@@ -305,9 +327,13 @@ class GymnasiumBatched:
             n = len(wave)
             try:
                 obs, _ = venv.reset(seed=wave + [wave[-1]] * (k - n))
-            except (gymnasium.error.Error, TypeError, ValueError, AssertionError):
-                # a natively vectorised env takes one seed: its sub-envs' starts are its own
-                obs, _ = venv.reset(seed=wave[0])
+            except (gymnasium.error.Error, TypeError, ValueError, AssertionError) as e:
+                raise InvalidArgument(
+                    f"vector env {cls.env_id!r} takes no seed per sub-env (reset(seed=[...]) raised "
+                    f"{type(e).__name__}: {' '.join(str(e).split())}), so its trajectories would not start "
+                    "from the seeds reported; "
+                    "pass the env id or a factory, or a gymnasium.vector.SyncVectorEnv / AsyncVectorEnv"
+                ) from None
             obs = np.asarray(obs)
             traces = [([], [], [], []) for _ in range(n)]
             flags = [(False, False)] * n
@@ -315,7 +341,7 @@ class GymnasiumBatched:
             alive[:n] = True
             step = 0
             while alive.any() and (limit is None or step < limit):
-                actions = _shape_actions(np.asarray(batched(obs, np.full(k, step * dt))), k, space, cls.env_id)
+                actions = _shape_actions(np.asarray(act(obs, np.full(k, step * dt))), k, space, cls.env_id)
                 nxt, r, term, trunc, info = venv.step(actions)
                 nxt = np.asarray(nxt)
                 live = np.flatnonzero(alive)
@@ -337,7 +363,7 @@ class GymnasiumBatched:
             if not same_step and any(f != (False, False) for f in flags):
                 # A sub-env that ended autoresets on its next step, and not every VectorEnv forgets
                 # that at reset(): take that step now, so the next wave starts from its own seeds.
-                venv.step(_shape_actions(np.asarray(batched(obs, np.full(k, step * dt))), k, space, cls.env_id))
+                venv.step(_shape_actions(np.asarray(act(obs, np.full(k, step * dt))), k, space, cls.env_id))
             out += cls._episodes(traces, flags, record, limit)
         return out
 
@@ -359,20 +385,24 @@ def time_limit(env) -> int | None:
     return None
 
 
-def _vector_dt(venv):
-    try:
-        dts = venv.get_attr("dt")
-    except Exception:  # a sub-env without dt: the adapter's dt, else 1
-        return None
-    return dts[0] if len(dts) else None
-
-
-def _vector_limit(venv) -> int | None:
+def _vector_sub_env(venv) -> tuple[float | None, int | None]:
+    """``(unwrapped.dt, time limit)`` of the sub-envs of ``venv``, read from a sub-env at hand (a
+    ``SyncVectorEnv``'s first), else one built from its first ``env_fns`` (``AsyncVectorEnv``: its
+    workers shut down when asked for an attribute a sub-env lacks), else the vector env's own
+    ``dt`` and spec."""
     spec = getattr(venv, "spec", None)
-    if spec is not None and getattr(spec, "max_episode_steps", None):
-        return int(spec.max_episode_steps)
-    envs = getattr(venv, "envs", None)  # SyncVectorEnv: its sub-envs are at hand
-    return time_limit(envs[0]) if envs else None
+    limit = int(spec.max_episode_steps) if spec is not None and getattr(spec, "max_episode_steps", None) else None
+    envs = getattr(venv, "envs", None)
+    fns = getattr(venv, "env_fns", None)
+    if envs:
+        return getattr(envs[0].unwrapped, "dt", None), limit or time_limit(envs[0])
+    if fns:
+        env = fns[0]()
+        try:
+            return getattr(env.unwrapped, "dt", None), limit or time_limit(env)
+        finally:
+            env.close()
+    return getattr(venv.unwrapped, "dt", None), limit
 
 
 def close_pool(pool) -> None:
@@ -382,10 +412,17 @@ def close_pool(pool) -> None:
     pool.clear()
 
 
+def _checked(policy):
+    """``policy`` (a :class:`mcquad.policies.loaders.Policy`) as the episode loops call it: its float
+    actions refused when NaN or infinite, once per call (:class:`mcquad.errors.CheckedPolicy`; a
+    policy made of one already is checked by it)."""
+    return policy if isinstance(policy.fn, CheckedPolicy) else CheckedPolicy(policy, name=policy.name)
+
+
 def _shape_actions(actions, n, space, env_id) -> np.ndarray:
     """The policy's output as ``(n, *action_shape)`` of the space's dtype kind, or a clear error."""
     shape = space.shape or ()
-    if actions.size != n * int(np.prod(shape, dtype=np.int64)):
+    if actions.size != n * math.prod(shape):
         raise InvalidArgument(
             f"env {env_id!r}: the policy returned actions of shape {actions.shape} for "
             f"{n} observations; expected ({n}, {', '.join(map(str, shape))}) for {space}"
@@ -427,10 +464,10 @@ def adapter(env, *, dt: float | None = None, name: str | None = None) -> type[Gy
             _make=staticmethod(lambda **kw: gymnasium.make(env_id, **kw)),
         )
     elif isinstance(env, gymnasium.vector.VectorEnv):
-        limit = _vector_limit(env)
+        own_dt, limit = _vector_sub_env(env)
         spec = getattr(env, "spec", None)
         attrs.update(env_id=name or (spec.id if spec else type(env).__name__), _vector=env, horizon=None,
-                     _vector_limited=limit is not None)
+                     _vector_limited=limit is not None, _vector_dt=own_dt)
     elif isinstance(env, gymnasium.Env):
         spec = env.spec
         attrs.update(
