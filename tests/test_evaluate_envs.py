@@ -130,6 +130,47 @@ def test_envs_are_built_once():
     assert len(made) == 84 + 1
 
 
+def test_dt_is_honoured_where_the_env_has_none_and_refused_where_it_differs_from_its_own():
+    # CartPole-v1 has no unwrapped.dt: the given one is its time step (an integral of 1s is L - 1 steps of dt)
+    one = evaluate("CartPole-v1", cart, budget=2000, seed=0, value="integral", dt=1.0, **EVERY)
+    half = evaluate("CartPole-v1", cart, budget=2000, seed=0, value="integral", dt=0.5, **EVERY)
+    assert half.dt == 0.5 and one.dt == 1.0
+    np.testing.assert_array_equal(half.estimates, 0.5 * one.estimates)
+    # Pendulum-v1 integrates its dynamics with its own 0.05 s: that one is accepted, another is not
+    assert evaluate("Pendulum-v1", pd, budget=400, seed=0, dt=0.05, horizon=20, **EVERY).dt == 0.05
+    own = r"dt 0.1: env 'Pendulum-v1' has its own time step \(unwrapped.dt = 0.05\)"
+    with pytest.raises(InvalidArgument, match=own):
+        evaluate("Pendulum-v1", pd, budget=400, seed=0, dt=0.1, horizon=20, **EVERY)
+    # an mcquad env's samples are its fine steps, with or without a reward function
+    for reward in (None, lambda o, a, n: np.ones(len(o))):
+        with pytest.raises(InvalidArgument, match=r"env 'mcquad/CartPole-v0' has its own time step"):
+            evaluate("mcquad/CartPole-v0", cart, budget=400, seed=0, dt=0.02, reward=reward, **EVERY)
+        assert evaluate("mcquad/CartPole-v0", cart, budget=400, seed=0, dt=1.0, reward=reward, **EVERY).dt == 1.0
+
+
+@pytest.mark.parametrize("env", ["mcquad/CartPole-v0", "Pendulum-v1", "CartPole-v1"])
+@pytest.mark.parametrize("dt", ["nan", "inf", "0", "-0.5"])
+def test_cli_dt_that_is_not_a_positive_finite_number_is_one_line(capsys, env, dt):
+    from mcquad.cli import main
+
+    argv = ["evaluate", env, "--policy", "tests.test_evaluate_envs:cart" if "Cart" in env else
+            "tests.test_evaluate_envs:pd", "--budget", "100", "--method", "uniform", "--param", "1",
+            "--seed", "0", "--quiet", f"--dt={dt}"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "dt must be a positive finite number" in err, err
+
+
+def test_cli_dt_other_than_the_envs_own_is_one_line(capsys):
+    from mcquad.cli import main
+
+    argv = ["evaluate", "Pendulum-v1", "--policy", "tests.test_evaluate_envs:pd", "--budget", "100",
+            "--method", "uniform", "--param", "1", "--seed", "0", "--quiet", "--dt", "0.01"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "own time step (unwrapped.dt = 0.05)" in err, err
+
+
 def test_progress_bar_and_quiet(capsys):
     from mcquad.cli import main
 
@@ -138,4 +179,25 @@ def test_progress_bar_and_quiet(capsys):
     assert main(argv) == 0
     assert "evaluate" in capsys.readouterr().err  # tqdm draws on stderr
     assert main(argv + ["--quiet"]) == 0
+    assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("reward", [None, lambda obs, action, next_obs: np.ones(len(obs))])
+def test_progress_moves_before_the_first_observation_is_charged_whatever_the_budget(capsys, reward):
+    calls = []
+
+    def policy(obs, t=None):  # stops the evaluation after a few steps of its first chunk
+        calls.append(1)
+        if len(calls) > 6:
+            raise RuntimeError("enough")
+        return pd(obs)
+
+    policy.batched = True
+    with pytest.raises(InvalidArgument, match="enough"):
+        evaluate("Pendulum-v1", policy, budget=2**40, seed=0, reward=reward, progress=True, **EVERY)
+    err = capsys.readouterr().err
+    assert f"0/{2**40}" in err and "steps=16" in err, err  # a first chunk of 16 trajectories
+    with pytest.raises(InvalidArgument, match="enough"):
+        calls.clear()
+        evaluate("Pendulum-v1", policy, budget=2**40, seed=0, reward=reward, progress=False, **EVERY)
     assert capsys.readouterr().err == ""

@@ -42,6 +42,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import time
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -195,12 +196,23 @@ class _Stream:
         self.pool = [] if issubclass(cls, GymnasiumBatched) else None
 
     bar = None
+    steps = 0  # (trajectory, step) pairs simulated
+    _shown = -math.inf  # when the bar last showed them
 
     def charge(self, points: int) -> None:
         """Show ``points`` more observations charged (and the trajectories simulated so far)."""
         if self.bar is not None:
             self.bar.update(points)
-            self.bar.set_postfix(trajectories=self.simulated, refresh=False)
+            self.bar.set_postfix(trajectories=self.simulated, steps=self.steps, refresh=False)
+
+    def _on_steps(self, k: int) -> None:
+        """While a chunk is simulated: show its steps (at once the first time, then every half second),
+        so that the bar moves before the first observation is charged, whatever the budget."""
+        self.steps += k
+        now = time.monotonic()
+        if self.bar is not None and now - self._shown >= 0.5:
+            self._shown = now
+            self.bar.set_postfix(trajectories=self.simulated, steps=self.steps)
 
     def close(self) -> None:
         if self.bar is not None:
@@ -223,6 +235,8 @@ class _Stream:
             self.next_seed += size
             run = self.cls.rollout_batch if self.reward is None else self.cls.rollout_record
             extra = {} if self.pool is None else {"pool": self.pool}
+            if self.bar is not None and not self.bar.disable:
+                extra["on_steps"] = self._on_steps
             self.buffer.extend(zip(seeds.tolist(), run(seeds, self.policy, horizon=self.horizon, **extra,
                                                        **self.kw)))
             self.simulated += len(seeds)
@@ -522,19 +536,21 @@ class _Recorder:
 
 
 def _resolve_env(env, dt, env_kwargs, lazy):
-    """The batched env class to simulate ``env`` with, and its name."""
+    """The batched env class to simulate ``env`` with, and its name; ``dt`` checked (positive,
+    finite, and the env's own time step where it has one: :func:`mcquad.envs.gymnasium_any.check_dt`)."""
     from .envs import _ENVS, env_class
-    from .envs.gymnasium_any import adapter
+    from .envs.gymnasium_any import adapter, check_dt
 
-    if isinstance(env, str):
-        if env in _ENVS and lazy:  # the fast simulators record no observations: step the Env
-            return adapter(env, dt=dt or _trajectory_dt(env_class(env), env_kwargs)), env
-        if env in _ENVS:
-            return env_class(env), env
-        cls = adapter(env, dt=dt)
-        return cls, env
+    check_dt(dt)
+    if isinstance(env, str) and env in _ENVS:
+        native = env_class(env)
+        own = _trajectory_dt(native, env_kwargs)
+        check_dt(dt, own=own, env_id=env, what="its time per sample, in fine steps")
+        if lazy:  # the fast simulators record no observations: step the Env, timed as the native class
+            return adapter(env, dt=native.fine_dt(**env_kwargs), trajectory_dt=own), env
+        return native, env
     cls = adapter(env, dt=dt)
-    return cls, cls.env_id
+    return cls, env if isinstance(env, str) else cls.env_id
 
 
 def _trajectory_dt(cls, env_kwargs) -> float:
@@ -608,7 +624,9 @@ def evaluate(
         ``integral gamma**t r(t) dt`` with gamma per unit of time (:mod:`mcquad.values`).
     gamma : the discount, per step (return) or per unit of time (integral).
     dt : time per step when the env has no ``unwrapped.dt`` (see :mod:`mcquad.envs.gymnasium_any`);
-        it scales the integral only (and the time ``t`` a policy receives).
+        it scales the integral only (and the time ``t`` a policy receives).  An env with its own
+        time step (``unwrapped.dt``; an mcquad env's samples, 1 fine step) takes only that one: the
+        env's dynamics use it, so another is refused (:func:`mcquad.envs.gymnasium_any.check_dt`).
     seed : trajectory m starts from ``reset(seed=seed + m)``; None (default) draws a fresh seed,
         reported as ``Evaluation.seed``, so that passing it again reproduces the result.
     confidence : the interval's nominal coverage.
@@ -623,7 +641,8 @@ def evaluate(
         attribute, else decided by the shapes it returns).
     deterministic : an SB3 model's deterministic actions (default), or sampled ones when False.
     A policy with an ``rng`` keyword receives a ``numpy.random.Generator`` derived from ``seed``.
-    progress : show a progress bar (observations charged of the budget, trajectories simulated).
+    progress : show a progress bar: observations charged of the budget, and the trajectories and
+        steps simulated, shown while a chunk is simulated (so it moves before anything is charged).
 
     Returns an :class:`Evaluation`; the module docstring states the budget rule and the interval.
 

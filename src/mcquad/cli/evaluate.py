@@ -56,7 +56,8 @@ def register(sub) -> None:
     p.add_argument("--gamma", type=float, default=1.0,
                    help="discount, per step (return) or per unit of time (integral) (default 1)")
     p.add_argument("--dt", type=float, default=None,
-                   help="time per step (default: the env's unwrapped.dt, else 1 step)")
+                   help="time per step of an env without its own (default: the env's unwrapped.dt, else 1 "
+                   "step); an env's own time step cannot be changed, so another is refused")
     p.add_argument("--horizon", type=integer(1, MAX_HORIZON), default=None,
                    help="at most this many steps per trajectory (default: the env's time limit)")
     p.add_argument("--seed", type=integer(0, INT64_MAX // 2), default=None,

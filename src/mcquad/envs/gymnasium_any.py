@@ -82,6 +82,7 @@ class GymnasiumBatched:
     _vector_limited = False  # its sub-envs truncate themselves
     _vector_dt: float | None = None  # its sub-envs' unwrapped.dt
     _dt: float | None = None
+    _trajectory_dt: float | None = None
 
     @classmethod
     def _env(cls, env_kwargs):
@@ -111,7 +112,9 @@ class GymnasiumBatched:
 
     @classmethod
     def fine_dt(cls, **env_kwargs) -> float:
-        """Time per step: ``unwrapped.dt``, else the ``dt`` given to :func:`adapter`, else 1 (a notice)."""
+        """Time per step: ``unwrapped.dt``, else the ``dt`` given to :func:`adapter`, else 1 (a notice).
+
+        A ``dt`` given for an env with its own ``unwrapped.dt`` must equal it (:func:`check_dt`)."""
         key = json.dumps(env_kwargs, sort_keys=True, default=str)
         cache = cls.__dict__.get("_dt_cache")
         if cache is None:
@@ -128,6 +131,8 @@ class GymnasiumBatched:
                     env.close()
             if dt is None:
                 dt = cls._dt
+            else:
+                check_dt(cls._dt, own=dt, env_id=cls.env_id, what="unwrapped.dt")
             if dt is None:
                 if cls.env_id not in _NOTICED:
                     _NOTICED.add(cls.env_id)
@@ -145,8 +150,10 @@ class GymnasiumBatched:
 
     @classmethod
     def trajectory_dt(cls, **env_kwargs) -> float:
-        """The TrajectorySet's ``dt``: the env's time step (see the module docstring)."""
-        return cls.fine_dt(**env_kwargs)
+        """The TrajectorySet's ``dt``: the env's time step (see the module docstring), or the
+        ``trajectory_dt`` given to :func:`adapter`."""
+        step = cls.fine_dt(**env_kwargs)
+        return step if cls._trajectory_dt is None else cls._trajectory_dt
 
     @classmethod
     def trajectory_steps(cls, horizon: int | None = None, **env_kwargs) -> int | None:
@@ -169,9 +176,10 @@ class GymnasiumBatched:
         return [e.rewards for e in eps]
 
     @classmethod
-    def rollout_record(cls, seeds, policy, *, horizon: int | None = None, pool=None, **env_kwargs) -> list[Episode]:
+    def rollout_record(cls, seeds, policy, *, horizon: int | None = None, on_steps=None, pool=None,
+                       **env_kwargs) -> list[Episode]:
         """Like :meth:`rollout_batch`, also keeping each step's ``(obs, action, next_obs)``: Episodes."""
-        return cls._simulate(seeds, policy, horizon, None, env_kwargs, record=True, pool=pool)
+        return cls._simulate(seeds, policy, horizon, on_steps, env_kwargs, record=True, pool=pool)
 
     @classmethod
     def _simulate(cls, seeds, policy, horizon, on_steps, env_kwargs, record, pool=None) -> list[Episode]:
@@ -440,18 +448,39 @@ def _shape_actions(actions, n, space, env_id) -> np.ndarray:
 _CLASSES: dict[str, type] = {}
 
 
-def adapter(env, *, dt: float | None = None, name: str | None = None) -> type[GymnasiumBatched]:
+def check_dt(dt, *, own=None, env_id: str = "", what: str = "unwrapped.dt") -> float | None:
+    """``dt`` (seconds, or the env's unit, per step) as a float, None kept; InvalidArgument unless it
+    is a positive finite number, or when the env has its own time step ``own`` (``what`` says where
+    it is read) and ``dt`` differs from it: the env's dynamics are integrated with their own step,
+    which a dt given to mcquad cannot change.
+
+    Example: ``check_dt(0.05, own=0.05, env_id="Pendulum-v1")`` is 0.05; ``own=0.02`` raises.
+    """
+    if dt is None:
+        return None
+    validate(dt=dt)  # a positive finite number, not a bool
+    if own is not None and not math.isclose(float(dt), float(own), rel_tol=1e-9):
+        raise InvalidArgument(
+            f"dt {dt!r}: env {env_id!r} has its own time step ({what} = {own!r}), which its dynamics "
+            "use; a dt given to mcquad cannot change it: omit dt, or set the env's step with its own kwargs"
+        )
+    return float(dt)
+
+
+def adapter(env, *, dt: float | None = None, name: str | None = None,
+            trajectory_dt: float | None = None) -> type[GymnasiumBatched]:
     """A batched-env class for ``env``: a registered Gymnasium id, a ``gymnasium.Env`` or a factory.
 
-    dt : time per step when the env has no ``unwrapped.dt`` (default: 1, time in steps, with a notice).
+    dt : time per step when the env has no ``unwrapped.dt`` (default: 1, time in steps, with a
+        notice); for an env with its own, it must equal it (:func:`check_dt`).
     name : how the env is named in messages and metadata (default: the id, or the class name).
+    trajectory_dt : the TrajectorySet's time per sample when it is not the time step (an mcquad
+        env stepped as an Env keeps its native class's: samples are fine steps).
     Classes for an id (and no dt) are cached, so ``adapter("Pendulum-v1") is adapter("Pendulum-v1")``.
     """
-    if dt is not None:
-        validate(dt=dt)  # a positive finite number, not a bool
-    attrs = {"_dt": None if dt is None else float(dt)}
+    attrs = {"_dt": check_dt(dt), "_trajectory_dt": check_dt(trajectory_dt)}
     if isinstance(env, str):
-        if env in _CLASSES and dt is None:
+        if env in _CLASSES and dt is None and trajectory_dt is None:
             return _CLASSES[env]
         try:
             spec = gymnasium.spec(env)
@@ -483,6 +512,6 @@ def adapter(env, *, dt: float | None = None, name: str | None = None) -> type[Gy
             f"got {type(env).__name__}"
         )
     cls = type(f"Gymnasium[{attrs['env_id']}]", (GymnasiumBatched,), attrs)
-    if isinstance(env, str) and dt is None:
+    if isinstance(env, str) and dt is None and trajectory_dt is None:
         _CLASSES[env] = cls
     return cls
