@@ -8,16 +8,21 @@ from ..errors import DataError, InvalidArgument, McquadError
 from .helptext import one_of
 
 
+def _task_args(p, steps: int, over: str = "") -> None:
+    """The arguments both trainers take first: the task, its control step, the transitions, the seed."""
+    p.add_argument("env", help=f"the task: {one_of(_tasks())} (or its Gymnasium -v5 id)")
+    p.add_argument("--dt", type=float, default=None, help="control step in seconds (default: the task's)")
+    p.add_argument("--steps", type=int, default=steps,
+                   help=f"transitions to collect in total{over} (default: %(default)s)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the run (default: %(default)s)")
+
+
 def register(subparsers) -> None:
     p = subparsers.add_parser("train-dau", help="train a DAU policy on a MuJoCo task",
                               description="Deep Advantage Updating on ENV (InvertedDoublePendulum, "
                               "Swimmer, Hopper, HalfCheetah, Ant, Pusher or their -v5 ids). Writes log.csv, "
                               "curves.png, last.pt/replay.pt (resume) and best.pt into --out.")
-    p.add_argument("env", help=f"the task: {one_of(_tasks())} (or its Gymnasium -v5 id)")
-    p.add_argument("--dt", type=float, default=None, help="control step in seconds (default: the task's)")
-    p.add_argument("--steps", type=int, default=200_000,
-                   help="transitions to collect in total, over all envs (default: %(default)s)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the run (default: %(default)s)")
+    _task_args(p, 200_000, ", over all envs")
     p.add_argument("--n-envs", type=int, default=8, help="envs stepped together (default: %(default)s)")
     p.add_argument("--utd", type=float, default=None, help="gradient updates per transition (default: 0.5)")
     p.add_argument("--batch", type=int, default=None, help="minibatch size (default: 256)")
@@ -43,11 +48,7 @@ def register(subparsers) -> None:
                               description="Soft actor-critic (Stable-Baselines3) on the fine-step env of "
                               "ENV, for a task DAU does not learn (Pusher). Writes log.csv, last.zip/replay.pkl "
                               "(resume), best.zip and snapshots/ into --out.")
-    s.add_argument("env", help=f"the task: {one_of(_tasks())} (or its Gymnasium -v5 id)")
-    s.add_argument("--dt", type=float, default=None, help="control step in seconds (default: the task's)")
-    s.add_argument("--steps", type=int, default=1_000_000,
-                   help="transitions to collect in total (default: %(default)s)")
-    s.add_argument("--seed", type=int, default=0, help="seed of the run (default: %(default)s)")
+    _task_args(s, 1_000_000)
     s.add_argument("--gamma", type=float, default=0.99 ** 20,
                    help="discount per second (default: %(default).4g, Gymnasium's usual 0.99 per 0.05 s step)")
     s.add_argument("--out", required=True, type=Path,
