@@ -201,3 +201,20 @@ def test_progress_moves_before_the_first_observation_is_charged_whatever_the_bud
         calls.clear()
         evaluate("Pendulum-v1", policy, budget=2**40, seed=0, reward=reward, progress=False, **EVERY)
     assert capsys.readouterr().err == ""
+
+
+def test_an_mcquad_mujoco_env_keeps_its_times_with_a_reward_function():
+    # its samples are fine steps (dt 1) whether the native simulator or the Env steps it, and the
+    # policy's t is in seconds (unwrapped.dt = 0.001) on both
+    seen = {}
+
+    def policy(obs, t):
+        seen.setdefault(len(seen), np.asarray(t).max())
+        return np.zeros((len(obs), 1))
+
+    native = evaluate("mcquad/InvertedDoublePendulum-v0", policy, budget=40, seed=0, horizon=20, **EVERY)
+    lazy = evaluate("mcquad/InvertedDoublePendulum-v0", policy, budget=40, seed=0, horizon=20,
+                    reward=lambda o, a, n: np.ones(len(o)), value="integral", **EVERY)
+    assert native.dt == lazy.dt == 1.0
+    assert lazy.estimates[0] == 19.0  # the trapezoid of 20 ones, one unit per sample
+    assert max(seen.values()) == pytest.approx(19 * 0.001)
