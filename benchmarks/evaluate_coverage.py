@@ -24,7 +24,8 @@ import numpy as np
 
 from mcquad import quadrature as quad
 from mcquad.envs import env_class
-from mcquad.evaluate import METHODS, evaluate
+from mcquad.evaluate import evaluate
+from mcquad.experiments.methods import METHODS, resolve
 
 POLICY = """import numpy as np
 def policy(obs, t=None):
@@ -134,7 +135,7 @@ def main():
             f"  {method:17s} evaluations {fn.n:6,} == points charged {r.points_used:6,} <= B: "
             f"{fn.n == r.points_used <= args.budget}  (M = {r.n_trajectories}, dropped {r.points_dropped})"
         )
-    assert set(PARAMS) == set(METHODS)
+    assert {resolve(m)[0].name for m in PARAMS} >= {n for n, m in METHODS.items() if m.per_start is not None}
 
 
 if __name__ == "__main__":

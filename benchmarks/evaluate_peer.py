@@ -20,7 +20,7 @@ import numpy as np
 from mcquad import quadrature as quad
 from mcquad.envs import env_class
 from mcquad.estimator import budgeted_trials, trial_generators
-from mcquad.evaluate import METHODS, run_sampler
+from mcquad.experiments.methods import resolve
 
 GRIDS = {
     "uniform": [1, 2, 4, 8, 16, 32, 64],
@@ -56,8 +56,8 @@ def main():
     )
 
     def error(method, param, budget):
-        _, base, opts = METHODS[method]
-        v, n = run_sampler(base, param, pool, dt=dt, gamma=1.0, options=opts)
+        m, opts = resolve(method)  # a name, or an alias such as uniform-simpson
+        v, n = m.per_start(pool, param, dt=dt, gamma=1.0, **opts)
         tr = budgeted_trials(v, n, budget, trial_generators(args.trials, "peer", method, param, budget))
         return float(np.nanmean(np.abs(tr.estimate - truth))), float(n.mean())
 

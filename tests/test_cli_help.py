@@ -41,12 +41,13 @@ def test_every_option_of_every_command_has_help_with_its_default():
 
 def test_help_lists_the_registries():
     cmds = _commands()
-    estimate = {a.dest: a.help % vars(a) for a in cmds["estimate"]._actions}
-    for m in method_names(per_start_only=True):
-        assert m in estimate["method"]
-    for r in rule_names():
-        assert r in estimate["rule"]
-    assert "(default: adaptive" in estimate["method"]
+    for command, default in (("estimate", "adaptive"), ("evaluate", "auto")):
+        helps = {a.dest: a.help % vars(a) for a in cmds[command]._actions}
+        for m in method_names():
+            assert m in helps["method"], (command, m)
+        for r in rule_names():
+            assert r in helps["rule"]
+        assert f"(default: {default}" in helps["method"]
 
 
 def test_a_rule_registered_later_appears_in_the_help():

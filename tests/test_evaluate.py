@@ -10,7 +10,8 @@ from mcquad import quadrature as quad
 from mcquad.collect import collect
 from mcquad.envs import env_class
 from mcquad.errors import InvalidArgument
-from mcquad.evaluate import METHODS, evaluate, run_sampler
+from mcquad.evaluate import evaluate
+from mcquad.experiments.methods import METHODS, resolve
 
 H = 41  # short Pendulum episodes keep these tests fast
 PARAMS = {
@@ -27,7 +28,7 @@ PARAMS = {
     "learner1d": 9,
     "shared": 9,
     "auto": 0.2,
-}
+}  # every method evaluate runs, by a name or an alias
 
 
 def pd_policy(obs, t=None):
@@ -53,8 +54,8 @@ class Counting:
 
 def reference(method, budget, episodes_rewards, dt):
     """The budget rule on arrays: the longest prefix of trajectories whose costs fit."""
-    _, base, opts = METHODS[method]
-    values, counts = run_sampler(base, PARAMS[method], episodes_rewards, dt=dt, gamma=1.0, options=opts)
+    m, opts = resolve(method)
+    values, counts = m.per_start(episodes_rewards, PARAMS[method], dt=dt, gamma=1.0, **opts)
     m = int(np.searchsorted(np.cumsum(counts), budget, side="right"))
     return values[:m], counts[:m]
 
@@ -89,7 +90,7 @@ def test_mcquad_env_uses_its_fast_simulator():
     np.testing.assert_array_equal(res.estimates, want)
 
 
-@pytest.mark.parametrize("method", [m for m in METHODS if m not in ("shared", "auto")])
+@pytest.mark.parametrize("method", [m for m in PARAMS if m not in ("shared", "auto")])
 def test_lazy_reward_equals_the_array_path_and_counts_exactly(method):
     budget = 300
     fn = Counting()
@@ -107,7 +108,7 @@ def test_lazy_reward_equals_the_array_path_and_counts_exactly(method):
     assert fn.calls < fn.evaluations  # requests are batched (across trajectories, and within one)
 
 
-@pytest.mark.parametrize("method", list(METHODS))
+@pytest.mark.parametrize("method", list(PARAMS))
 def test_evaluations_equal_points_charged_within_budget(method):
     for budget in (57, 400):
         fn = Counting()
@@ -171,7 +172,8 @@ def test_env_reward_and_reward_fn_give_the_same_estimate(method):
 
 def test_auto_reports_its_choice_and_the_probes_bias():
     res = evaluate("Pendulum-v1", pd_policy, budget=4000, horizon=H, seed=0)
-    assert res.requested == "auto" and res.method in METHODS and res.method != "auto"
+    assert res.requested == "auto" and METHODS[res.method].kind == "per_start"
+    assert resolve(res.method, res.options) == (METHODS[res.method], res.options)
     assert np.isfinite(res.param) and np.isfinite(res.bias_estimate) and res.bias_se >= 0
     assert res.interval == "total" and res.points_used <= 4000 and res.n_trajectories > 8
 
@@ -213,6 +215,8 @@ BAD = [
     (dict(seed=-1), "seed"),
     (dict(reward=3), "reward"),
     (dict(method="auto", param=1.5), "pilot_fraction"),
+    (dict(method="causal", param=0.1, options={"accept": "coarse"}), "option 'accept' does not apply"),
+    (dict(method="adaptive-coarse", param=0.1, options={"accept": "fine"}), "accept"),
     (dict(dt=-1.0), "dt"),
 ]
 

@@ -1,15 +1,20 @@
 """The docs' "Extending mcquad" (docs/extending.md): each snippet runs as printed, and what it adds works end to end
 (the rule in the samplers against the built-in trapezoid, the sampler against ``fixed`` and a lazy
-source's count, both methods in a sweep, the env through ``check_batched_env`` and ``collect``)."""
+source's count; both methods, each imported from a module of its own and nothing else changed, in a
+sweep, in ``mcquad estimate`` and ``mcquad evaluate`` and their help; the env through
+``check_batched_env`` and ``collect``)."""
 
 from __future__ import annotations
 
+import json
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+import mcquad
 from mcquad import quadrature as q
 from mcquad.experiments.methods import METHODS
 from mcquad.experiments.runner import run_sweep
@@ -26,6 +31,26 @@ def _snippet(marker: str) -> dict:
     ns = {"__name__": f"readme_{marker}"}
     exec(compile(code, f"docs/extending.md ({marker})", "exec"), ns)
     return ns
+
+
+@pytest.fixture
+def methods(tmp_path, monkeypatch):
+    """Import the method snippets as modules of their own (``ext_sampler``, ``ext_method``), as a user's
+    file would be; what they register is removed afterwards."""
+    import importlib
+
+    before = dict(METHODS)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    mods = {}
+    for marker in ("sampler", "method"):
+        (code,) = re.findall(rf"```python\n(# extending: {marker}\b.*?)```", SECTION, re.S)
+        (tmp_path / f"ext_{marker}.py").write_text(code)
+        mods[marker] = importlib.import_module(f"ext_{marker}")
+    yield mods
+    for name in set(METHODS) - set(before):
+        METHODS.pop(name)
+    for marker in mods:
+        sys.modules.pop(f"ext_{marker}", None)
 
 
 def _signals():
@@ -69,9 +94,8 @@ def test_the_rule_equals_the_builtin_trapezoid_in_every_sampler(rule):
         assert np.array_equal(n1, n2) and np.allclose(v1, v2, rtol=1e-12, atol=1e-12)
 
 
-def test_the_sampler_is_the_trapezoid_over_its_points_and_charges_what_it_reads():
-    ns = _snippet("sampler")
-    sampler = ns["geometric_many"]
+def test_the_sampler_is_the_trapezoid_over_its_points_and_charges_what_it_reads(methods):
+    sampler = methods["sampler"].geometric_many
     rng = np.random.default_rng(3)
     ts = [rng.normal(size=L) for L in (1, 2, 50, 1000, 1000)]
     values, n_points = sampler(ts, 20, dt=0.1, gamma=0.95)
@@ -86,10 +110,11 @@ def test_the_sampler_is_the_trapezoid_over_its_points_and_charges_what_it_reads(
     assert src.n_evaluations == n_points.sum()  # it reads exactly what it charges
 
 
-def test_the_sampler_and_the_method_run_in_a_sweep(tmp_path, monkeypatch):
-    geometric, split = _snippet("sampler")["GEOMETRIC"], _snippet("method")["SPLIT"]
-    for m in (geometric, split):  # what the method's line in registry.py does
-        monkeypatch.setitem(METHODS, m.name, m)
+def test_the_methods_run_in_a_sweep_in_estimate_and_in_evaluate(methods, tmp_path, capsys):
+    from mcquad.cli import build_parser, main
+    from mcquad.collect import collect
+
+    assert {"geometric", "split"} <= set(METHODS)  # importing each module registered its method
     env = dict(id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=6, budget_base=300,
                env_kwargs={"refine": 2})
     spec = parse_spec({"name": "ext", "trials": 4, "env": [env], "budget_multipliers": [1, 4],
@@ -101,6 +126,30 @@ def test_the_sampler_and_the_method_run_in_a_sweep(tmp_path, monkeypatch):
     assert np.isfinite(df["estimate"]).all()
     err = (df["estimate"] - df["true_value"]).abs() / df["true_value"].abs()
     assert err.max() < 0.05  # CartPole's drop policy: a nearly constant reward
+
+    for command in ("estimate", "evaluate"):  # each command's --help lists both
+        with pytest.raises(SystemExit):
+            build_parser().parse_args([command, "--help"])
+        out = " ".join(capsys.readouterr().out.split())
+        assert "geometric" in out and "split" in out and "n for geometric" in out, command
+    collect("mcquad/CartPole-v0", "cartpole/drop", 6, env_kwargs={"refine": 2}, out=tmp_path / "set",
+            progress=False)
+    for name, param in (("geometric", "16"), ("split", "4")):
+        assert main(["estimate", str(tmp_path / "set"), "--method", name, "--param", param, "--budget", "400",
+                     "--trials", "5", "--value", "integral", "--quiet"]) == 0
+        out = capsys.readouterr().out
+        assert "infeasible trials       0 of 5" in out and "mean |error|" in out, name
+    assert main(["evaluate", "mcquad/CartPole-v0", "--env-kwarg", "refine=2", "--policy", "cartpole/drop",
+                 "--method", "geometric", "--param", "16", "--budget", "400", "--seed", "1", "--json",
+                 "--quiet"]) == 0
+    d = json.loads(capsys.readouterr().out)
+    assert d["method"] == "geometric" and d["points_used"] <= 400 and d["n_trajectories"] >= 400 // 16
+    res = mcquad.evaluate("mcquad/CartPole-v0", "cartpole/drop", env_kwargs={"refine": 2}, budget=400, seed=1,
+                          method="geometric", param=16, value="integral")
+    ts = collect("mcquad/CartPole-v0", "cartpole/drop", res.n_trajectories, env_kwargs={"refine": 2}, seed0=1,
+                 progress=False)
+    want, n = methods["sampler"].geometric_many(ts, 16, dt=ts.dt)  # the sampler on the same trajectories
+    assert np.array_equal(res.estimates, want) and res.points_used == n.sum()
 
 
 def test_the_env_passes_the_checker_and_collects_its_own_rewards():

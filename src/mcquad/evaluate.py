@@ -53,23 +53,6 @@ from .estimator import PROBES
 from .policies.loaders import policy_name
 from .progress import progress_bar
 
-# name -> (parameter name, base sampler, its options)
-METHODS = {
-    "uniform": ("h", "uniform", {}),
-    "uniform-simpson": ("h", "uniform", {"rule": "simpson"}),
-    "adaptive": ("tol", "adaptive", {}),
-    "adaptive-coarse": ("tol", "adaptive", {"accept": "coarse"}),
-    "adaptive-simpson": ("tol", "adaptive", {"rule": "simpson"}),
-    "global": ("max_points", "global", {}),
-    "global-simpson": ("max_points", "global", {"rule": "simpson"}),
-    "causal": ("tol", "causal", {}),
-    "causal-simpson": ("tol", "causal", {"rule": "simpson"}),
-    "shared": ("n", "shared", {}),
-    "neighbour": ("max_points", "neighbour", {}),
-    "learner1d": ("max_points", "learner1d", {}),
-    "auto": ("pilot_fraction", "auto", {}),
-}
-
 
 @dataclass(frozen=True, eq=False)
 class Evaluation:
@@ -88,10 +71,12 @@ class Evaluation:
     points_used : observations charged (<= budget): the estimate's, the pilot's, and those of a
         dropped trajectory (``points_dropped``); with ``reward=fn``, the evaluations of ``fn``.
     points_per_trajectory : ``points_used / n_trajectories``.
-    method, param : the method that produced the estimates and its parameter (auto: its choice).
+    method, param, options : the registered method that produced the estimates, its parameter and
+        its options (``{"rule": "simpson"}``; auto: its choice), as
+        :func:`mcquad.experiments.methods.resolve` reads them.
     estimates : (M,) per-trajectory return estimates; n_points : (M,) points each observed;
     seeds : (M,) their reset seeds.
-    requested : the method asked for (``"auto"`` or the same as ``method``).
+    requested : the method asked for, as written (``"auto"``, ``"adaptive-coarse"``, ...).
     """
 
     value: float
@@ -126,6 +111,7 @@ class Evaluation:
     seed: int = 0
     horizon: int | None = None
     version: str = ""
+    options: dict = field(default_factory=dict)
 
     def to_dict(self, arrays: bool = False) -> dict:
         """The fields as JSON-ready Python values; with ``arrays`` also the per-trajectory
@@ -154,24 +140,16 @@ def _jsonable(v):
 
 
 def run_sampler(base: str, param, trajectories, *, dt: float, gamma: float, options: dict):
-    """``(values (S,), n_points (S,))`` of one sampler on arrays or a reward source."""
-    if base == "uniform":
-        return quad.uniform_many(trajectories, int(param), dt=dt, gamma=gamma, **options)
-    if base == "adaptive":
-        return quad.adaptive_many(trajectories, float(param), dt=dt, gamma=gamma, **options)
-    if base == "global":
-        return quad.global_adaptive_many(trajectories, max_points=int(param), dt=dt, gamma=gamma, **options)
-    if base == "causal":
-        return quad.causal_many(trajectories, float(param), dt=dt, gamma=gamma, **options)
+    """``(values (S,), n_points (S,))`` of one sampler on arrays or a reward source: a registered
+    per-start method, or ``"fixed"`` (shared's schedule, ``param`` its indices)."""
     if base == "fixed":
         return quad.fixed_many(trajectories, param, dt=dt, gamma=gamma, **options)
-    if base == "neighbour":
-        return quad.neighbour_many(trajectories, max_points=int(param), dt=dt, gamma=gamma, **options)
-    if base == "learner1d":
-        from .peers.learner1d import learner1d_many
+    from .experiments.methods import get_method
 
-        return learner1d_many(trajectories, int(param), dt=dt, gamma=gamma)
-    raise InvalidArgument(f"unknown sampler {base!r}")
+    method = get_method(base)
+    if method.per_start is None:
+        raise InvalidArgument(f"method {base!r} is budget-aware: it has no per-start sampler")
+    return method.per_start(trajectories, param, dt=dt, gamma=gamma, **options)
 
 
 class _Stream:
@@ -292,17 +270,17 @@ class _Stream:
 
 
 def _cost_bound(base, param, L: int, cache: dict, *, dt, gamma, options) -> tuple[int, bool]:
-    """``(the most points the sampler can observe on L samples, whether that is its exact cost)``."""
-    if base in ("uniform", "fixed"):  # the pivots depend on L only
-        key = (base, L)
-        if key not in cache:
-            cache[key] = int(
-                run_sampler(base, param, [np.zeros(L)], dt=dt, gamma=gamma, options=options)[1][0]
-            )
-        return cache[key], True
-    if base in ("global", "neighbour", "learner1d"):
-        return min(L, int(param)), False
-    return L, False
+    """``(the most points the sampler can observe on L samples, whether that is its exact cost)``: the
+    method's declared bound (:meth:`mcquad.experiments.methods.Method.cost_bound`); a schedule's is exact."""
+    from .experiments.methods import get_method
+
+    key = (base, L)
+    if key not in cache:
+        if base == "fixed":  # the pivots depend on L only
+            cache[key] = int(run_sampler(base, param, [np.zeros(L)], dt=dt, gamma=gamma, options=options)[1][0]), True
+        else:
+            cache[key] = get_method(base).cost_bound(param, L, options)
+    return cache[key]
 
 
 def _finisher(value_kind: str, gamma: float):
@@ -464,7 +442,7 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng
     from .experiments.methods.auto import _surrogates, choose, noise_from_differences
     from .experiments.methods.per_start import GLOBAL, UNIFORM
     from .experiments.methods.pilots import MAX_PILOT_POINTS, pilot_sizes
-    from .experiments.methods.registry import PER_START
+    from .experiments.methods.registry import per_start_methods
 
     # Sized as experiments.methods.auto.auto_trials sizes its pilot.
     first = stream.peek(n_pilot)
@@ -494,13 +472,11 @@ def _auto(stream: _Stream, budget: int, pilot_fraction: float, *, dt, gamma, rng
     # _surrogates reads each trajectory only at its pivots, which the pilot has observed.
     sur, clean = _surrogates(full, range(len(full)), pivs, noise, rng)
     rows = choose(sur, per, budget - spent, float(np.var(pvals, ddof=1)), dt=dt, gamma=gamma,
-                  methods=PER_START, uniform=UNIFORM, global_=GLOBAL, clean=clean).rows
+                  methods=per_start_methods(), uniform=UNIFORM, global_=GLOBAL, clean=clean).rows
     # mlmc's estimate is not one return per trajectory, so it is left out here.
     best = min((r for r in rows if r.candidate.method.kind == "per_start"), key=lambda r: r.mse)
     cand, param, bias, bias_se, keep = best.candidate, best.param, best.bias, best.bias_se, best.keep_pilot
-    rule = dict(cand.options).get("rule", "trapezoid")
-    family = cand.method.name + ("" if rule == "trapezoid" else "-" + rule)
-    return (family, param, keep, bias, bias_se, pvals, [len(p) for p in pivs], list(seeds)), spent
+    return (cand, param, keep, bias, bias_se, pvals, [len(p) for p in pivs], list(seeds)), spent
 
 
 class _Recorder:
@@ -613,8 +589,10 @@ def evaluate(
         with or without a keyword ``rng``), a Stable-Baselines3 model of any algorithm or a torch
         ``nn.Module`` (see :mod:`mcquad.policies.loaders`).
     budget : B, observations the whole evaluation may charge (pilot included).
-    method : one of :data:`METHODS` (``uniform``, ``adaptive``, ``global``, ``causal``, their
-        ``-simpson`` / ``-coarse`` variants, ``shared``, ``neighbour``, ``learner1d``, ``auto``).
+    method : a registered method's name (:data:`mcquad.experiments.methods.METHODS`: ``uniform``,
+        ``adaptive``, ``global``, ``causal``, ``neighbour``, ``learner1d``, ``shared``, ``auto``, and
+        any method registered since), or an alias of a name and one option (``adaptive-coarse``,
+        ``uniform-simpson``), read by :func:`mcquad.experiments.methods.resolve`.
     param : the method's parameter (``h``, ``tol`` in value units, ``max_points``, ``n``; auto:
         the share of B its pilot may use, default 0.2); required except for auto.
     reward : None (the env's reward) or ``fn(obs (k, *obs_shape), action (k, *act_shape),
@@ -636,7 +614,8 @@ def evaluate(
         error alone.
     env_kwargs : keyword arguments of the env (``gymnasium.make(id, **env_kwargs)``).
     horizon : at most this many steps per trajectory (default: the env's own limit).
-    options : extra options of the sampler (e.g. ``{"min_step": 2}`` for causal).
+    options : the method's options (``{"rule": "simpson"}``, ``{"accept": "coarse"}``, ``{"min_step": 2}``
+        for causal), each checked as a sweep spec's are.
     batched : whether the policy takes a batch of observations (default: its ``batched``
         attribute, else decided by the shapes it returns).
     deterministic : an SB3 model's deterministic actions (default), or sampled ones when False.
@@ -657,27 +636,16 @@ def evaluate(
     if seed is None:
         seed = fresh_seed()
     seed = int(seed)
-    if method not in METHODS:
-        raise InvalidArgument(f"unknown method {method!r}; known: {', '.join(METHODS)}")
     if reward is not None and not callable(reward):
         raise InvalidArgument(
             f"reward must be None or a callable fn(obs, action, next_obs), got {type(reward).__name__}"
         )
-    pname, base, opts = METHODS[method]
-    if param is None and method != "auto":
-        raise InvalidArgument(f"method {method!r} needs param (its {pname})")
-    if (
-        pname in ("h", "max_points", "n")
-        and param is not None
-        and (
-            isinstance(param, bool)
-            or not isinstance(param, (int, float, np.integer))
-            or not math.isfinite(float(param))
-            or float(param) != int(param)
-        )
-    ):
-        raise InvalidArgument(f"method {method!r}: param ({pname}) must be an integer, got {param!r}")
-    opts = {**opts, **(options or {})}
+    requested = method
+    chosen, opts = _method(method, param, options)
+    method = chosen.name
+    param = chosen.check_value(chosen.default if param is None else param,
+                               f"param ({chosen.parameter} of {chosen.name})")
+    base = method
     env_kwargs = dict(env_kwargs or {})
     from .policies import load
     from .policies.loaders import wrap
@@ -700,7 +668,7 @@ def evaluate(
         common = dict(
             budget=int(budget),
             confidence=confidence,
-            requested=method,
+            requested=requested,
             dt=step_dt,
             gamma=float(gamma),
             env=str(env_name),
@@ -714,35 +682,34 @@ def evaluate(
         spent, extra_est, extra_pts, extra_seeds = 0, [], [], []
         pilot_points: tuple[int, dict] | None = None  # the pilot level their estimate averages too (auto, shared)
         if method == "auto":
-            f = 0.2 if param is None else float(param)
-            if not 0 < f < 1:
-                raise InvalidArgument(f"auto's param (pilot_fraction) must be in (0, 1), got {param!r}")
+            f = float(param)
             rng = np.random.default_rng(seed)
             chosen, spent = _auto(stream, int(budget), f, dt=sdt, gamma=float(gamma), rng=rng, finish=finish)
             stream.charge(spent)
             if chosen is None:
-                return _result([], [], [], spent, "auto", f, spent, common)
-            family, param, keep, _, _, pvals, pcounts, pseeds = chosen
-            method = family
-            pname, base, opts = METHODS[family]
+                return _result([], [], [], spent, "auto", f, spent, common, options=opts)
+            cand, param, keep, _, _, pvals, pcounts, pseeds = chosen
+            method = base = cand.method.name
+            opts = dict(cand.options)
             if keep:
                 extra_est, extra_pts, extra_seeds = pvals, pcounts, pseeds
                 pilot_points = (max(pcounts), {})
-        sampler_param = param
+        sampler_param, run_opts = param, opts  # what the sampler of the rest runs with
         if method == "shared":
             base, sampler_param, spent, extra_est, extra_pts, extra_seeds = _shared(
                 stream, int(param), int(budget), opts, dt=sdt, gamma=float(gamma), finish=finish
             )
             stream.charge(spent)
             if base is None:
-                return _result([], [], [], spent, "shared", param, spent, common)
-            pilot_points = (2 * int(param), opts)
+                return _result([], [], [], spent, "shared", param, spent, common, options=opts)
+            run_opts = {"rule": opts.get("rule", "trapezoid")}  # the schedule's
+            pilot_points = (int(opts.get("pilot_points") or 2 * int(param)), run_opts)
         n_pilot = len(extra_est)
         obs, note, p_dropped = None, "", 0
         if interval == "total":
             obs, p_est, p_pts, p_seeds, p_dropped, note = _bias_probe(
-                stream, base, sampler_param, opts, int(budget) - spent, int(budget), dt=sdt, gamma=float(gamma),
-                finish=finish, n_probes=PROBES)
+                stream, base, sampler_param, run_opts, int(budget) - spent, int(budget), dt=sdt,
+                gamma=float(gamma), finish=finish, n_probes=PROBES)
             if obs is not None and n_pilot and pilot_points is not None:  # the pilot level, read within R
                 pv, pn = quad.global_adaptive_many(obs.source, max_points=pilot_points[0], dt=sdt,
                                                    gamma=float(gamma), **pilot_points[1])
@@ -753,27 +720,41 @@ def evaluate(
             stream.charge(reference)  # _spend charged the method's own points
             extra_est, extra_pts, extra_seeds = extra_est + p_est, extra_pts + p_pts, extra_seeds + p_seeds
         est, pts, seeds, dropped = _spend(
-            stream, base, sampler_param, opts, int(budget) - spent, dt=sdt, gamma=float(gamma), finish=finish
+            stream, base, sampler_param, run_opts, int(budget) - spent, dt=sdt, gamma=float(gamma), finish=finish
         )
         used = spent + sum(pts) + dropped
         probe = _probe_result(obs, len(extra_est) - n_pilot + len(est), n_pilot, confidence)
         return _result(extra_est + est, extra_pts + pts, extra_seeds + seeds, used, method, param,
-                       dropped + p_dropped, common, probe=probe, note=note if interval == "total" else "")
+                       dropped + p_dropped, common, probe=probe, note=note if interval == "total" else "",
+                       options=opts)
 
 
-def _shared(stream, n, budget, opts, *, dt, gamma, finish, pilot=4):
+def _method(method, param, options):
+    """``(the registered method, its options)`` for ``method`` as written, refused unless evaluate runs it."""
+    from .experiments.methods import METHODS, resolve
+
+    m, opts = resolve(method, options, where="method")
+    if m.per_start is None and m.name not in ("auto", "shared"):
+        runs = ", ".join(n for n, x in METHODS.items() if x.per_start is not None or n in ("auto", "shared"))
+        raise InvalidArgument(f"method {m.name!r} runs in sweeps only; evaluate runs {runs}")
+    if param is None and m.default is None:
+        raise InvalidArgument(f"method {method!r} needs param (its {m.parameter})")
+    return m, opts
+
+
+def _shared(stream, n, budget, opts, *, dt, gamma, finish):
     """``shared``: a pilot of ``pilot`` trajectories by global adaptive within 2n points, whose pivots give
     one schedule of n points (:func:`mcquad.experiments.methods.shared.schedule_from_pilots`) for the rest."""
     from .experiments.methods.shared import schedule_from_pilots
 
-    if n < 2:
-        raise InvalidArgument(f"shared needs n >= 2, got {n}")
+    rule = {"rule": opts.get("rule", "trapezoid")}
+    pp = int(opts.get("pilot_points") or 2 * n)
     spent, est, pts, seeds, pivs = 0, [], [], [], []
-    for _ in range(pilot):
+    for _ in range(int(opts.get("pilot", 4))):
         ((seed, ep),) = stream.take(1)
         src = _Recorder(stream.source([ep], budget - spent, lazy=True))
         try:
-            v, k = quad.global_adaptive_many(src, max_points=2 * n, dt=dt, gamma=gamma, **opts)
+            v, k = quad.global_adaptive_many(src, max_points=pp, dt=dt, gamma=gamma, **rule)
         except BudgetExhausted:
             return None, n, spent + src.n_evaluations, [], [], []
         spent += int(k[0])
@@ -781,10 +762,11 @@ def _shared(stream, n, budget, opts, *, dt, gamma, finish, pilot=4):
         pts.append(int(k[0]))
         seeds.append(seed)
         pivs.append(sorted(src.first_seen))
-    return "fixed", schedule_from_pilots(pivs, n), spent, est, pts, seeds
+    return "fixed", schedule_from_pilots(pivs, n), spent, est, pts, seeds  # the schedule: rule only
 
 
-def _result(est, pts, seeds, used, method, param, dropped, common, *, probe=None, note="") -> Evaluation:
+def _result(est, pts, seeds, used, method, param, dropped, common, *, probe=None, note="",
+            options=None) -> Evaluation:
     """The :class:`Evaluation` of per-trajectory estimates, its interval by :func:`mcquad.estimator.interval`
     (the total one with a bias probe, else the Student-t one)."""
     from .estimator import interval as make_interval
@@ -810,6 +792,7 @@ def _result(est, pts, seeds, used, method, param, dropped, common, *, probe=None
         points_per_trajectory=used / M if M else math.nan,
         method=method,
         param=float(param) if param is not None else math.nan,
+        options=dict(options or {}),
         estimates=est,
         n_points=np.asarray(pts, np.int64),
         seeds=np.asarray(seeds, np.int64),

@@ -124,12 +124,12 @@ def _pilot_rows(ts, points, noise=0.0, seed=0):
     """``choose``'s rows on surrogates of every trajectory of ``ts``, its pilot global adaptive within ``points``."""
     from mcquad.experiments.methods.auto import _surrogates, choose
     from mcquad.experiments.methods.per_start import GLOBAL, UNIFORM
-    from mcquad.experiments.methods.registry import PER_START
+    from mcquad.experiments.methods.registry import per_start_methods
 
     res = [q.global_adaptive(ts[i], max_points=points) for i in range(len(ts))]
     vals, pivs = [r.value for r in res], [r.pivots for r in res]
     sur, clean = _surrogates(ts, range(len(ts)), pivs, noise, np.random.default_rng(seed))
-    return choose(sur, points, 5000, float(np.var(vals, ddof=1)), dt=1.0, gamma=1.0, methods=PER_START,
+    return choose(sur, points, 5000, float(np.var(vals, ddof=1)), dt=1.0, gamma=1.0, methods=per_start_methods(),
                   uniform=UNIFORM, global_=GLOBAL, clean=clean).rows
 
 
@@ -191,9 +191,8 @@ def test_registry_declares_kinds_and_properties():
 
 
 def test_auto_draws_its_candidates_from_the_methods_it_is_given(ts):
-    from mcquad.experiments.methods.auto import auto_method
+    from mcquad.experiments.methods.auto import auto_trials
     from mcquad.experiments.methods.base import Method
-    from mcquad.experiments.methods.per_start import GLOBAL, UNIFORM
     from mcquad.experiments.schema import integer
 
     calls = []
@@ -204,8 +203,7 @@ def test_auto_draws_its_candidates_from_the_methods_it_is_given(ts):
 
     new = Method("every-kth", "k", integer(min=1), per_start=every_kth,
                  auto_grid=lambda L, s: [({}, [8, 32])])
-    res = auto_method([new], uniform=UNIFORM, global_=GLOBAL).trials(ts, 0.2, 3000, trial_generators(4, 3),
-                                                                     dt=1.0, gamma=1.0)
+    res = auto_trials(ts, 0.2, 3000, trial_generators(4, 3), dt=1.0, gamma=1.0, methods=[new])
     assert set(calls) >= {8, 32}
     picked = {c.split()[0] for c in res.choice}
     assert picked <= {"every-kth", "mlmc", "uniform"}  # uniform: Zhang et al.'s step h*, mlmc: two levels
@@ -235,3 +233,29 @@ def test_a_registered_method_runs_in_a_sweep(tmp_path, monkeypatch):
     assert len(new) == len(old) == 3 and (new["points_used"] <= new["budget"]).all()
     for col in ("mean_points", "h_hat"):  # per-start: the same table as uniform's (the draws differ by label)
         assert new[col].tolist() == old[col].tolist()
+
+
+def test_an_alias_is_a_name_and_one_option_read_in_one_place():
+    from mcquad.experiments.methods import resolve
+    from mcquad.experiments.spec import parse_spec
+
+    assert resolve("adaptive-coarse") == (METHODS["adaptive"], {"accept": "coarse"})
+    assert resolve("uniform-simpson", {}) == (METHODS["uniform"], {"rule": "simpson"})
+    assert resolve("corrected-global") == (METHODS["corrected"], {"base": "global"})
+    assert resolve("global", {"rule": "simpson", "tol": 0}) == (METHODS["global"], {"rule": "simpson", "tol": 0})
+    for name, options, match in (("adaptive-sideways", None, "unknown method 'adaptive-sideways'"),
+                                 ("adaptive-coarse", {"accept": "fine"}, "sets accept='coarse'"),
+                                 ("causal", {"accept": "coarse"}, "option 'accept' does not apply to method "
+                                                                  "'causal' .it takes rule, min_step"),
+                                 ("uniform", {"rule": "trapz"}, "must be one of 'trapezoid'")):
+        with pytest.raises(InvalidArgument, match=match):
+            resolve(name, options)
+    env = dict(id="mcquad/CartPole-v0", policy="cartpole/drop", n_starts=4, budget_base=200)
+    spec = parse_spec({"env": [env], "method": [{"name": "adaptive-coarse", "values": [0.1]},
+                                                {"name": "adaptive", "accept": "coarse", "values": [0.1],
+                                                 "label": "written-out"}]})
+    (a, b) = spec.methods
+    assert (a.name, a.options, a.label) == ("adaptive", {"accept": "coarse"}, "adaptive-coarse")
+    assert (b.name, b.options) == (a.name, a.options)
+    with pytest.raises(InvalidArgument, match="sets accept = 'coarse'"):
+        parse_spec({"env": [env], "method": [{"name": "adaptive-coarse", "accept": "fine", "values": [0.1]}]})

@@ -54,7 +54,7 @@ def add_output_args(p) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 
-def parse_kwargs(pairs: list[str] | None) -> dict:
+def parse_kwargs(pairs: list[str] | None, flag: str = "--env-kwarg") -> dict:
     """``["refine=100", "reward=smooth"]`` -> ``{"refine": 100, "reward": "smooth"}``.
 
     Values are read as JSON when they parse, else kept as strings.
@@ -62,7 +62,7 @@ def parse_kwargs(pairs: list[str] | None) -> dict:
     out = {}
     for item in pairs or []:
         if "=" not in item or not item.split("=", 1)[0]:
-            raise InvalidArgument(f"--env-kwarg expects KEY=VALUE, got {item!r}")
+            raise InvalidArgument(f"{flag} expects KEY=VALUE, got {item!r}")
         k, v = item.split("=", 1)
         try:
             out[k] = json.loads(v)

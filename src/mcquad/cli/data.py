@@ -11,7 +11,7 @@ from ..errors import InvalidArgument
 from ..estimator import MAX_BUDGET, MAX_TRIALS
 from ..progress import progress_bar
 from .common import INT64_MAX, add_engine_args, add_output_args, check_engine_args, integer, parse_kwargs
-from .helptext import method_names, method_parameters, one_of, rule_names
+from .helptext import add_method_args, method_options
 
 PROGRESS_TRIALS = 10_000  # estimate shows a bar of its trials from this many on
 
@@ -37,18 +37,12 @@ def register(sub) -> None:
     add_output_args(p)
     p.set_defaults(func=_collect, engine=None)
 
-    per_start = method_names(per_start_only=True)
-    budgeted = [m for m in method_names() if m not in per_start]
     p = sub.add_parser("estimate", help="budgeted Monte-Carlo value estimate from a TrajectorySet",
                        description="Estimate each trajectory's return with METHOD, then draw trajectories "
                        "until B observations are spent, TRIALS times; print the mean estimate and its mean "
                        "absolute error against the full fine grid.")
     p.add_argument("data", help="TrajectorySet directory (from collect, import-rewards or import-minari)")
-    p.add_argument("--method", default="adaptive",
-                   help=f"a per-start method: {one_of(per_start)} (default: %(default)s; "
-                   f"{one_of(budgeted)} need the budget: run them with evaluate or in a sweep)")
-    p.add_argument("--param", type=float, required=True,
-                   help=f"the method's parameter: {method_parameters(per_start_only=True)}")
+    add_method_args(p, default="adaptive", param_required=False)
     p.add_argument("--budget", type=integer(1, MAX_BUDGET), required=True,
                    help="total observations B per trial")
     p.add_argument("--trials", type=integer(1, MAX_TRIALS), default=100,
@@ -61,14 +55,9 @@ def register(sub) -> None:
     p.add_argument("--gamma", type=float, default=1.0,
                    help="discount, per sample (return) or per unit of the set's time dt (integral) "
                    "(default: %(default)s, undiscounted)")
-    p.add_argument("--rule", default=None,
-                   help=f"quadrature rule: {one_of(rule_names())} (default: trapezoid); not for learner1d")
-    p.add_argument("--accept", default=None,
-                   help="adaptive only: value an accepted interval by its fine (two-halves) estimate or "
-                   "its coarse one, fine or coarse (default: fine, as the paper's authors ran it)")
     p.add_argument("--interval", choices=("total", "mc"), default="total",
                    help="the interval printed: total (Monte-Carlo and quadrature error) or mc (Student t, "
-                   "the Monte-Carlo error alone) (default: %(default)s)")
+                   "the Monte-Carlo error alone; a budget-aware method's is mc) (default: %(default)s)")
     p.set_defaults(func=_estimate)
 
 
@@ -97,43 +86,49 @@ def _collect(args) -> int:
 def _estimate(args) -> int:
     from .. import quadrature as quad
     from ..estimator import budgeted_trials, trial_generators
-    from ..experiments.methods import get_method
+    from ..experiments.methods import resolve
     from ..trajectories import TrajectorySet
     from ..values import returns_from_arrays, sampler_dt
 
-    method = get_method(args.method)
-    if method.per_start is None:
-        raise InvalidArgument(f"method {args.method!r} runs only inside a sweep (it needs the budget)")
-    options = {k: v for k, v in (("rule", args.rule), ("accept", args.accept)) if v is not None}
-    param = method.check_value(args.param, f"--param ({method.parameter} of {args.method})")
-    known = tuple(method.options)
-    for k in options:
-        if k not in known:
-            raise InvalidArgument(f"--{k} does not apply to method {args.method!r} "
-                                  f"(it takes {', '.join('--' + o for o in known) or 'no options'})")
+    method, options = resolve(args.method, method_options(args), where="--method")
+    param = method.default if args.param is None else args.param
+    if param is None:
+        raise InvalidArgument(f"method {args.method!r} needs --param (its {method.parameter})")
+    param = method.check_value(param, f"--param ({method.parameter} of {method.name})")
+    per_start = method.per_start is not None  # else budget-aware: it runs its trials itself
+    if not per_start and args.value != "integral":
+        raise InvalidArgument(f"method {method.name!r} plans its own trials over integrals: give --value "
+                              "integral (evaluate gives its return)")
     ts = TrajectorySet.load(args.data)
     dt = sampler_dt(args.value, ts.dt)
-    values, costs = method.per_start(ts, param, dt=dt, gamma=args.gamma, **options)
     full = quad.full_many(ts, dt=dt, gamma=args.gamma)
-    # the return is the sampler's value at dt plus both (always observed) ends: the bias of one is
-    # the bias of the other, so the probe below works on the sampler's own values
-    sampled = values
-    if args.value == "return":
-        values = returns_from_arrays(values, costs, ts, args.gamma)
-        full = returns_from_arrays(full, ts.lengths, ts, args.gamma)
+    if per_start:
+        values, costs = method.per_start(ts, param, dt=dt, gamma=args.gamma, **options)
+        # the return is the sampler's value at dt plus both (always observed) ends: the bias of one is
+        # the bias of the other, so the probe below works on the sampler's own values
+        sampled = values
+        if args.value == "return":
+            values = returns_from_arrays(values, costs, ts, args.gamma)
+            full = returns_from_arrays(full, ts.lengths, ts, args.gamma)
     truth = float(np.mean(full))
+    kind = args.interval if per_start else "mc"
     # many trials take minutes (about a millisecond each, the probe's as many again): a bar then
-    bar = progress_bar(args.trials * (2 if args.interval == "total" else 1), "trials",
+    bar = progress_bar(args.trials * (2 if kind == "total" else 1), "trials",
                        enabled=not args.quiet and args.trials >= PROGRESS_TRIALS, unit="trial")
     gens = trial_generators(args.trials, args.seed, str(args.data), args.method, args.param, args.budget)
     gens.on_make = bar.update
     with bar:  # closed on any exit, before the result is printed in full
-        tr = budgeted_trials(values, costs, args.budget, gens)
+        if per_start:
+            tr = budgeted_trials(values, costs, args.budget, gens)
+            points = f"{costs.mean():.4g} (h_hat {quad.h_hat(ts.lengths, costs):.4g})"
+        else:
+            res = method.trials(ts, param, args.budget, gens, dt=dt, gamma=args.gamma, **options)
+            tr, points = res.trials, f"{res.mean_points:.4g} (pilots included)"
         ok = tr.feasible
         err = np.abs(tr.estimate[ok] - truth)
         print(f"value kind              {args.value}")
         print(f"true value (fine grid)  {truth:.6g}")
-        print(f"points per trajectory   {costs.mean():.4g} (h_hat {quad.h_hat(ts.lengths, costs):.4g})")
+        print(f"points per trajectory   {points}")
         if ok.any():
             print(f"mean estimate           {tr.estimate[ok].mean():.6g}")
             print(f"mean |error|            {err.mean():.4g}")
@@ -143,15 +138,15 @@ def _estimate(args) -> int:
             from ..estimator import interval, probe, reference_table
 
             pr = None
-            if args.interval == "total":  # the bias probe beside each trial, its points reported
+            if kind == "total":  # the bias probe beside each trial, its points reported
                 ref = reference_table(ts, float(costs.mean()), dt=dt, gamma=args.gamma)
                 gens = trial_generators(args.trials, args.seed, str(args.data), args.method, args.param,
                                         args.budget, "probe")
                 gens.on_make = bar.update
                 pr = probe([((1.0, sampled, costs),)] * args.trials, ref, gens)
-            iv = interval(tr.estimate, tr.std, tr.n_trajectories, probe=pr, kind=args.interval)
+            iv = interval(tr.estimate, tr.std, tr.n_trajectories, probe=pr, kind=kind)
             cov = iv.covers(truth)[ok]
-            print(f"interval ({args.interval}) holds v  {int(cov.sum())} of {int(ok.sum())} trials, mean half-width "
+            print(f"interval ({kind}) holds v  {int(cov.sum())} of {int(ok.sum())} trials, mean half-width "
                   f"{np.mean(iv.half_width[ok]):.4g} (Monte Carlo {np.mean(iv.mc_half_width[ok]):.4g})")
             if pr is not None:
                 print(f"bias estimate           {np.nanmean(pr.bias[ok]):.4g} (probe {pr.n} starts, "

@@ -8,6 +8,7 @@ import sys
 from ..collect import MAX_HORIZON
 from ..estimator import MAX_BUDGET
 from .common import INT64_MAX, integer, parse_kwargs
+from .helptext import add_method_args, method_options
 
 
 def register(sub) -> None:
@@ -26,18 +27,7 @@ def register(sub) -> None:
     )
     p.add_argument("--budget", type=integer(1, MAX_BUDGET), required=True,
                    help="observations B the evaluation may charge")
-    p.add_argument(
-        "--method",
-        default="auto",
-        help="uniform, adaptive, global, causal, their -simpson variants, "
-        "adaptive-coarse, shared, neighbour, learner1d or auto (default)",
-    )
-    p.add_argument(
-        "--param",
-        type=float,
-        default=None,
-        help="the method's parameter (h, tol, max_points, n; auto: pilot fraction, default 0.2)",
-    )
+    add_method_args(p, default="auto", param_required=False)
     p.add_argument(
         "--reward",
         default=None,
@@ -93,6 +83,7 @@ def _evaluate(args) -> int:
             budget=args.budget,
             method=args.method,
             param=args.param,
+            options=method_options(args),
             reward=reward,
             value=args.value,
             gamma=args.gamma,
@@ -114,7 +105,8 @@ def _evaluate(args) -> int:
 def summary(res, file) -> None:
     """The result in a few lines of text (value and interval; trajectories and points; the probe)."""
     pct = round(100 * res.confidence)
-    chosen = f"{res.method} {res.param:g}" + (" (chosen by auto)" if res.requested == "auto" else "")
+    options = "".join(f" {k}={v}" for k, v in res.options.items())
+    chosen = f"{res.method} {res.param:g}{options}" + (" (chosen by auto)" if res.requested == "auto" else "")
     kind = "return (gamma per step)" if res.value_kind == "return" else "integral (gamma per unit of time)"
     what = ("Monte-Carlo and quadrature error" if res.interval == "total"
             else "Student t; excludes quadrature bias")

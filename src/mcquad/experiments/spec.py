@@ -36,7 +36,7 @@ from ..errors import InvalidArgument
 from ..estimator import MAX_BUDGET, MAX_TRIALS
 from ..smoothing import MAX_DEGREE
 from . import schema
-from .methods import METHODS, get_method
+from .methods import METHODS, get_method, resolve
 
 TRUTHS = ("fine-grid", "exact")
 REPORTS = ("sweep", "figure1", "figure2", "compare", "coverage")
@@ -203,7 +203,7 @@ def _check_distinct(values, where: str, path: str) -> None:
 def _method(m: dict, where: str, path: str) -> MethodSpec:
     if not isinstance(m, dict) or "name" not in m:
         raise InvalidArgument(f"{where}: missing the key {path + '.name'!r}")
-    method = METHODS[schema.choice(lambda: tuple(METHODS))(m["name"], f"{where}: {path}.name")]
+    method, alias = _named(m["name"], f"{where}: {path}.name")
     known = {"name": schema.string(), "label": _NAME, "values": schema.list_of(method.check_value),
              "grid": schema.table(), **method.options}
     checked = schema.check_keys(m, known, where, path=path)
@@ -219,7 +219,21 @@ def _method(m: dict, where: str, path: str) -> MethodSpec:
     options = {k: v for k, v in m.items() if k not in _METHOD_KEYS}  # as written: the jobs see these
     label = m.get("label", m["name"] if not options.get("accept") else f"{m['name']}-{options['accept']}")
     _NAME(label, f"{where}: {path}.label")
-    return MethodSpec(name=m["name"], values=values, label=label, options=options)
+    for k, v in alias.items():
+        if options.setdefault(k, v) != v:
+            raise InvalidArgument(f"{where}: {path}.name {m['name']!r} sets {k} = {v!r}, and {path}.{k} = "
+                                  f"{options[k]!r}")
+    return MethodSpec(name=method.name, values=values, label=label, options=options)
+
+
+def _named(name, where: str):
+    """``(method, the options its alias sets)`` for a spec's ``name`` (:func:`.methods.resolve`)."""
+    schema.string()(name, where)
+    try:
+        return resolve(name)
+    except InvalidArgument:
+        schema.choice(lambda: tuple(METHODS))(name, where)  # the spec's own message: file, key, known names
+        raise
 
 
 def _env(e: dict, where: str, path: str) -> EnvSpec:

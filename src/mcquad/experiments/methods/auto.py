@@ -55,7 +55,6 @@ the budget and the generators.  The choice of each trial is returned in
 
 from __future__ import annotations
 
-import functools
 from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -69,7 +68,9 @@ from ...estimator import Trials
 from .. import schema
 from .base import Method, MethodResult
 from .mlmc import MLMC, mlmc_trials
+from .per_start import GLOBAL, UNIFORM
 from .pilots import MAX_PILOT_POINTS, level_table, observe_pilots, pilot_sizes, points_per_trajectory, pooled_std, spend
+from .registry import per_start_methods, register_method
 
 # The two-level candidate (see mlmc.mlmc_trials): Simpson global adaptive at both levels.
 MLMC_OPTIONS = {"fine_points": 49, "fine_fraction": 0.4, "rule": "simpson"}
@@ -264,14 +265,15 @@ def choose(surrogates, pilot_points: int, remaining: int, sigma2: float, *, dt: 
     return Choice(best.candidate, best.param, best.keep_pilot, rows)
 
 
-def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: Sequence[Method],
-                uniform: Method, global_: Method, pilot=8, probes=4, max_pilot_points=MAX_PILOT_POINTS, max_pilots=64,
+def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: Sequence[Method] | None = None,
+                uniform: Method = UNIFORM, global_: Method = GLOBAL, pilot=8, probes=4,
+                max_pilot_points=MAX_PILOT_POINTS, max_pilots=64,
                 z=1.0) -> MethodResult:
     """Budget-aware ``auto`` trials (see the module docstring).
 
     pilot_fraction : share of B the pilot's adaptive observations may use (0 < f < 1).
-    methods, uniform, global_ : the candidate methods and the roles of :func:`choose` (the
-        registry binds them; a spec cannot set them).
+    methods, uniform, global_ : the candidate methods (default: the registered per-start ones, read
+        when called) and the roles of :func:`choose` (a spec cannot set them).
     pilot : least pilot start states per trial (>= 2, for a variance); each is observed within
     ``min(pilot_fraction * B / pilot, max_pilot_points, L̄ / 8)`` points, and the pilot's share of the
     budget buys more of them (up to ``max_pilots``) when that cap binds.  probes : noise-probe triples each.
@@ -279,6 +281,7 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: S
     ``choice_counts`` ({choice: trials}) and ``chosen_points`` (the chosen method's points per
     trajectory; mlmc: its coarse level).
     """
+    methods = per_start_methods() if methods is None else tuple(methods)
     f = float(pilot_fraction)
     if not 0 < f < 1 or int(pilot) < 2:
         raise InvalidArgument(f"auto needs 0 < pilot_fraction < 1 and pilot >= 2, "
@@ -340,13 +343,9 @@ def auto_trials(ts, pilot_fraction, budget, generators, *, dt, gamma, methods: S
                                  "chosen_points": float(np.mean(points)) if points else np.nan})
 
 
-def auto_method(methods: Sequence[Method], *, uniform: Method, global_: Method) -> Method:
-    """The ``auto`` method choosing among ``methods`` (the registry's per-start methods)."""
-    return Method("auto", "pilot_fraction", schema.number(min=0.0, max=1.0, min_open=True, max_open=True,
-                                                          to_float=False),
-                  trials=functools.partial(auto_trials, methods=tuple(methods), uniform=uniform,
-                                           global_=global_),
-                  options={"pilot": schema.integer(min=2), "probes": schema.integer(min=0),
-                           "max_pilot_points": schema.integer(min=3), "max_pilots": schema.integer(min=1),
-                           "z": schema.number(min=0.0)},
-                  adaptive=True, tuned=True)
+AUTO = register_method(Method(
+    "auto", "pilot_fraction", schema.number(min=0.0, max=1.0, min_open=True, max_open=True, to_float=False),
+    trials=auto_trials, options={"pilot": schema.integer(min=2), "probes": schema.integer(min=0),
+                                 "max_pilot_points": schema.integer(min=3), "max_pilots": schema.integer(min=1),
+                                 "z": schema.number(min=0.0)},
+    adaptive=True, tuned=True, default=0.2))

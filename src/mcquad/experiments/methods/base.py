@@ -41,6 +41,11 @@ class Method:
     peer : another library's sampler, run for comparison (never counted among mcquad's methods).
     auto_grid : for ``auto``'s candidates: ``(mean_length, scale) -> [(options, values), ...]``,
         scale being the pilot's mean |return|; None: never a candidate.
+    most_points : for a per-start method whose points depend on the rewards (``adaptive``), an upper
+        bound ``(param, length) -> int`` on the points it observes on one trajectory of ``length``
+        samples (``evaluate``'s budget rule; None: ``length``).  A method that is not ``adaptive``
+        observes points that depend on the length only, so its cost is known before it reads.
+    default : the parameter's value where a caller may omit it (``evaluate``), or None.
     """
 
     name: str
@@ -54,15 +59,30 @@ class Method:
     tuned: bool = False
     peer: bool = False
     auto_grid: Callable | None = None
+    most_points: Callable | None = None
+    default: Any = None
 
     def __post_init__(self):
         if (self.per_start is None) == (self.trials is None):
             raise ValueError(f"method {self.name!r}: give exactly one of per_start and trials")
 
+    def __repr__(self) -> str:
+        return f"Method({self.name!r})"
+
     @property
     def kind(self) -> str:
         """``"per_start"`` or ``"budgeted"``."""
         return "per_start" if self.per_start is not None else "budgeted"
+
+    def cost_bound(self, param, length: int, options: Mapping) -> tuple[int, bool]:
+        """``(the most points a per-start call can observe on ``length`` samples, whether it is exact)``.
+
+        Exact for a method that is not ``adaptive`` (its points depend on the length only: it runs
+        once on zeros); else ``most_points(param, length)``, or ``length``.
+        """
+        if not self.adaptive:
+            return int(self.per_start([np.zeros(length)], param, dt=1.0, gamma=1.0, **options)[1][0]), True
+        return (min(length, int(self.most_points(param, length))) if self.most_points else length), False
 
     def label(self, param, options: Mapping) -> str:
         """How a candidate of this method is named in ``auto``'s choices: ``"uniform-simpson h=16"``."""

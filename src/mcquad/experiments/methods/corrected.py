@@ -10,7 +10,6 @@ reference level's value, whose own bias is what ρ bounds.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Sequence
 
 import numpy as np
@@ -21,19 +20,21 @@ from .. import schema
 from .base import Method, MethodResult
 from .per_start import RULE
 from .pilots import points_per_trajectory, spend
+from .registry import per_start_methods, register_method
 
 
-def corrected_trials(ts, value, budget, generators, *, dt, gamma, methods: Sequence[Method], base="uniform",
+def corrected_trials(ts, value, budget, generators, *, dt, gamma, methods: Sequence[Method] | None = None,
+                     base="uniform",
                      probes=PROBES, _memo=None, **options) -> MethodResult:
     """Bias-corrected trials of the per-start method ``base`` at parameter ``value`` (module docstring).
 
-    methods : the per-start methods ``base`` may name (the registry binds them).
+    methods : the per-start methods ``base`` may name (default: the registered ones, read when called).
     probes : probe starts per trial (>= 2), each charged its reference points plus the base's.
     options : the base method's own (``rule``, ``accept``, ...).
     ``details``: ``uncorrected`` ((T,) the mean of the base draws), ``probe`` (the :class:`Probe`).
     A trial is infeasible when its probe, or the probe and one more trajectory, does not fit.
     """
-    by_name = {m.name: m for m in methods}
+    by_name = {m.name: m for m in (per_start_methods() if methods is None else methods)}
     if base not in by_name:
         raise InvalidArgument(f"corrected: unknown base method {base!r}; known: {', '.join(sorted(by_name))}")
     probes = int(probes)
@@ -74,10 +75,9 @@ def corrected_trials(ts, value, budget, generators, *, dt, gamma, methods: Seque
                         details={"uncorrected": raw, "probe": Probe(*fields, probes)})
 
 
-def corrected_method(methods: Sequence[Method]) -> Method:
-    """The ``corrected`` method over the registry's per-start methods (its ``base`` option names one)."""
-    names = tuple(m.name for m in methods)
-    opts = {"base": schema.choice(names), "probes": schema.integer(min=2), "rule": RULE,
-            "accept": schema.choice(("fine", "coarse")), "tol": schema.number(min=0.0)}
-    return Method("corrected", "param", schema.number(min=0.0, to_float=False),
-                  trials=functools.partial(corrected_trials, methods=tuple(methods)), options=opts, adaptive=True)
+CORRECTED = register_method(Method(
+    "corrected", "param", schema.number(min=0.0, to_float=False), trials=corrected_trials,
+    options={"base": schema.choice(lambda: tuple(m.name for m in per_start_methods())),
+             "probes": schema.integer(min=2), "rule": RULE, "accept": schema.choice(("fine", "coarse")),
+             "tol": schema.number(min=0.0)},
+    adaptive=True))

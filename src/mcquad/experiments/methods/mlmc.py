@@ -11,6 +11,7 @@ from .. import schema
 from .base import Method, MethodResult
 from .per_start import RULE
 from .pilots import global_adaptive_one, level_table, points_per_trajectory, spend
+from .registry import register_method
 
 
 def mlmc_trials(ts, m, budget, generators, *, dt, gamma, fine_points=None, fine_fraction=0.25,
@@ -72,7 +73,8 @@ def mlmc_trials(ts, m, budget, generators, *, dt, gamma, fine_points=None, fine_
                         details={"coarse_points": float(np.mean(ccosts)), "fine_points": F})
 
 
-MLMC = Method("mlmc", "max_points", schema.integer(min=2, integral_float=True), trials=mlmc_trials,
-              options={"fine_points": schema.integer(min=3),
-                       "fine_fraction": schema.number(min=0.0, max=1.0, min_open=True, max_open=True),
-                       "rule": RULE}, adaptive=True)
+MLMC = register_method(Method(
+    "mlmc", "max_points", schema.integer(min=2, integral_float=True), trials=mlmc_trials,
+    options={"fine_points": schema.integer(min=3),
+             "fine_fraction": schema.number(min=0.0, max=1.0, min_open=True, max_open=True), "rule": RULE},
+    adaptive=True))

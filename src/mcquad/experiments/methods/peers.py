@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from .. import schema
 from .base import Method
+from .registry import register_method
 
 
 def _learner1d(ts, max_points, *, dt, gamma, **options):
@@ -16,5 +17,6 @@ def _learner1d(ts, max_points, *, dt, gamma, **options):
     return learner1d_many(ts, int(max_points), dt=dt, gamma=gamma)
 
 
-LEARNER1D = Method("learner1d", "max_points", schema.integer(min=2, integral_float=True), per_start=_learner1d,
-                   adaptive=True, peer=True)
+LEARNER1D = register_method(Method("learner1d", "max_points", schema.integer(min=2, integral_float=True),
+                                   per_start=_learner1d, adaptive=True, peer=True,
+                                   most_points=lambda max_points, length: int(max_points)))

@@ -3,7 +3,7 @@
 - ``uniform`` (the paper's Algorithm 2), parameter ``h``;
 - ``adaptive`` (the paper's Algorithm 1), parameter ``tol``, option ``accept``;
 - ``global`` — global adaptive within ``max_points`` per trajectory (option ``tol``);
-- ``causal`` — causal adaptive sampling, parameter ``tol``;
+- ``causal`` — causal adaptive sampling, parameter ``tol`` (option ``min_step``);
 - ``neighbour`` — global refinement by a neighbour-curvature indicator within ``max_points`` per
   trajectory, valued by neighbour cubics (option ``tol``).
 
@@ -18,6 +18,7 @@ import numpy as np
 from ... import quadrature as quad
 from .. import schema
 from .base import Method
+from .registry import register_method
 
 RULE = schema.choice(lambda: tuple(quad.RULES))
 _TOL = schema.number(min=0.0, to_float=False)
@@ -58,15 +59,23 @@ def _global_grid(mean_length, scale):
     return [({}, ms), ({"rule": "simpson"}, ms)]
 
 
-UNIFORM = Method("uniform", "h", schema.integer(min=1, integral_float=True), per_start=_uniform,
-                 options={"rule": RULE}, paper=True, auto_grid=_uniform_grid)
+def _at_most(max_points, length):
+    return int(max_points)
+
+
+UNIFORM = register_method(Method("uniform", "h", schema.integer(min=1, integral_float=True), per_start=_uniform,
+                                 options={"rule": RULE}, paper=True, auto_grid=_uniform_grid))
 # No auto_grid: a tolerance test's stopping decision is a threshold on each trajectory's data, and a
 # pilot cannot see how close unseen trajectories come to it (auto's module docstring, "Candidates").
-ADAPTIVE = Method("adaptive", "tol", _TOL, per_start=_adaptive,
-                  options={"rule": RULE, "accept": schema.choice(("fine", "coarse"))}, adaptive=True,
-                  paper=True)
-GLOBAL = Method("global", "max_points", schema.integer(min=2, integral_float=True), per_start=_global,
-                options={"rule": RULE, "tol": _TOL}, adaptive=True, auto_grid=_global_grid)
-CAUSAL = Method("causal", "tol", _TOL, per_start=_causal, options={"rule": RULE}, adaptive=True)
-NEIGHBOUR = Method("neighbour", "max_points", schema.integer(min=2, integral_float=True), per_start=_neighbour,
-                   options={"rule": schema.choice(lambda: ("cubic", *quad.RULES)), "tol": _TOL}, adaptive=True)
+ADAPTIVE = register_method(Method("adaptive", "tol", _TOL, per_start=_adaptive,
+                                  options={"rule": RULE, "accept": schema.choice(("fine", "coarse"))},
+                                  adaptive=True, paper=True))
+GLOBAL = register_method(Method("global", "max_points", schema.integer(min=2, integral_float=True),
+                                per_start=_global, options={"rule": RULE, "tol": _TOL}, adaptive=True,
+                                auto_grid=_global_grid, most_points=_at_most))
+CAUSAL = register_method(Method("causal", "tol", _TOL, per_start=_causal,
+                                options={"rule": RULE, "min_step": schema.integer(min=1)}, adaptive=True))
+NEIGHBOUR = register_method(Method("neighbour", "max_points", schema.integer(min=2, integral_float=True),
+                                   per_start=_neighbour,
+                                   options={"rule": schema.choice(lambda: ("cubic", *quad.RULES)), "tol": _TOL},
+                                   adaptive=True, most_points=_at_most))

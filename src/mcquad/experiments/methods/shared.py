@@ -11,6 +11,7 @@ from .. import schema
 from .base import Method, MethodResult
 from .per_start import RULE
 from .pilots import level_table, observe_pilots, points_per_trajectory, pooled_std, spend
+from .registry import register_method
 
 
 def schedule_from_pilots(pivot_sets, n: int) -> np.ndarray:
@@ -72,6 +73,6 @@ def shared_trials(ts, n, budget, generators, *, dt, gamma, pilot=4, pilot_points
         "schedule_points": float(np.mean(sched_points)) if sched_points else np.nan})
 
 
-SHARED = Method("shared", "n", schema.integer(min=2, integral_float=True), trials=shared_trials,
-                options={"pilot": schema.integer(min=1), "pilot_points": schema.integer(min=2), "rule": RULE},
-                adaptive=True)
+SHARED = register_method(Method("shared", "n", schema.integer(min=2, integral_float=True), trials=shared_trials,
+                                options={"pilot": schema.integer(min=1), "pilot_points": schema.integer(min=2),
+                                         "rule": RULE}, adaptive=True))
