@@ -337,7 +337,7 @@ def _check_single(name, a):
         res, (want, piv) = q.fixed(r, a["pivots"], dt=dt, gamma=g, rule=rule), _fixed_ref(r, a["pivots"], dt, g,
                                                                                            rule)
     elif name == "neighbour":
-        nrule = "cubic" if a["accept"] == "fine" else rule
+        nrule = "cubic" if isinstance(a["accept"], str) and a["accept"] == "fine" else rule
         res = q.neighbour(r, max_points=a["max_points"], tol=_tol_or_none(a["tol"]), dt=dt, gamma=g, rule=nrule)
         want, piv = ref.neighbour_ref(r, max_points=a["max_points"], tol=_tol_or_none(a["tol"]), dt=dt, gamma=g,
                                       rule=nrule)
@@ -374,7 +374,7 @@ def _many_call(name, t, a):
     if name == "fixed_many":
         return q.fixed_many(t, a["pivots"], rule=rule, **kw)
     if name == "neighbour_many":
-        nrule = "cubic" if a["accept"] == "fine" else rule
+        nrule = "cubic" if isinstance(a["accept"], str) and a["accept"] == "fine" else rule
         return q.neighbour_many(t, max_points=a["max_points"], tol=_tol_or_none(a["tol"]), rule=nrule, **kw)
     raise AssertionError(name)
 
@@ -395,7 +395,7 @@ def _single_call(name, r, a):
         return q.causal(r, a["tol"], rule=rule, min_step=a["min_step"], **kw).value
     if name == "fixed_many":
         return q.fixed(r, a["pivots"], rule=rule, **kw).value
-    nrule = "cubic" if a["accept"] == "fine" else rule
+    nrule = "cubic" if isinstance(a["accept"], str) and a["accept"] == "fine" else rule
     return q.neighbour(r, max_points=a["max_points"], tol=_tol_or_none(a["tol"]), rule=nrule, **kw).value
 
 
