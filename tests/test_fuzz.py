@@ -38,8 +38,10 @@ from mcquad.errors import DataError, InvalidArgument  # noqa: E402
 from mcquad.testing.specs import cartpole_sweep  # noqa: E402
 from mcquad.trajectories import TrajectorySet, seal_meta  # noqa: E402
 
+# The suite's run is derandomized (the same examples every run, so a failure is reproducible and
+# CI is not a lottery); the slow run (-m slow) explores afresh each time.
 FAST = settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow],
-                database=None)
+                database=None, derandomize=True)
 SLOW = settings(max_examples=3000, deadline=None, suppress_health_check=[HealthCheck.too_slow],
                 database=None)
 WATCHDOG_S = 300  # per test; the fast budget takes seconds
