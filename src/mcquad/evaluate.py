@@ -44,6 +44,7 @@ import contextlib
 import math
 import time
 from dataclasses import asdict, dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -375,9 +376,13 @@ class _ProbeObs:
     method: np.ndarray
     reference: np.ndarray
     residual: np.ndarray
-    points: int
-    source: object = None
+    source: Any  # the probe's own reward source: what it read is what it costs
     pilot: np.ndarray | None = None
+
+    @property
+    def points(self) -> int:
+        """The points the probe's reference (and pilot) level read: charged to the budget."""
+        return int(self.source.n_evaluations)
 
 
 def _bias_probe(stream: _Stream, base, param, options, remaining: int, budget: int, *, dt, gamma, finish,
@@ -414,7 +419,7 @@ def _bias_probe(stream: _Stream, base, param, options, remaining: int, budget: i
     ref = np.asarray(finish(g, gn, src), np.float64)
     gh, ghn = quad.global_adaptive_many(src, max_points=max(2, (R + 1) // 2), dt=dt, gamma=gamma)
     residual = np.where(whole, 0.0, ref - np.asarray(finish(gh, ghn, src), np.float64))
-    obs = _ProbeObs(np.asarray(est, np.float64), ref, residual, int(src.n_evaluations), src)
+    obs = _ProbeObs(np.asarray(est, np.float64), ref, residual, src)
     return obs, est, pts, seeds, dropped, ""
 
 
@@ -714,7 +719,6 @@ def evaluate(
                 pv, pn = quad.global_adaptive_many(obs.source, max_points=pilot_points[0], dt=sdt,
                                                    gamma=float(gamma), **pilot_points[1])
                 obs.pilot = np.asarray(finish(pv, pn, obs.source), np.float64)
-                obs.points = int(obs.source.n_evaluations)
             reference = obs.points if obs is not None else 0
             spent += reference + p_dropped + sum(p_pts)
             stream.charge(reference)  # _spend charged the method's own points
