@@ -27,6 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError, OutputExists
+from ..policies.mlp import save_npz
 from .envs import EVAL_TIMESTEP, make_gym_env, task
 
 FIELDS = ("step", "episodes", "train_return", "eval_return_rate", "eval_final_distance",
@@ -170,8 +171,5 @@ def export_npz(zip_path, name: str, out) -> Path:
             "act_dim": int(space.shape[0]), "obs_clip": 1e30, "train_dt": cfg["dt"],
             "train_steps": int(model.num_timesteps), "gamma_per_second": cfg["gamma_per_second"],
             "trainer": "sb3.SAC", "layer_norm": False}
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(out, meta=np.array(json.dumps(meta)), obs_mean=np.zeros(od), obs_std=np.ones(od),
-             act_low=np.asarray(space.low, np.float64), act_high=np.asarray(space.high, np.float64), **arrays)
-    return out
+    return save_npz(out, meta, obs_mean=np.zeros(od), obs_std=np.ones(od), act_low=space.low, act_high=space.high,
+                    layers=arrays)

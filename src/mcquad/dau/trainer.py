@@ -39,6 +39,7 @@ import torch
 from torch import nn
 
 from ..errors import DataError, InvalidArgument, OutputExists
+from ..policies.mlp import save_npz
 from .envs import make_batch, task
 
 OBS_CLIP = 10.0
@@ -563,9 +564,5 @@ def export_npz(checkpoint, name: str, out) -> Path:
             "act_dim": ck["act_dim"], "obs_clip": OBS_CLIP, "train_dt": ck["dt"],
             "train_steps": ck["t"], "gamma_per_second": cfg["gamma"], "layers": cfg["layers"],
             "hidden": cfg["hidden"]}
-    out = Path(out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(out, meta=np.array(json.dumps(meta)),
-             obs_mean=norm["mean"].numpy(), obs_std=np.sqrt(norm["m2"].numpy() / count + 1e-8),
-             act_low=ck["low"].numpy(), act_high=ck["high"].numpy(), **arrays)
-    return out
+    return save_npz(out, meta, obs_mean=norm["mean"].numpy(), obs_std=np.sqrt(norm["m2"].numpy() / count + 1e-8),
+                    act_low=ck["low"].numpy(), act_high=ck["high"].numpy(), layers=arrays)

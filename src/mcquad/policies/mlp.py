@@ -316,6 +316,16 @@ class MLPPolicy:
         return cls(arrays, forward=forward)
 
 
+def save_npz(out, meta: dict, *, obs_mean, obs_std, act_low, act_high, layers: dict) -> Path:
+    """Write an actor as the ``.npz`` :func:`load_npz` reads (the format's one writer): ``meta`` as
+    JSON, the normalisation and action-range arrays, and ``layers`` (``layerNN_weight``/``_bias``)."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    np.savez(out, meta=np.array(json.dumps(meta)), obs_mean=np.asarray(obs_mean), obs_std=np.asarray(obs_std),
+             act_low=np.asarray(act_low, np.float64), act_high=np.asarray(act_high, np.float64), **layers)
+    return out
+
+
 def load_npz(path, name: str | None = None, forward: str = FORWARDS[0]) -> MLPPolicy:
     """The :class:`MLPPolicy` stored in ``path`` (an exported ``.npz``); ``forward`` as the class's."""
     path = Path(path)
